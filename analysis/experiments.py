@@ -34,8 +34,9 @@ Interpretations (documented choices)
 - Sec. 3.4 has no goal variation: the training and the test goal are the one trajectory.
 - :func:`write_report` adds what the generic learning outputs lack: Table 3.2/3.3-style torque
   percentages per objective (λ_init and the median best λ, re-simulated on the training goal)
-  and, for planar3, a Fig. 3.3-style trajectory of the best λ. ``primo learn`` writes the
-  generic outputs; run ``python -m analysis.experiments report OUT_DIR`` for these.
+  and, for planar3, a Fig. 3.3-style trajectory of the best λ. ``primo learn`` writes them
+  after the generic outputs (the experiments' ``report``); ``python -m analysis.experiments
+  report OUT_DIR`` re-creates them from a finished run's ``summary.json``.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ SIMULATE = {
 }
 SCENARIO = {"reaching": "planar3_reaching", "force": "coman_force", "tracking": "coman_tracking"}
 SECTION = {"reaching": "3.2", "force": "3.3", "tracking": "3.4"}
+REPORT = "analysis.experiments:write_report"  # run by run_learning after its generic outputs
 
 
 # ----------------------------------------------------------------------------------------------
@@ -149,6 +151,7 @@ def make_planar3_experiment(
         episodes=episodes,
         trials=trials,
         description="planar3 reaching (thesis sec. 3.2, Table 3.1)",
+        report=REPORT,
         **settings,
     )
 
@@ -204,6 +207,7 @@ def make_coman_experiment(
         episodes=episodes,
         trials=trials,
         description=f"COMAN {kind} (thesis sec. {SECTION[kind]}), γ = {gamma:g}",
+        report=REPORT,
         **settings,
     )
 

@@ -414,6 +414,9 @@ class Experiment:
         std_weight: the weight of std in eq. 3.2 (thesis 0.05).
         lower_bound: lower bound on every λ_i (thesis 0: non-negative priorities).
         description: one line for listings.
+        report: ``"package.module:function"``, ``function(out_dir, experiment) -> {name: path}``
+            run after the generic outputs (experiment-specific tables and figures, e.g.
+            Tables 3.2/3.3); not part of the resume fingerprint.
     """
 
     name: str
@@ -434,6 +437,7 @@ class Experiment:
     std_weight: float = COST_STD_WEIGHT
     lower_bound: float = 0.0
     description: str = ""
+    report: str | None = None
 
     def __post_init__(self):
         for name in ("objective_names", "lam_init", "train_goals", "test_goals"):
@@ -1197,6 +1201,10 @@ def run_learning(
         "out_dir": str(out),
     }
     result["files"] = write_outputs(result, out)
+    if experiment.report:
+        result["files"].update(resolve_function(experiment.report)(out, experiment))
+        with open(out / "summary.json", "w") as handle:
+            json.dump(result, handle, indent=2)
     return result
 
 

@@ -77,7 +77,9 @@ def LinearizeClosedLoop(system, context, *, equilibrium_tolerance: float = 1e-6)
     if residual > equilibrium_tolerance:
         raise NotAnEquilibriumError(
             f"system {system.get_name()!r}: the state is not an equilibrium "
-            f"(max |ẋ| = {residual:.3g} > {equilibrium_tolerance:g})"
+            f"(max |ẋ| = {residual:.3g} > {equilibrium_tolerance:g}); if the rest set is a "
+            "flat valley, linearize at this near-rest state with a larger "
+            "--equilibrium-tolerance"
         )
     linear = Linearize(
         system,
@@ -112,9 +114,22 @@ def FiniteDifferenceA(system, context, *, step: float = 1e-6) -> np.ndarray:
     return np.stack(columns, axis=1)
 
 
-def AnalyzeStability(system, context, *, tolerance: float = 1e-9) -> StabilityReport:
-    """Linearizes at the state in ``context`` and classifies the equilibrium."""
-    linear, residual = LinearizeClosedLoop(system, context)
+def AnalyzeStability(
+    system, context, *, tolerance: float = 1e-9, equilibrium_tolerance: float = 1e-6
+) -> StabilityReport:
+    """Linearizes at the state in ``context`` and classifies the equilibrium.
+
+    Args:
+        system: a closed loop without inputs (a Diagram of plant and controller).
+        context: its context holding the state to linearize at.
+        tolerance: eigenvalues need real part < −tolerance (|z| < 1 − tolerance) to be stable.
+        equilibrium_tolerance: the largest ‖ẋ‖∞ accepted at the state (raise it for loops whose
+            rest set is a flat valley, where no isolated equilibrium exists; the residual is
+            reported).
+    """
+    linear, residual = LinearizeClosedLoop(
+        system, context, equilibrium_tolerance=equilibrium_tolerance
+    )
     A = np.asarray(linear.A())
     discrete = linear.time_period() > 0
     eigenvalues = np.linalg.eigvals(A) if A.size else np.zeros(0, dtype=complex)

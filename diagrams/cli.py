@@ -3,7 +3,7 @@
 Commands:
   primo list                                  models and scenarios
   primo simulate SCENARIO [--duration S] [--set key=value ...] [--out DIR]
-  primo linearize SCENARIO [--set key=value ...] [--out DIR]
+  primo linearize SCENARIO [--set key=value ...] [--out DIR] [--equilibrium-tolerance X]
   primo learn EXPERIMENT [--episodes N] [--trials N] [--workers N] [--scheduler ADDR]
               [--out DIR] [--resume]                CMA-ES priority learning (thesis ch. 3)
   primo analyze stability-map SCENARIO [--alphas N] [--out DIR]
@@ -54,7 +54,12 @@ def _cmd_simulate(args) -> int:
 def _cmd_linearize(args) -> int:
     from diagrams.simulate import RunLinearize
 
-    RunLinearize(args.scenario, overrides=args.set, out=args.out)
+    RunLinearize(
+        args.scenario,
+        overrides=args.set,
+        out=args.out,
+        equilibrium_tolerance=args.equilibrium_tolerance,
+    )
     return 0
 
 
@@ -119,6 +124,12 @@ def make_parser() -> argparse.ArgumentParser:
     linearize.add_argument("scenario")
     linearize.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     linearize.add_argument("--out", default=None)
+    linearize.add_argument(
+        "--equilibrium-tolerance",
+        type=float,
+        default=1e-6,
+        help="largest max |ẋ| accepted at the linearization state (default 1e-6)",
+    )
     linearize.set_defaults(func=_cmd_linearize)
 
     learn = sub.add_parser("learn", help="learn soft priorities with CMA-ES (thesis ch. 3)")

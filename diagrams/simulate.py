@@ -98,8 +98,18 @@ def RunSimulation(
     return metrics
 
 
-def RunLinearize(name: str, *, overrides=(), out: str | Path | None = None, quiet: bool = False):
-    """Linearizes scenario ``name`` at its equilibrium; writes eigenvalues and a pole plot."""
+def RunLinearize(
+    name: str,
+    *,
+    overrides=(),
+    out: str | Path | None = None,
+    quiet: bool = False,
+    equilibrium_tolerance: float = 1e-6,
+):
+    """Linearizes scenario ``name`` at its equilibrium; writes eigenvalues and a pole plot.
+
+    ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state.
+    """
     from analysis.linearization import AnalyzeStability
     from analysis.plots import plot_poles
 
@@ -108,7 +118,7 @@ def RunLinearize(name: str, *, overrides=(), out: str | Path | None = None, quie
     built = entry.build(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
-    report = AnalyzeStability(built.diagram, context)
+    report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=equilibrium_tolerance)
     out_dir = _out_dir(out, f"{name}_linearize")
     (out_dir / "eigenvalues.json").write_text(
         json.dumps(
@@ -119,6 +129,7 @@ def RunLinearize(name: str, *, overrides=(), out: str | Path | None = None, quie
                 "margin": report.margin,
                 "stable": report.stable,
                 "max_derivative_at_equilibrium": report.max_derivative_at_equilibrium,
+                "equilibrium_tolerance": equilibrium_tolerance,
             },
             indent=2,
         )
@@ -130,10 +141,9 @@ def RunLinearize(name: str, *, overrides=(), out: str | Path | None = None, quie
         path=out_dir / "poles.png",
     )
     if not quiet:
-        print(
-            f"scenario {name}: linearized at its equilibrium "
-            f"(max |ẋ| = {report.max_derivative_at_equilibrium:.2g})"
-        )
+        residual = report.max_derivative_at_equilibrium
+        where = "its equilibrium" if residual <= 1e-6 else "a near-rest state"
+        print(f"scenario {name}: linearized at {where} (max |ẋ| = {residual:.2g})")
         print(f"  {report.verdict()}")
         print(f"  wrote {out_dir / 'eigenvalues.json'}, {out_dir / 'poles.png'}")
     return report

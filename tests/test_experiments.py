@@ -119,10 +119,17 @@ def test_short_planar3_learning_improves_and_writes_tables_and_figures(tmp_path)
     for name in ("improvement.md", "priorities.md", "learning_curves.png", "summary.json"):
         assert (tmp_path / name).stat().st_size > 0
     assert set(trial["curves"]) >= {"cost", "d_end", "t_end", "b"}
-    files = ex.write_report(tmp_path)
+    files = result["files"]  # run_learning ran the experiment's report (Tables 3.2/3.3, Fig 3.3)
+    assert files["torque_shares"] and json.loads((tmp_path / "summary.json").read_text())["files"]
     shares = np.loadtxt(tmp_path / "torque_shares.csv", delimiter=",", skiprows=1, usecols=(2, 4))
     np.testing.assert_allclose(shares.sum(axis=0), 100.0, atol=0.5)  # rounded to 0.1 %
     assert (tmp_path / "trajectory_best.png").stat().st_size > 0 and "trajectory" in files
+    (tmp_path / "torque_shares.csv").unlink()  # the report command re-creates it from summary
+    assert ex.main(["report", str(tmp_path)]) == 0
+    np.testing.assert_allclose(
+        np.loadtxt(tmp_path / "torque_shares.csv", delimiter=",", skiprows=1, usecols=(2, 4)),
+        shares,
+    )
 
 
 @pytest.mark.parametrize("name", ["coman_force_short", "coman_tracking_noreg_short"])
@@ -132,7 +139,7 @@ def test_short_coman_learning_runs_and_reports(name, tmp_path):
     (trial,) = result["trials_results"]
     assert trial["c_init"] > 0 and trial["c_best"] > 0
     assert {"cost", "cost_without_reg", "reg_term"} <= set(trial["curves"])
-    ex.write_report(tmp_path)
+    assert "torque_shares" in result["files"]  # written by run_learning's report hook
     table = (tmp_path / "torque_shares.md").read_text()
     for objective in resolve_experiment(name).objective_names:
         assert f"| {objective} |" in table
@@ -154,5 +161,4 @@ def test_full_planar3_run_meets_the_thesis_improvements(tmp_path):
 def test_full_coman_runs_write_their_outputs(name, tmp_path):
     """The full COMAN experiments (100 episodes, 20 trials) run and write their reports."""
     run_learning(name, workers=2, out_dir=tmp_path, progress=False)
-    ex.write_report(tmp_path)
     assert (tmp_path / "torque_shares.md").exists()

@@ -197,6 +197,28 @@ def test_linearize_planar3_reaching_at_its_rest_configuration():
     assert report.eigenvalues.size == 6
 
 
+def test_linearize_coman_force_in_its_flat_rest_valley():
+    """COMAN's flat ME rest valley: refused by default (naming the option), else A = FD (1e-5).
+
+    With a larger tolerance, Linearize's A at the near-rest state equals central finite
+    differences to 1e-5 relative, and the slowest pole is the valley's (almost) zero stiffness.
+    """
+    from analysis.linearization import AnalyzeStability, FiniteDifferenceA, NotAnEquilibriumError
+
+    scenario = load_scenario("coman_force")
+    built = sp.MakeSoftPriorityDiagram(scenario, linearization=True)
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    with pytest.raises(NotAnEquilibriumError, match="--equilibrium-tolerance"):
+        AnalyzeStability(built.diagram, context)
+    report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=1e-3)
+    assert 1e-6 < report.max_derivative_at_equilibrium < 1e-3
+    A_fd = FiniteDifferenceA(built.diagram, context)
+    np.testing.assert_allclose(report.A, A_fd, rtol=1e-5, atol=1e-5 * np.abs(A_fd).max())
+    slowest = np.sort(report.eigenvalues.real)[-1]
+    assert -1e-4 < slowest < 0.0  # the valley direction: (almost) no restoring stiffness
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_full_length_scenarios_run(name, tmp_path):
