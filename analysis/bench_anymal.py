@@ -1,9 +1,12 @@
 """Benchmark of the ANYmal closed loop: real-time factor of the PIDC scenario (target ≥ 3×).
 
-``bench_anymal_realtime`` simulates the ``anymal_circle`` scenario (SAP plant at 1 ms, PIDC of
-eq. 5.7 at the scenario's control period) for a few seconds and reports simulated time / wall
-time, and separately the median controller tick (one ``torque`` evaluation at a new state). A
-benchmark, never a timed assertion in a test.
+``bench_anymal_realtime`` simulates the ``anymal_circle`` scenario as its YAML configures it
+(SAP plant step ``time_step`` = 2.5 ms, PIDC of eq. 5.7 evaluated once per plant step, i.e.
+400 Hz) for a few seconds and reports simulated time / wall time with those settings, and
+separately the median controller tick (one ``torque`` evaluation at a new state). The former
+configuration (1 ms plant, 400 Hz behind a zero-order hold) is
+``overrides=["time_step=0.001", "controller.period=0.0025"]``. A benchmark, never a timed
+assertion in a test.
 
 OpenBLAS must run single-threaded: on the 2-core VM a multi-threaded OpenBLAS makes the small
 triangular solves of the PIDC kernels take milliseconds (thread wake-ups). The variable only
@@ -69,7 +72,8 @@ def bench_anymal_realtime(
 
     Returns:
         ``sim_time_s``, ``wall_time_s``, ``realtime_factor``, ``target`` (3×), ``meets_target``,
-        ``control_period_s``, ``plant_time_step_s``, ``controller_tick`` (median/p90 µs) and
+        the scenario's settings (``control_period_s``, ``plant_time_step_s``,
+        ``signal_period_s``, ``overrides``), ``controller_tick`` (median/p90 µs) and
         ``openblas_threads`` (the process's OPENBLAS_NUM_THREADS).
     """
     import tempfile
@@ -94,8 +98,11 @@ def bench_anymal_realtime(
         "realtime_factor": factor,
         "target": TARGET_REALTIME_FACTOR,
         "meets_target": bool(factor >= TARGET_REALTIME_FACTOR),
-        "control_period_s": scenario.controller.period,
+        # The controller runs every plant step when controller.period is 0 (the YAML default).
+        "control_period_s": scenario.controller.period or scenario.time_step,
         "plant_time_step_s": scenario.time_step,
+        "signal_period_s": scenario.logger.signal_period,
+        "overrides": list(overrides),
         "with_rerun": with_rerun,
         "controller_tick": tick,
         "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),

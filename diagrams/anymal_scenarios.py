@@ -25,12 +25,18 @@ Diagram (simulation)::
                                                                                          ▼
              plant.state ───────────────────────────────────────────────────────► PIDC (eq. 5.7)
                                                                                          │ torque
-    plant ◄─ actuation ◄── ZeroOrderHold (control period) ◄──────────────────────────────┘
+    plant ◄─ actuation ◄── [ZeroOrderHold (controller.period > 0)] ◄─────────────────────┘
       ▲ applied_spatial_force ◄── PushForceSource (torso push)
       └─ contact_results ──► FootContactMonitor ──foot_forces, normal_forces──► logs / rerun
 
-The controller runs at ``controller.period`` (default 2.5 ms, 400 Hz) through a zero-order
-hold; ``period: 0`` evaluates it at every plant step instead (direct feedthrough).
+Rates (the thesis gives none for ANYmal): the SAP plant steps at ``time_step`` = 2.5 ms and
+the controller is evaluated once per plant step (``controller.period: 0``, direct feedthrough:
+the torque computed from x(t_k) is held over [t_k, t_k+1)), i.e. PIDC at 400 Hz as before
+with one SAP step per control period. The former setting (1 ms plant, 400 Hz behind a
+ZeroOrderHold) gives the same test metrics to within ≈ 1e-4 m (push peak error 17.1 vs
+17.0 mm, error after recovery 4.91 vs 4.96 mm) and runs 1.2–1.6× slower; it is
+``--set time_step=0.001 controller.period=0.0025``. ``controller.period > 0`` puts the torque
+through a zero-order hold at that period (a multiple of ``time_step``).
 """
 
 # No `from __future__ import annotations` here: yaml_load_typed needs real (not string)
@@ -71,7 +77,7 @@ class AnymalControllerConfig:
     kd: list[float] = field(default_factory=lambda: [350.0, 350.0, 350.0, 40.0, 40.0, 40.0])
     contact_force: float = 50.0  # desired force of each foot into its surface, along −n [N]
     delta: float = 0.0  # joint velocity damping δ of τ_0 = −δ q̇ (eq. 5.16) [N·m·s/rad]
-    period: float = 2.5e-3  # control period (zero-order hold on the torque) [s]; 0: every step
+    period: float = 0.0  # control period (zero-order hold on the torque) [s]; 0: every step
 
 
 @dataclass
@@ -110,7 +116,7 @@ class AnymalScenario:
 
     model: str = "anymal"  # "anymal" (flat ground) or "anymal_ramp" (two 45° surfaces)
     duration: float = 24.0  # [s]
-    time_step: float = 1e-3  # plant time step (SAP) [s]
+    time_step: float = 2.5e-3  # plant time step (SAP) [s]
     mu: float = 0.8  # Coulomb friction of feet and surfaces (URDF Gazebo mu)
     visuals: str = "primitive"  # simulated plant's visuals: "primitive" (drawn by rerun) or "mesh"
     controller: AnymalControllerConfig = field(default_factory=AnymalControllerConfig)

@@ -38,6 +38,20 @@ Diagram (hand)::
                                         └── state ── ObjectStateEstimator ◄──┼────────────┘
                                          ObjectForceSource ──spatial_forces──┘
 
+Rates of the hand scenarios (the thesis gives none; the real arms ran through the KUKA FRI):
+the SAP plant steps at ``time_step`` = 2.5 ms and the controller is evaluated once per plant
+step (``controller.period: 0``: the torque from x(t_k) is held over the step), i.e. 400 Hz, as
+for ANYmal; the signals are logged every 10 ms (a multiple of the step, so the loggers do not
+evaluate the controller between steps). The short experiments (tests) pass at 1, 2, 2.5 and
+4 ms; 2.5 ms against the former 1 ms: circle RMS error 6.53 vs 6.45 mm, final mass-change
+error 0.30 vs 0.07 mm, gravity-assist drift 1.54 vs 1.56 mm/s. At 5 ms (or a 5 ms hold on a
+2.5 ms plant) the cylinder of the mass-change experiment slips out after the first model
+update, so 2.5 ms keeps a factor-2 margin (``--set time_step=0.001`` is the former setting).
+``controller.period > 0`` adds a zero-order hold at that period instead (its state starts at
+the torque of the initial state). Only the fingertips, the object and the table are collision
+geometry candidates (:func:`models.lwr_hand.filter_arm_link_collisions`), and the plant's
+output ports are not sampled (the loop reads only its state).
+
 For ``primo linearize`` (hand scenarios) the closed loop is built with a *continuous* plant
 in which each fingertip is welded to the object (the rigid-grasp constrained dynamics; Drake
 cannot differentiate through the discrete SAP contact solver), the controller fed the true
@@ -56,7 +70,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    TrajectorySource,
+    ZeroOrderHold,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 import models
@@ -141,6 +160,9 @@ class HandControllerConfig:
     mu: float = 1.0  # friction used for the margins
     neglect_object: bool = False  # controller object model m_o = 0, I_o = 0
     state_source: str = "estimated"  # "estimated" (fingertips) or "true"
+    # Control period [s]: the torque is sampled into a zero-order hold at this rate (a multiple
+    # of the plant step); 0: the controller is evaluated at every plant step (no hold).
+    period: float = 0.0
 
 
 @dataclass
@@ -359,6 +381,13 @@ def MakeHandDiagram(
     """
     if linearization:
         return _make_hand_linearization(scenario)
+    period = scenario.controller.period
+    if not (np.isfinite(period) and period >= 0):
+        raise ConfigError(
+            f"controller.period must be ≥ 0 [s], got {period}",
+            key="controller.period",
+            value=period,
+        )
     builder = DiagramBuilder()
     sim = models.load(
         "lwr_hand",
@@ -366,7 +395,11 @@ def MakeHandDiagram(
         time_step=scenario.time_step,
         discrete_contact_approximation=scenario.contact_approximation,
         obj=scenario.obj,
+        sampled_output_ports=False,  # the loop reads only the state (no contact results)
     )
+    from models.lwr_hand import filter_arm_link_collisions
+
+    filter_arm_link_collisions(sim.plant, sim.scene_graph)  # fingertip/object pairs only
     ctrl_model = models.load("lwr_hand", obj=scenario.obj)
     plant = sim.plant
     from systems.estimators import ObjectStateEstimator
@@ -385,7 +418,16 @@ def MakeHandDiagram(
     )
     Connect(builder, plant.get_state_output_port(), estimator.get_plant_state_input_port())
     Connect(builder, estimator.get_state_output_port(), controller.get_state_input_port())
-    Connect(builder, controller.get_torque_output_port(), plant.get_actuation_input_port())
+    # The applied torque (logged from here, so the loggers do not evaluate the controller again).
+    torque_port, hold = controller.get_torque_output_port(), None
+    if scenario.controller.period > 0:
+        hold = builder.AddSystem(
+            ZeroOrderHold(scenario.controller.period, plant.num_actuated_dofs())
+        )
+        hold.set_name("torque_hold")
+        Connect(builder, torque_port, hold.get_input_port())
+        torque_port = hold.get_output_port()
+    Connect(builder, torque_port, plant.get_actuation_input_port())
 
     object_body = plant.GetBodyByName("object")
     p0 = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), object_body).translation()
@@ -441,7 +483,7 @@ def MakeHandDiagram(
     period = scenario.logger.signal_period
     loggers = {
         "state": LogVectorOutput(plant.get_state_output_port(), builder, period),
-        "torque": LogVectorOutput(controller.get_torque_output_port(), builder, period),
+        "torque": LogVectorOutput(torque_port, builder, period),
         "reference": LogVectorOutput(reference.GetOutputPort("position"), builder, period),
         "object_estimated": LogVectorOutput(
             estimator.GetOutputPort("object_pose_estimated"), builder, period
@@ -473,7 +515,7 @@ def MakeHandDiagram(
             mode=scenario.logger.rerun_mode,
             viewer_url=scenario.logger.rerun_viewer_url or None,
         )
-        Connect(builder, controller.get_torque_output_port(), rerun.GetInputPort("torque"))
+        Connect(builder, torque_port, rerun.GetInputPort("torque"))
         Connect(
             builder,
             reference.GetOutputPort("position"),
@@ -486,14 +528,35 @@ def MakeHandDiagram(
         loggers["rerun"] = rerun
     diagram = builder.Build()
     diagram.set_name(f"hand_{scenario.obj}")
-    return BuiltDiagram(
+    return HeldTorqueBuilt(
         diagram=diagram,
         plant=plant,
         controller=controller,
         loggers=loggers,
         initial_q=sim.default_q.copy(),
         info={"p0": p0, "model": ctrl_model, "estimator": estimator, "force": force_source},
+        hold=hold,
     )
+
+
+@dataclass
+class HeldTorqueBuilt(BuiltDiagram):
+    """A BuiltDiagram whose torque passes a zero-order hold (``hold``; None: no hold).
+
+    The hold's state starts at the controller's torque at the initial state (not at zero), so
+    the first control period is not an unactuated drop.
+    """
+
+    hold: object = None
+
+    def set_initial_state(self, diagram_context) -> None:
+        """The plant's initial state, then the hold's sample of the torque at it."""
+        super().set_initial_state(diagram_context)
+        if self.hold is not None:
+            tau = self.controller.get_torque_output_port().Eval(
+                self.controller.GetMyContextFromRoot(diagram_context)
+            )
+            self.hold.GetMyMutableContextFromRoot(diagram_context).SetDiscreteState(tau)
 
 
 def object_model_vector_from_body(body) -> np.ndarray:

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -191,9 +192,19 @@ def object_default_height() -> float:
     return OBJECT_CLEARANCE + OBJECT_HEIGHT / 2
 
 
-def add_lwr_hand(plant: MultibodyPlant, *, obj: str = "box") -> ModelParts:
-    """Registry add function of ``lwr_hand`` (module docstring); ``obj``: "box" | "cylinder"."""
+def add_lwr_hand(
+    plant: MultibodyPlant, *, obj: str = "box", sampled_output_ports: bool = True
+) -> ModelParts:
+    """Registry add function of ``lwr_hand`` (module docstring); ``obj``: "box" | "cylinder".
+
+    ``sampled_output_ports=False`` (discrete plants only): the plant's output ports are computed
+    from the current state on demand instead of being sampled (contact results, reaction forces,
+    accelerations stored) at every step; the step itself is the same. For a closed loop that
+    reads only the state (the hand scenarios) it saves ≈ 15 % of the step.
+    """
     spec = hand_object(obj)
+    if plant.time_step() > 0:
+        plant.SetUseSampledOutputPorts(sampled_output_ports)
     table_center = (0, 0, -TABLE_SIZE[2] / 2)  # top face at z = 0
     table_body = sdf.collision("top", sdf.box(TABLE_SIZE), table_center, mu_static=TABLE_MU)
     table_body += sdf.visual(
@@ -231,6 +242,34 @@ def add_lwr_hand(plant: MultibodyPlant, *, obj: str = "box") -> ModelParts:
         default_q=None,  # the joints' and the free body's default positions
         description=f"four LWR IV+ as a four-fingered hand holding a free {obj} (thesis Sec. 5.4)",
     )
+
+
+def filter_arm_link_collisions(plant: MultibodyPlant, scene_graph: SceneGraph) -> int:
+    """Removes every pair with an arm link's geometry from the contact candidates.
+
+    In the hand experiments only the fingertips touch the object (and the object may fall on
+    the table); the link capsules (radius ``LINK_RADIUS``) never reach another arm, the object
+    or the table in the grasp postures, so checking their ≈ 650 pairs each step only costs
+    time. The fingertip–object, fingertip–fingertip and object/fingertip–table pairs stay.
+    Call it on a finalized plant before a context is made.
+
+    Returns:
+        The number of collision candidate pairs left.
+    """
+    links = [
+        plant.get_body(index)
+        for i in range(NUM_ARMS)
+        for index in plant.GetBodyIndices(plant.GetModelInstanceByName(f"arm{i}"))
+        if plant.get_body(index).name() != "fingertip"
+    ]
+    inspector = scene_graph.model_inspector()
+    everything = GeometrySet(inspector.GetAllGeometryIds())
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeBetween(
+            plant.CollectRegisteredGeometries(links), everything
+        )
+    )
+    return len(inspector.GetCollisionCandidates())
 
 
 register(

@@ -58,10 +58,18 @@ def fit_rigid_transform(p_A: np.ndarray, p_W: np.ndarray) -> tuple[np.ndarray, n
     p_A, p_W = np.asarray(p_A, float), np.asarray(p_W, float)
     if p_A.shape != p_W.shape or p_A.ndim != 2 or p_A.shape[0] < 3 or p_A.shape[1] != 3:
         raise ContactError(f"fit_rigid_transform: need ≥ 3 point pairs, got {p_A.shape}")
-    n = p_A.shape[0]
-    c_A, c_W = p_A.sum(axis=0) / n, p_W.sum(axis=0) / n
-    H = (p_A - c_A).T @ (p_W - c_W)
-    U, s, Vt, info = _dgesdd(H)  # the LAPACK routine behind np.linalg.svd
+    c_A = p_A.sum(axis=0) / p_A.shape[0]
+    return _kabsch(p_A - c_A, c_A, p_W)
+
+
+def _kabsch(q_A: np.ndarray, c_A: np.ndarray, p_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fit_rigid_transform` given the centroid c_A and the centered points q_A = p_A − c_A.
+
+    Raises:
+        ContactError: collinear points.
+    """
+    c_W = p_W.sum(axis=0) / p_W.shape[0]
+    U, s, Vt, info = _dgesdd(q_A.T @ (p_W - c_W))  # H = Σ q_Aᵢ (p_Wᵢ − c_W)ᵀ; LAPACK svd
     if info != 0 or not s[1] > 1e-9 * max(s[0], 1e-300):
         raise ContactError("fit_rigid_transform: the points are collinear")
     V_Ut = Vt.T @ U.T
@@ -143,14 +151,16 @@ class ObjectStateEstimator(LeafSystem):
             for frame, p_FoP_F in zip(self._frames, points)
         ]
         self._offsets_B = np.array(self._offsets, dtype=float).reshape(-1, 3)  # p_BP per body
-        self._A0 = np.zeros((len(self._frames), 3, 6))
-        self._A0[:, :, :3] = np.eye(3)
         q0 = model.default_q if grasp_q is None else np.asarray(grasp_q, float)
         self._plant.SetPositions(self._context, q0)
         X_WO = self._object.CalcPoseInWorld(self._context)
         p_WC = self._points()
         self._p_OC = (X_WO.rotation().matrix().T @ (p_WC - X_WO.translation()).T).T
         fit_rigid_transform(self._p_OC, p_WC)  # raises for collinear contacts
+        self._A0 = np.zeros((len(self._frames), 3, 6))
+        self._A0[:, :, :3] = np.eye(3)
+        self._c_OC = self._p_OC.mean(axis=0)
+        self._q_OC = self._p_OC - self._c_OC  # centered once (the fit's constant half)
         n = self._plant.num_positions() + self._plant.num_velocities()
         self._input = self.DeclareVectorInputPort("plant_state", n)
         self._cache = self.DeclareCacheEntry(
@@ -208,7 +218,7 @@ class ObjectStateEstimator(LeafSystem):
         X = self._poses()
         offset_W = (X[:, :, :3] @ self._offsets_B[:, :, None])[:, :, 0]  # R_WB p_BP
         p_WC = X[:, :, 3] + offset_W
-        R_WO, p_WO = fit_rigid_transform(self._p_OC, p_WC)
+        R_WO, p_WO = _kabsch(self._q_OC, self._c_OC, p_WC)
         # Tracked point velocities v_P = v_B + ω_B × (R_WB p_BP), stacked (Drake: V = [ω; v]).
         V_WB = np.array(
             [plant.EvalBodySpatialVelocityInWorld(context, b).get_coeffs() for b in self._bodies]

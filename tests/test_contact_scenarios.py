@@ -283,3 +283,57 @@ def test_full_experiments(name):
             assert abs(m[f"{scheme}_contact_force_mean"] - 5.0) < 0.25
             assert m[f"{scheme}_contact_force_std"] < 0.5
             assert m[f"{scheme}_tracking_error_rms"] < 5e-3
+
+
+def test_hand_collision_candidates_are_fingertips_object_and_table():
+    """After the filter only fingertip/object/table pairs are checked; the links are clear.
+
+    At the grasp posture every filtered arm-link geometry is ≥ 2 cm from every other geometry
+    (so the filter removes no contact the experiments could have).
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    import models
+    from models.lwr_hand import filter_arm_link_collisions
+
+    builder = DiagramBuilder()
+    model = models.load("lwr_hand", builder=builder, time_step=1e-3)
+    inspector = model.scene_graph.model_inspector()
+    unfiltered = inspector.GetCollisionCandidates()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    query = model.scene_graph.get_query_output_port().Eval(
+        model.scene_graph.GetMyContextFromRoot(context)
+    )
+    distances = query.ComputeSignedDistancePairwiseClosestPoints(max_distance=0.05)
+    kept = {"fingertip_collision", "object_collision", "top"}
+    for pair in distances:
+        names = {inspector.GetName(g).split("::")[1] for g in (pair.id_A, pair.id_B)}
+        if not names <= kept:
+            assert pair.distance > 0.02, names
+    assert len(unfiltered) > 600
+
+    builder = DiagramBuilder()
+    model = models.load("lwr_hand", builder=builder, time_step=1e-3)
+    assert filter_arm_link_collisions(model.plant, model.scene_graph) == 15
+    inspector = model.scene_graph.model_inspector()
+    for a, b in inspector.GetCollisionCandidates():
+        assert {inspector.GetName(a).split("::")[1], inspector.GetName(b).split("::")[1]} <= kept
+
+
+def test_hand_control_period_hold_starts_at_the_initial_torque():
+    """controller.period > 0: a zero-order hold whose initial state is the controller's torque."""
+    scenario = load_scenario("hand_box_circle", ["logger.rerun=false", "controller.period=0.005"])
+    built = MakeHandDiagram(scenario)
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    tau = built.controller.get_torque_output_port().Eval(
+        built.controller.GetMyContextFromRoot(context)
+    )
+    held = built.hold.GetMyContextFromRoot(context).get_discrete_state_vector().value()
+    np.testing.assert_array_equal(held, tau)
+    assert np.abs(tau).max() > 1.0  # [N·m] a real (non-zero) torque
+    applied = built.plant.get_actuation_input_port().Eval(built.plant.GetMyContextFromRoot(context))
+    np.testing.assert_array_equal(applied, tau)
+    with pytest.raises(ConfigError):
+        MakeHandDiagram(load_scenario("hand_box_circle", ["controller.period=-0.001"]))

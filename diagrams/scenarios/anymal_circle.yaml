@@ -3,7 +3,7 @@
 # the ground; a short lateral push on the torso at 18 s. Every foot must keep contact.
 model: anymal
 duration: 24.0            # [s]
-time_step: 0.001          # SAP plant step [s]
+time_step: 0.0025         # SAP plant step [s]; the controller runs once per step (400 Hz)
 mu: 0.8                   # feet/ground Coulomb friction (URDF Gazebo mu)
 visuals: primitive        # URDF primitives (rerun cannot draw the .dae meshes)
 controller:
@@ -12,7 +12,7 @@ controller:
   kd: [350.0, 350.0, 350.0, 40.0, 40.0, 40.0]         # D [N·s/m]×3, [N·m·s/rad]×3 (≈ critical)
   contact_force: 50.0     # each foot pushes into the ground along −n [N]
   delta: 0.0              # [N·m·s/rad]
-  period: 0.0025          # control period [s] (400 Hz, zero-order hold)
+  period: 0.0             # 0: torque computed at every plant step, held over it (no extra ZOH)
 reference:
   kind: circle
   radius: 0.05            # [m]

@@ -4,7 +4,7 @@
 # commanded contact forces. `--set controller.contact_force=0` reproduces the thesis's failure.
 model: anymal_ramp
 duration: 5.0             # [s]
-time_step: 0.001          # SAP plant step [s]
+time_step: 0.0025         # SAP plant step [s]; the controller runs once per step (400 Hz)
 mu: 0.8                   # feet/ramp Coulomb friction (URDF Gazebo mu; < tan 45°)
 visuals: primitive        # URDF primitives (rerun cannot draw the .dae meshes)
 controller:
@@ -13,7 +13,7 @@ controller:
   kd: [225.0, 700.0, 700.0, 40.0, 40.0, 40.0]         # D ≈ 2√(K m), m = 31.5 kg [N·s/m]; [N·m·s/rad]
   contact_force: 150.0    # each foot pushes into its surface along −n [N]
   delta: 0.0              # [N·m·s/rad]
-  period: 0.0025          # control period [s] (400 Hz, zero-order hold)
+  period: 0.0             # 0: torque computed at every plant step, held over it (no extra ZOH)
 reference:
   kind: hold
   offset: [0.0, 0.0, 0.0] # [m]

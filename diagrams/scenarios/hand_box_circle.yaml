@@ -4,7 +4,7 @@
 kind: hand
 obj: box
 duration: 8.0            # [s] (lift, then one circle of 5 s)
-time_step: 0.001         # [s] (SAP)
+time_step: 0.0025        # [s] SAP plant step; the controller runs once per step (400 Hz)
 motion:
   squeeze_start: 100.0   # [N] per finger
   squeeze: 100.0         # [N]
@@ -26,4 +26,4 @@ controller:
 logger:
   rerun: true
   rerun_period: 0.0333
-  signal_period: 0.001
+  signal_period: 0.01    # [s] a multiple of the plant step (no extra controller evaluations)

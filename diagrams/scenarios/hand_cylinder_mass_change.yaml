@@ -4,7 +4,7 @@
 kind: hand
 obj: cylinder
 duration: 10.0
-time_step: 0.001
+time_step: 0.0025        # [s] SAP plant step; the controller runs once per step (400 Hz)
 motion:
   squeeze_start: 100.0
   squeeze: 100.0
@@ -25,4 +25,4 @@ mass_change:
 logger:
   rerun: true
   rerun_period: 0.0333
-  signal_period: 0.001
+  signal_period: 0.01    # [s] a multiple of the plant step (no extra controller evaluations)
