@@ -12,9 +12,12 @@ factor of the hand scenarios.
 - :func:`bench_pidc`: all of them plus the ANYmal closed loop
   (:func:`analysis.bench_anymal.bench_anymal_realtime`, target ≥ 3×) and a target summary.
 
-Bounds (this 2-core VM): the SAP plant step alone takes ≈ 0.4–0.7 ms for the hand (four
-fingertip contacts, 1 ms step) and ≈ 0.25–0.5 ms for ANYmal, so the closed-loop factors cannot
-exceed ≈ 1.5–2.5× (hand) and ≈ 2–4× (ANYmal) whatever the controller costs.
+Bounds (this 2-core VM): one SAP plant step costs ≈ 0.45–0.55 ms for the hand (34 DoF, four
+fingertip contacts) and ≈ 0.25–0.3 ms for ANYmal whatever the step size, so at the scenarios'
+2.5 ms step (controller once per step, 400 Hz) the plant alone bounds the factors at ≈ 5×
+(hand) and ≈ 8–10× (ANYmal); the remaining wall time is the Python controller tick (with the
+hand's ObjectStateEstimator), once per step. At the former 1 ms step the hand could not exceed
+≈ 2× whatever the controller costs.
 """
 
 import os
@@ -95,13 +98,20 @@ def bench_hand_controller_tick(repeats: int = 3000, seed: int = 0) -> dict:
     states[:, 35:63] += 1e-2 * rng.normal(size=(repeats, 28))
     from analysis.bench import time_controller_ticks
 
-    return time_controller_ticks(controller, context, states, warmup=300)
+    # The warm-up also loads (first run: compiles, ~20 s) the numba kernels of the fast tick.
+    result = time_controller_ticks(controller, context, states, warmup=300)
+    result["load_average_1min"] = os.getloadavg()[0]  # the VM is shared: context for the numbers
+    return result
 
 
 def bench_hand_realtime(
     scenario_name: str = "hand_box_circle", duration: float = 3.0, overrides=()
 ) -> dict:
-    """Real-time factor (simulated / wall time) of a hand scenario without the rerun recording."""
+    """Real-time factor (simulated / wall time) of a hand scenario without the rerun recording.
+
+    Runs the scenario's YAML configuration (plant step, control period, logger sampling) with
+    ``overrides`` applied, and reports those settings with the factor.
+    """
     from diagrams.registry import get_scenario, load_scenario
     from diagrams.simulate import SimulateBuilt
 
@@ -114,6 +124,12 @@ def bench_hand_realtime(
         "simulated_s": scenario.duration,
         "wall_s": wall,
         "realtime_factor": scenario.duration / wall,
+        # The scenario's own settings (the YAML plus ``overrides``), as users run it.
+        "plant_time_step_s": scenario.time_step,
+        "control_period_s": scenario.controller.period or scenario.time_step,
+        "signal_period_s": scenario.logger.signal_period,
+        "contact_approximation": scenario.contact_approximation,
+        "overrides": list(overrides),
     }
 
 

@@ -802,6 +802,286 @@ def pidc_torque(J_c: np.ndarray, actuated: np.ndarray, tau_u: np.ndarray, tau_c:
 
 
 # ---------------------------------------------------------------------------------------------
+# Fused float kernel of the PIDC tick (eqs. 2.47–2.51, 5.7) in rotated coordinates
+# ---------------------------------------------------------------------------------------------
+# The controller's float fast path (systems.pidc) runs the dense math of one tick — the
+# FullRankConstraintBasis factorizations, the task-space inertia of eq. 2.51, eq. 2.48 and the
+# projection of eq. 5.7 (pidc_torque_from_basis) — in one numba-compiled function instead of
+# ~60 numpy calls. Same formulas and rank tests as the numpy kernels above (Householder QR with
+# LAPACK's reflector convention, compact-WY Q, Cholesky); tests/test_pidc.py checks the tick
+# against the generic path, tests/test_pidc_fast.py this kernel against the numpy kernels.
+
+try:  # pragma: no cover - exercised when numba is installed
+    import numba as _numba
+
+    njit = _numba.njit(cache=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover
+    HAVE_NUMBA = False
+
+    def njit(function):
+        return function
+
+
+FUSED_OK = 0  # status codes of rotated_pidc_kernel
+FUSED_NONFINITE = 1  # J_c has non-finite entries (ContactError)
+FUSED_DEPENDENT = 2  # J_c has dependent rows (the caller takes the generic path)
+FUSED_INERTIA = 3  # K = Q₂ᵀMQ₂ not positive definite (ContactError)
+FUSED_TASK = 4  # the task-space inertia Λ_c is singular (ContactError)
+FUSED_COUPLING = 5  # rank(B) < n_u (the caller takes the generic least-squares branch)
+
+
+@njit
+def _householder_rows(A, taus):
+    """In place: Householder QR of Aᵀ whose columns are the rows of A (k × n, k ≤ n).
+
+    LAPACK's dgeqr2/dlarfg convention: afterwards A[j, :j] holds R[:j, j], A[j, j] = R_jj = β_j
+    and A[j, j + 1:] the reflector v_j (v_j[j] = 1 implied), H_j = I − τ_j v_j v_jᵀ.
+    """
+    k, n = A.shape
+    v = np.empty(n)  # the reflector (a separate array: no aliasing in the update loops)
+    for j in range(k):
+        alpha = A[j, j]
+        xnorm = 0.0
+        for i in range(j + 1, n):
+            xnorm += A[j, i] * A[j, i]
+        xnorm = math.sqrt(xnorm)
+        if xnorm == 0.0:
+            taus[j] = 0.0
+            continue
+        beta = -math.copysign(math.hypot(alpha, xnorm), alpha)
+        tau = (beta - alpha) / beta
+        taus[j] = tau
+        scale = 1.0 / (alpha - beta)
+        for i in range(j + 1, n):
+            v[i] = A[j, i] * scale
+            A[j, i] = v[i]
+        A[j, j] = beta
+        for c in range(j + 1, k):  # apply H_j to the later columns
+            column = A[c]
+            s = column[j]
+            for i in range(j + 1, n):
+                s += v[i] * column[i]
+            s *= tau
+            column[j] -= s
+            for i in range(j + 1, n):
+                column[i] -= s * v[i]
+
+
+@njit
+def _householder_q(A, taus, ncols):
+    """The first ``ncols`` columns of Q = H₀H₁⋯H_{k−1} (n × ncols) from :func:`_householder_rows`.
+
+    Compact WY form Q = I − V T Vᵀ (T upper triangular, as LAPACK's dlarft).
+    """
+    k, n = A.shape
+    V = np.zeros((n, k))
+    for j in range(k):
+        V[j, j] = 1.0
+        for i in range(j + 1, n):
+            V[i, j] = A[j, i]
+    VtV = V.T @ V
+    T = np.zeros((k, k))
+    for j in range(k):
+        T[j, j] = taus[j]
+        for r in range(j):  # T[:j, j] = −τ_j T[:j, :j] Vᵀ[:j] v_j
+            s = 0.0
+            for c in range(r, j):
+                s += T[r, c] * VtV[c, j]
+            T[r, j] = -taus[j] * s
+    W = (T @ V[:ncols].T).T  # (V T Vᵀ)[:, :ncols] = V (T V[:ncols]ᵀ)
+    Q = -(V @ W.T)
+    for i in range(ncols):
+        Q[i, i] += 1.0
+    return Q
+
+
+@njit
+def _cholesky_lower(K):
+    """(L, ok): the lower Cholesky factor of K (lower triangle read), ok False if K ≤ 0."""
+    n = K.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = K[j, j]
+        for c in range(j):
+            d -= L[j, c] * L[j, c]
+        if not d > 0.0:
+            return L, False
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = K[i, j]
+            for c in range(j):
+                s -= L[i, c] * L[j, c]
+            L[i, j] = s / d
+    return L, True
+
+
+@njit
+def _solve_lower(L, b):
+    """L⁻¹b (L lower triangular, b a vector)."""
+    x = b.copy()
+    n = L.shape[0]
+    for i in range(n):
+        for c in range(i):
+            x[i] -= L[i, c] * x[c]
+        x[i] /= L[i, i]
+    return x
+
+
+@njit
+def _solve_lower_columns(L, B):
+    """L⁻¹B (L lower triangular, B a matrix)."""
+    X = B.copy()
+    n, k = B.shape
+    for i in range(n):
+        for c in range(i):
+            f = L[i, c]
+            for j in range(k):
+                X[i, j] -= f * X[c, j]
+        f = 1.0 / L[i, i]
+        for j in range(k):
+            X[i, j] *= f
+    return X
+
+
+@njit
+def _solve_lower_t(L, b):
+    """L⁻ᵀb (L lower triangular)."""
+    x = b.copy()
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        for c in range(i + 1, n):
+            x[i] -= L[c, i] * x[c]
+        x[i] /= L[i, i]
+    return x
+
+
+@njit
+def _cho_solve(L, b):
+    """(LLᵀ)⁻¹b."""
+    return _solve_lower_t(L, _solve_lower(L, b))
+
+
+@njit
+def _r_solve(A, b):
+    """R⁻¹b for the R of :func:`_householder_rows`: R = Lᵀ with L the lower part of A[:, :k]."""
+    return _solve_lower_t(A, b)
+
+
+@njit
+def _r_solve_t(A, b):
+    """R⁻ᵀb for the R of :func:`_householder_rows` (= L⁻¹b, L the lower part of A[:, :k])."""
+    return _solve_lower(A, b)
+
+
+@njit
+def rotated_pidc_kernel(
+    M, h, J_c, Jdot_c_v, F_c, joint, tau_u_joint, J, rhs, wrench, use_wrench, tau_0, passive
+):
+    """τ and λ of one PIDC tick (eqs. 2.47, 2.48, 2.51, 5.7; float, numba).
+
+    The math of :class:`FullRankConstraintBasis` and :func:`pidc_torque_from_basis` as used by
+    the controller's fast tick: J_cᵀ = Q₁R, K = Q₂ᵀMQ₂ = LLᵀ, q̈₀ = −M_c⁻¹(N_c h − Ṅ_c q̇), the
+    motion torque τ_u (``joint``: given; else the task law of eq. 2.51 with J, ``rhs`` =
+    ẍ_cmd − J̇q̇, the impedance ``wrench`` when ``use_wrench`` and τ₀), ε = M q̈ (eq. 2.48) and
+    τ = τ_u − Q₁(c + B⁺y_u) (eq. 5.7), λ = R⁻¹(Q₁ᵀτ − Q₁ᵀh − Q₁ᵀε).
+
+    Args:
+        M: inertia (D × D) [kg·m²].
+        h: bias C q̇ − τ_g (D) [N·m].
+        J_c: full-row-rank constraint Jacobian (m × D).
+        Jdot_c_v: its bias J̇_c q̇ (m).
+        F_c: desired contact forces (m, rows of J_c) [N].
+        joint: τ_u = ``tau_u_joint`` (joint motion); else the task law with J.
+        tau_u_joint: the joint-motion torque (D) [N·m] (read when ``joint``).
+        J: task Jacobian (k × D) (read unless ``joint``).
+        rhs: ẍ_cmd − J̇q̇ (k).
+        wrench: impedance wrench K x̃ + D x̃̇ (k), added to F when ``use_wrench``.
+        use_wrench: the impedance law (eq. 5.17).
+        tau_0: secondary torque τ₀ (D) [N·m].
+        passive: indices of the passive coordinates (int array, may be empty).
+
+    Returns:
+        (status, τ (D), λ (m)); status is one of the ``FUSED_*`` codes (τ, λ valid for OK).
+    """
+    m, D = J_c.shape
+    tau = np.zeros(D)
+    lam = np.zeros(m)
+    if not np.isfinite(J_c).all():
+        return FUSED_NONFINITE, tau, lam
+    A = J_c.copy()
+    taus = np.empty(m)
+    _householder_rows(A, taus)
+    d_min, d_max = np.inf, 0.0
+    for j in range(m):
+        d = abs(A[j, j])
+        d_min, d_max = min(d_min, d), max(d_max, d)
+    if not math.isfinite(d_max):
+        return FUSED_NONFINITE, tau, lam
+    if not (m and m <= D and d_min > RANK_RTOL * d_max):
+        return FUSED_DEPENDENT, tau, lam
+    Q = _householder_q(A, taus, D)
+    Q1 = np.ascontiguousarray(Q[:, :m])
+    Q2 = np.ascontiguousarray(Q[:, m:])
+    MQ2 = M @ Q2
+    K = Q2.T @ MQ2  # Q₂ᵀMQ₂
+    L, ok = _cholesky_lower(K)
+    if not ok:
+        return FUSED_INERTIA, tau, lam
+    # q̈₀ = W_c τ_u + q̈₀ (eq. 2.47), rotated: q̈̃₀ = [−y₁; −K⁻¹(h̃₂ − M̃₂₁y₁)], y₁ = R⁻ᵀJ̇_c q̇.
+    h_t = Q.T @ h
+    y1 = _r_solve_t(A, Jdot_c_v)
+    qdd0_t = np.empty(D)
+    qdd0_t[:m] = -y1
+    qdd0_t[m:] = -_cho_solve(L, h_t[m:] - MQ2.T @ (Q1 @ y1))
+    if joint:
+        tau_u = tau_u_joint.copy()
+        tau_u_t = Q.T @ tau_u
+    else:
+        JQ = J @ Q
+        P = np.ascontiguousarray(JQ[:, m:])  # J Q₂
+        Z = _solve_lower_columns(L, np.ascontiguousarray(P.T))  # L⁻¹Q₂ᵀJᵀ
+        L_task, ok = _cholesky_lower(Z.T @ Z)  # Λ_c⁻¹ = J W_c Jᵀ
+        if not ok:
+            return FUSED_TASK, tau, lam
+        F = _cho_solve(L_task, rhs - JQ @ qdd0_t)
+        if use_wrench:
+            F = F + wrench
+        tau_0_t = Q.T @ tau_0
+        g = F - _cho_solve(L_task, P @ _cho_solve(L, tau_0_t[m:]))  # τ_u = Jᵀg + τ₀
+        tau_u = tau_0 + J.T @ g
+        tau_u_t = tau_0_t + JQ.T @ g
+    qdd_t = qdd0_t.copy()
+    qdd_t[m:] += _cho_solve(L, tau_u_t[m:])  # eq. 2.47
+    eps_1 = Q1.T @ (M @ (Q @ qdd_t))  # Q₁ᵀε, ε = M q̈ (eq. 2.48)
+    RF = np.zeros(m)  # R F_c = Q₁ᵀJ_cᵀF_c
+    for i in range(m):
+        for j in range(i, m):
+            RF[i] += A[j, i] * F_c[j]
+    coefficient = tau_u_t[:m] - (RF + h_t[:m] + eps_1)  # Q₁ᵀ(τ_u − τ_c)
+    n_u = passive.size
+    if n_u:  # pidc_torque_from_basis: B = UᵀQ₁, Bᵀ = Q_t R_t, B⁺ = Q_t R_t⁻ᵀ
+        if m < n_u:
+            return FUSED_COUPLING, tau, lam
+        B = np.empty((n_u, m))
+        y_u = np.empty(n_u)
+        for r in range(n_u):
+            B[r] = Q1[passive[r]]
+        y_u = tau_u[passive] - B @ coefficient
+        taub = np.empty(n_u)
+        _householder_rows(B, taub)  # the columns of Bᵀ are the rows of B
+        for j in range(n_u):
+            if abs(B[j, j]) <= COUPLING_ATOL:
+                return FUSED_COUPLING, tau, lam
+        z = _r_solve_t(B, y_u)  # R_t⁻ᵀ y_u
+        coefficient = coefficient + _householder_q(B, taub, n_u) @ z
+    tau = tau_u - Q1 @ coefficient
+    lam = _r_solve(A, tau_u_t[:m] - coefficient - h_t[:m] - eps_1)
+    return FUSED_OK, tau, lam
+
+
+# ---------------------------------------------------------------------------------------------
 # Drake layer: contact sets on a RobotModel
 # ---------------------------------------------------------------------------------------------
 
@@ -1070,9 +1350,16 @@ __all__ = [
     "ContactNullspace",
     "ContactPoint",
     "ContactSet",
+    "FUSED_COUPLING",
+    "FUSED_DEPENDENT",
+    "FUSED_INERTIA",
+    "FUSED_NONFINITE",
+    "FUSED_OK",
+    "FUSED_TASK",
     "FrictionReport",
     "FullRankConstraintBasis",
     "GRAVITY_W",
+    "HAVE_NUMBA",
     "PidcProjection",
     "RangeBasis",
     "actuated_mask",
@@ -1091,6 +1378,7 @@ __all__ = [
     "range_basis",
     "relative_constraint_bias",
     "relative_constraint_jacobian",
+    "rotated_pidc_kernel",
     "skew",
     "thesis_to_drake_rows",
     "uniform_scalars",

@@ -36,6 +36,7 @@ from systems.contact import (
     GRAVITY_W,
     ContactError,
     ContactNullspace,
+    njit,
     skew,
     thesis_to_drake_rows,
     uniform_scalars,
@@ -44,8 +45,6 @@ from systems.errors import PrimoError
 from systems.linalg import LinAlgError, cho_solve, cholesky, solve, solve_triangular
 from systems.linalg import qr as generic_qr
 from systems.scalar import values_of
-
-_EYE3 = np.eye(3)
 
 
 def _values(A) -> np.ndarray:
@@ -171,15 +170,33 @@ def replace_free_body_terms(M, h, object_velocity_start: int, model: ObjectModel
     without copies. Same values as replace_object_terms(object_inertia_matrix, object_bias)
     (tested).
     """
-    s = object_velocity_start
-    I_W = R_WO @ model.inertia_O @ R_WO.T
+    free_body_terms_kernel(
+        M, h, object_velocity_start, model.mass, model.inertia_O, R_WO, w_WO, GRAVITY_W
+    )
+
+
+@njit
+def free_body_terms_kernel(M, h, s, mass, I_O, R_WO, w_WO, g_W):
+    """The numba body of :func:`replace_free_body_terms` (in place; eq. 5.9)."""
+    I_W = np.zeros((3, 3))  # R_WO I_O R_WOᵀ (loops: R_WO may be a strided view)
+    for i in range(3):
+        for j in range(3):
+            for a in range(3):
+                for b in range(3):
+                    I_W[i, j] += R_WO[i, a] * I_O[a, b] * R_WO[j, b]
     M[s : s + 6, s : s + 6] = 0.0
     M[s : s + 3, s : s + 3] = I_W
-    M[s + 3 : s + 6, s + 3 : s + 6] = _EYE3 * model.mass
-    w0, w1, w2 = w_WO.tolist()
-    i0, i1, i2 = (I_W @ w_WO).tolist()
-    h[s : s + 6] = (w1 * i2 - w2 * i1, w2 * i0 - w0 * i2, w0 * i1 - w1 * i0, 0.0, 0.0, 0.0)
-    h[s + 3 : s + 6] -= model.mass * GRAVITY_W  # −m_o g
+    for i in range(3):
+        M[s + 3 + i, s + 3 + i] = mass
+    w0, w1, w2 = w_WO[0], w_WO[1], w_WO[2]
+    i0 = I_W[0, 0] * w0 + I_W[0, 1] * w1 + I_W[0, 2] * w2
+    i1 = I_W[1, 0] * w0 + I_W[1, 1] * w1 + I_W[1, 2] * w2
+    i2 = I_W[2, 0] * w0 + I_W[2, 1] * w1 + I_W[2, 2] * w2
+    h[s] = w1 * i2 - w2 * i1  # ω × I_W ω
+    h[s + 1] = w2 * i0 - w0 * i2
+    h[s + 2] = w0 * i1 - w1 * i0
+    for i in range(3):
+        h[s + 3 + i] = -mass * g_W[i]  # −m_o g
 
 
 def robot_block_inverse(M: np.ndarray, robot_dofs: int) -> np.ndarray:
@@ -312,13 +329,8 @@ def object_impedance(
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """The rotation vector θ·axis of R (3 × 3) [rad], scalar-generic (θ < π)."""
     R = np.asarray(R)
-    if R.dtype != object:  # float: the same formulas on Python floats (per-tick speed)
-        x, y, z = 0.5 * (R[2, 1] - R[1, 2]), 0.5 * (R[0, 2] - R[2, 0]), 0.5 * (R[1, 0] - R[0, 1])
-        sin_theta = math.sqrt(x * x + y * y + z * z)
-        if sin_theta < 1e-8:
-            return np.array([x, y, z])
-        theta = math.atan2(sin_theta, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
-        return (theta / sin_theta) * np.array([x, y, z])
+    if R.dtype != object:  # float: the same formulas, compiled (per-tick speed)
+        return rotation_vector_kernel(np.ascontiguousarray(R, dtype=float))
     vee = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     cos_theta = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
     sin_theta = np.sqrt(np.dot(vee, vee))
@@ -327,6 +339,18 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
         return vee
     theta = np.arctan2(sin_theta, cos_theta)
     return (theta / sin_theta) * vee
+
+
+@njit
+def rotation_vector_kernel(R):
+    """The float body of :func:`rotation_vector` (numba; θ < π)."""
+    x, y, z = 0.5 * (R[2, 1] - R[1, 2]), 0.5 * (R[0, 2] - R[2, 0]), 0.5 * (R[1, 0] - R[0, 1])
+    out = np.array([x, y, z])
+    sin_theta = math.sqrt(x * x + y * y + z * z)
+    if sin_theta < 1e-8:
+        return out
+    theta = math.atan2(sin_theta, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
+    return (theta / sin_theta) * out
 
 
 def pose_error(p_ref, R_ref, p, R) -> np.ndarray:
@@ -458,6 +482,7 @@ __all__ = [
     "detect_slip",
     "estimate_object_pose",
     "estimate_object_twist",
+    "free_body_terms_kernel",
     "object_bias",
     "object_impedance",
     "object_inertia_matrix",
@@ -469,6 +494,7 @@ __all__ = [
     "replace_object_terms",
     "robot_block_inverse",
     "rotation_vector",
+    "rotation_vector_kernel",
     "system_bias",
     "system_inertia",
 ]

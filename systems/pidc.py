@@ -89,7 +89,11 @@ wiping tool) the tick runs in the rotated coordinates of
 contacts stacked from one spatial Jacobian and one bias acceleration per contact; the object
 pose shared by the object terms, the grasp rows and the pose task); every other case (AutoDiffXd,
 SoT, dependent rows, rank(B) < n_u, an empty set) takes the generic path above. Both give the
-same τ and λ (tested).
+same τ and λ (tested). The fast tick only gathers Drake's terms and the inputs in Python; its
+dense math runs in numba-compiled kernels (:func:`systems.contact.rotated_pidc_kernel` for
+eqs. 2.47–2.51 and 5.7; kernels here for the grasp rows, the centroid forces, the pose error
+and τ₀), compiled once and cached on disk (``cache=True``). Without numba the float controller
+takes the generic path.
 """
 
 from __future__ import annotations
@@ -106,10 +110,16 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
-from scipy.linalg import lapack
 
 from systems import linalg
 from systems.contact import (
+    FUSED_COUPLING,
+    FUSED_DEPENDENT,
+    FUSED_INERTIA,
+    FUSED_NONFINITE,
+    FUSED_TASK,
+    GRAVITY_W,
+    HAVE_NUMBA,
     ContactError,
     ContactNullspace,
     FullRankConstraintBasis,
@@ -118,10 +128,10 @@ from systems.contact import (
     centroid_contact_forces,
     drake_to_thesis_rows,
     friction_cone_margins,
-    passive_index,
+    njit,
     pidc_torque,
-    pidc_torque_from_basis,
     pushing_contact_forces,
+    rotated_pidc_kernel,
     skew,
     uniform_scalars,
 )
@@ -130,12 +140,12 @@ from systems.errors import ConfigError, ModelError, NonFiniteOutputError, Unknow
 from systems.object_dynamics import (
     ObjectModel,
     ObjectModelError,
+    free_body_terms_kernel,
     object_bias,
     object_inertia_matrix,
     pose_error,
-    replace_free_body_terms,
     replace_object_terms,
-    rotation_vector,
+    rotation_vector_kernel,
 )
 from systems.scalar import is_float_array, values_of
 from systems.tasks import CartesianOrientationTask, CartesianPositionTask
@@ -149,10 +159,8 @@ KINDS = ("point", "full", "normal")
 DIRECTIONS = ("centroid", "normal")
 OBJECT_MODEL_SIZE = 7  # [m, ixx, iyy, izz, ixy, ixz, iyz] [kg, kg·m²]
 _KV = JacobianWrtVariable.kV
-_EYE3 = np.eye(3)
 _HORIZONTAL = np.array([1.0, 1.0, 0.0])
-_LEVI_CIVITA = np.array([skew(e).reshape(9) for e in np.eye(3)])  # r @ this = S(r) (flat)
-_dtrtrs, _dpotrf, _dpotrs = lapack.dtrtrs, lapack.dpotrf, lapack.dpotrs
+_NO_INDEX = np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -299,13 +307,6 @@ def object_model_from_vector(value: np.ndarray) -> ObjectModel:
     return ObjectModel(m, np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
 
 
-def _as_slice(indices: np.ndarray):
-    """A slice for consecutive increasing indices (views instead of copies), else the indices."""
-    if indices.size and np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
-        return slice(int(indices[0]), int(indices[0]) + indices.size)
-    return indices
-
-
 def _gain(name: str, value, n: int) -> np.ndarray:
     gain = np.asarray(value, dtype=float).reshape(-1)
     if gain.size == 1:
@@ -378,6 +379,132 @@ def _free_body_velocity_start(frame) -> int | None:
     if body.is_floating_base_body():
         return body.floating_velocities_start_in_v()
     return None
+
+
+# -- numba kernels of the float fast tick (the dense math of one tick in compiled code) --------
+
+
+@njit
+def _point_rows_kernel(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, centroid, f):
+    """Point contacts: p_WC, the rigid-grasp rows (in place) and centroid forces (float).
+
+    The active contacts are ``index`` (b) into the per-contact ``offsets`` p_FC (B × 3) and
+    magnitudes f (B). p_WC = p_WF + R_WF p_FC from the frame poses X (b × 3 × 4; empty: not
+    needed). Rigid grasp
+    (J_c_rows = J_a − G_aᵀJ_O with the free body's selection J_O, as ``_constraint``): the rows
+    of contact k get + S(r) on ω_O and − I on v_O, r = p_C − p_O, and J̇_c q̇ gains ṙ × ω_O
+    written as ṙ S(ω_O), ṙ = v_C − v_O (the free body's J̇_O q̇ = 0). ``centroid``: F_c of
+    :func:`systems.contact.centroid_contact_forces` with magnitudes f (sec. 5.4.1).
+
+    Returns:
+        (status, p_WC (b × 3), F_c (3b)); status 1: a contact coincides with the centroid,
+        2: a magnitude is negative or not finite (the caller raises for the port).
+    """
+    b = index.size
+    p_WC = np.zeros((b, 3))
+    F_c = np.zeros(3 * b)
+    if not np.isfinite(f).all():
+        return 2, p_WC, F_c
+    for k in range(b):
+        if f[index[k]] < 0.0:
+            return 2, p_WC, F_c
+    for k in range(X.shape[0]):
+        o = offsets[index[k]]
+        for i in range(3):
+            p_WC[k, i] = X[k, i, 3] + (X[k, i, 0] * o[0] + X[k, i, 1] * o[1] + X[k, i, 2] * o[2])
+    if grasp:
+        J_v = np.zeros(3 * b)  # contact point velocities v_C (before the object columns change)
+        for row in range(3 * b):
+            for j in range(v.size):
+                J_v[row] += J_c[row, j] * v[j]
+        w0, w1, w2 = v[ov], v[ov + 1], v[ov + 2]
+        for k in range(b):
+            row = 3 * k
+            r0, r1, r2 = p_WC[k, 0] - p_WO[0], p_WC[k, 1] - p_WO[1], p_WC[k, 2] - p_WO[2]
+            J_c[row, ov + 1] += -r2  # + S(r) J_Oω
+            J_c[row, ov + 2] += r1
+            J_c[row + 1, ov] += r2
+            J_c[row + 1, ov + 2] += -r0
+            J_c[row + 2, ov] += -r1
+            J_c[row + 2, ov + 1] += r0
+            for i in range(3):
+                J_c[row + i, ov + 3 + i] -= 1.0  # − J_Ov
+            d0 = J_v[row] - v[ov + 3]  # ṙ = v_C − v_O
+            d1 = J_v[row + 1] - v[ov + 4]
+            d2 = J_v[row + 2] - v[ov + 5]
+            Jdot_c_v[row] += d1 * w2 - d2 * w1
+            Jdot_c_v[row + 1] += -d0 * w2 + d2 * w0
+            Jdot_c_v[row + 2] += d0 * w1 - d1 * w0
+    if centroid:
+        center = np.zeros(3)
+        for k in range(b):
+            center += p_WC[k]
+        center = center / b
+        for k in range(b):
+            d = center - p_WC[k]
+            length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            if length < 1e-9:
+                return 1, p_WC, F_c
+            F_c[3 * k : 3 * k + 3] = f[index[k]] * d / length
+    return 0, p_WC, F_c
+
+
+@njit
+def _secondary_kernel(q, v, M, h, params, posture_q, vi, qi):
+    """τ₀ = h + M a_post − δ q̇ (float; ``params`` = [δ, nullspace_bias, posture kp, kd]).
+
+    The posture PD a_post = kp (q_post − q) − kd q̇ acts on the velocity indices vi (position
+    indices qi), zero elsewhere.
+    """
+    delta, bias = params[0], params[1] != 0.0
+    n = v.size
+    tau_0 = np.zeros(n)
+    for i in range(n):
+        if delta:
+            tau_0[i] = h[i] - delta * v[i] if bias else -delta * v[i]
+        elif bias:
+            tau_0[i] = h[i]
+    for k in range(vi.size):  # + M a_post
+        j = vi[k]
+        a = params[2] * (posture_q[qi[k]] - q[qi[k]]) - params[3] * v[j]
+        for i in range(n):
+            tau_0[i] += M[i, j] * a
+    return tau_0
+
+
+@njit
+def _pose_motion_kernel(
+    p_ref, v_ref, a_ref, R_ref, X, q, v, M, h, sel, gains, pd, params, posture_q, vi, qi
+):
+    """(finite, ẍ_cmd, wrench, x̃, τ₀) of a free body's pose task (sec. 5.4.2, eq. 5.17; float).
+
+    x̃ = [p_ref − p; log(R_ref Rᵀ)] (X = [R | p]), x̃̇ = [v_ref; 0] − [v; ω] (the selection
+    ``sel`` of q̇), the feedback K x̃ + D x̃̇ (``gains`` = [K; D], 12) enters ẍ_cmd (``pd``) or
+    is the impedance wrench (else empty); τ₀ of :func:`_secondary_kernel` (params, posture_q,
+    vi, qi). ``finite`` is False when a reference is not finite (the caller then raises for
+    the port).
+    """
+    finite = np.isfinite(p_ref).all() and np.isfinite(v_ref).all() and np.isfinite(a_ref).all()
+    R_err = np.zeros((3, 3))  # R_ref Rᵀ
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                R_err[i, j] += R_ref[i, k] * X[j, k]
+    error = np.empty(6)
+    error[3:] = rotation_vector_kernel(R_err)
+    a_cmd = np.zeros(6)
+    feedback = np.empty(6)
+    for i in range(6):
+        error_dot = -v[sel[i]]
+        if i < 3:
+            error[i] = p_ref[i] - X[i, 3]
+            error_dot += v_ref[i]
+            a_cmd[i] = a_ref[i]
+        feedback[i] = gains[i] * error[i] + gains[6 + i] * error_dot
+    tau_0 = _secondary_kernel(q, v, M, h, params, posture_q, vi, qi)
+    if pd:
+        return finite, a_cmd + feedback, np.zeros(0), error, tau_0
+    return finite, a_cmd, feedback, error, tau_0
 
 
 def _make_impl(T, scheme: str):
@@ -831,12 +958,12 @@ def _make_impl(T, scheme: str):
         def _prepare_fast_path(self, model, config):
             """Index arrays, body offsets and constant normals for :meth:`_fast_tick`."""
             B = self.num_contacts
+            nv = self.nv
             plant = self._plant
-            self._fast = T is float and scheme == "pidc"
+            self._fast = T is float and scheme == "pidc" and HAVE_NUMBA
             self._all_active = np.ones(B, dtype=bool)
-            self._passive = passive_index(self._actuated)
+            self._passive = np.flatnonzero(~self._actuated).astype(np.int64)
             self._all_points = all(kind == "point" for kind in self._kinds)
-            self._contact_bodies = [frame.body() for frame in self._contact_frames]
             self._point_slices = [slice(3 * k, 3 * k + 3) for k in range(B)]
             self._point_kinds = ["point"] * B
             self._unit_normals = None
@@ -863,7 +990,7 @@ def _make_impl(T, scheme: str):
                     ):
                         self._object_uncoupled = False
             # Motion: the pose of a free body's own frame has a selection Jacobian.
-            self._pose_sel = self._pose_body = None
+            self._pose_sel = self._pose_body = self._pose_J = None
             self._need_positions = (
                 config.constraint == "rigid_grasp"
                 or config.force_direction == "centroid"
@@ -876,22 +1003,45 @@ def _make_impl(T, scheme: str):
                     start = body.floating_velocities_start_in_v()
                     # thesis rows [v; ω] ← Drake's free-body velocities [ω_WB; v_WB]
                     self._pose_sel = np.r_[start + 3 : start + 6, start : start + 3]
+                    self._pose_J = np.zeros((6, nv))  # the selection as a matrix (exact)
+                    self._pose_J[np.arange(6), self._pose_sel] = 1.0
                     self._pose_body = body
                     self._pose_is_object = (
                         self._object_body is not None and body.index() == self._object_body.index()
                     )
             posture = self._posture_map
-            self._posture_on = bool((config.posture_kp or config.posture_kd) and posture.size)
-            self._posture_v, self._posture_qi = _as_slice(posture[:, 0]), _as_slice(posture[:, 1])
+            posture_on = bool((config.posture_kp or config.posture_kd) and posture.size)
+            self._posture_vi = posture[:, 0].astype(np.int64) if posture_on else _NO_INDEX
+            self._posture_qi = posture[:, 1].astype(np.int64) if posture_on else _NO_INDEX
+            self._secondary_args = (
+                np.array(
+                    [
+                        config.delta,
+                        float(config.nullspace_bias),
+                        config.posture_kp,
+                        config.posture_kd,
+                    ]
+                ),
+                np.asarray(self._posture_q, dtype=float),
+                self._posture_vi,
+                self._posture_qi,
+            )
+            self._gains = np.r_[self._kp, self._kd]
             self._reference_list = list(self._references.values())
             self._offsets_array = np.array(self._offsets, dtype=float).reshape(B, 3)
+            self._frames_offsets = list(zip(self._contact_frames, self._offsets))
+            self._all_index = np.arange(B, dtype=np.int64)
+            self._no_task = (np.zeros((0, nv)), np.zeros(0))
+            self._no_positions = np.zeros((0, 3, 4))
+            self._origin = np.zeros(3)
 
         def _fast_tick(self, context):
             """The float tick of eq. 5.7 in the rotated coordinates of FullRankConstraintBasis.
 
-            Returns ``None`` (the generic tick then runs) when J_c has dependent rows or the
-            passive coordinates are not resolved exactly (rank(B) < n_u); both paths give the
-            same τ (tested).
+            Drake's terms, the constraint rows and the motion command are gathered here; the
+            dense math runs in :func:`systems.contact.rotated_pidc_kernel`. Returns ``None``
+            (the generic tick then runs) when J_c has dependent rows or the passive coordinates
+            are not resolved exactly (rank(B) < n_u); both paths give the same τ (tested).
             """
             config = self._config
             x = self._eval(self._state, context)
@@ -909,13 +1059,11 @@ def _make_impl(T, scheme: str):
             if self._object_model is not None and self._object_model.HasValue(context):
                 if not self._object_uncoupled:
                     return None
-                replace_free_body_terms(
-                    M,
-                    h,
-                    self._object_v,
-                    self._object_model_value(context),
-                    X_WO[:, :3],
-                    v[self._object_v : self._object_v + 3],
+                model = self._object_model_fast(context)
+                ov = self._object_v
+                # replace_free_body_terms (eqs. 5.13–5.14), its kernel called directly
+                free_body_terms_kernel(
+                    M, h, ov, model.mass, model.inertia_O, X_WO[:, :3], v[ov : ov + 3], GRAVITY_W
                 )
             active = self._active_mask(context)
             all_active = active is self._all_active or bool(active.all())
@@ -928,74 +1076,63 @@ def _make_impl(T, scheme: str):
                 return None
             p_WO = None
             if self._all_points:
-                J_c, Jdot_c_v, p_WC, p_WO = self._point_constraint(active, all_active, v, X_WO)
+                J_c, Jdot_c_v, F_c, p_WC, p_WO, normals = self._point_constraint(
+                    context, active, all_active, v, X_WO
+                )
                 slices = self._point_slices[: J_c.shape[0] // 3]
                 kinds = self._point_kinds[: len(slices)]
-                normals = None  # lazily (diagnostics), unless the force heuristic needs them
-                F_c, normals = self._point_forces(context, active, all_active, p_WC, p_WO)
             else:
                 J_c, Jdot_c_v, slices, p_WC, normals, kinds = self._constraint(self._terms, active)
                 F_c, _ = self._desired_forces(context, active, p_WC, normals, kinds)
                 normals = np.array(normals, dtype=float).reshape(-1, 3)
-            basis = FullRankConstraintBasis(J_c)
-            if not basis.full_rank:
-                return None
-            try:
-                basis.set_inertia(M)
-            except ContactError as err:
-                raise ContactError(f"system {self.get_name()!r}: {err}") from None
-            m, Q, Mt = basis.m, basis.Q, basis.Mt
-            # q̈ = W_c τ_u + q̈₀, q̈₀ = −M_c⁻¹(N_c h − Ṅ_c q̇) (eq. 2.47), rotated.
-            h_t = Q.T @ h
-            y1 = basis.solve_R(Jdot_c_v, trans=True)  # R⁻ᵀ J̇_c q̇ = −Q₁ᵀ Ṅ_c q̇
-            qdd0_t = np.empty(self.nv)
-            qdd0_t[:m] = -y1
-            qdd0_t[m:] = -basis.solve_reduced(h_t[m:] - Mt[m:, :m] @ y1)
-            if config.motion == "joint":
+            J, rhs = self._no_task
+            wrench, tau_u_joint, tau_0 = rhs, h, h
+            joint = config.motion == "joint"
+            if joint:
                 refs = self._eval_all(self._reference_list, context)
                 error = refs[0] - q
                 a = refs[2] + self._kp * error + self._kd * (refs[1] - v)
-                tau_u = M @ a + h
-                tau_u_t = Q.T @ tau_u
+                tau_u_joint = M @ a + h
+            elif self._pose_sel is not None:
+                J = self._pose_J
+                rhs, wrench, error, tau_0 = self._fast_pose_motion(context, q, v, M, h, X_WO)
             else:
-                sel, J, Jdot_v, a_cmd, wrench, error = self._fast_motion_task(context, q, v, X_WO)
-                JQ = Q[sel] if sel is not None else J @ Q
-                P = JQ[:, m:]  # J Q₂
-                Z = _dtrtrs(basis.L, P.T, lower=1)[0]  # L⁻¹Q₂ᵀJᵀ
-                L_task, info = _dpotrf(Z.T @ Z, lower=1, clean=0)  # Λ_c⁻¹ = J W_c Jᵀ
-                if info != 0:
+                J, Jdot_v, rhs, wrench, error = self._motion_task(context, self._terms)
+                wrench = self._no_task[1] if wrench is None else wrench
+                error = values_of(error)
+                rhs = rhs - Jdot_v  # ẍ_cmd − J̇q̇
+                tau_0 = _secondary_kernel(q, v, M, h, *self._secondary_args)
+            status, tau, lam = rotated_pidc_kernel(
+                M,
+                h,
+                J_c,
+                Jdot_c_v,
+                F_c,
+                joint,
+                tau_u_joint,
+                J,
+                rhs,
+                wrench,
+                wrench.size > 0,
+                tau_0,
+                self._passive,
+            )
+            if status:
+                if status in (FUSED_DEPENDENT, FUSED_COUPLING):
+                    return None
+                if status == FUSED_NONFINITE:
+                    raise ContactError("J_c has non-finite entries")
+                if status == FUSED_INERTIA:
                     raise ContactError(
-                        f"system {self.get_name()!r}: the task-space inertia Λ_c is singular "
-                        "(Cholesky failed); is the object held / the task consistent with the "
-                        "contacts?"
+                        f"system {self.get_name()!r}: the inertia is singular on the "
+                        "contact-consistent motion space (mass-less object not held?)"
                     )
-                rhs = a_cmd - JQ @ qdd0_t
-                if Jdot_v is not None:
-                    rhs = rhs - Jdot_v
-                F = _dpotrs(L_task, rhs, lower=1)[0]
-                if wrench is not None:
-                    F = F + wrench
-                tau_0 = self._fast_secondary(q, v, M, h)
-                tau_0_t = Q.T @ tau_0
-                JW_tau_0 = P @ basis.solve_reduced(tau_0_t[m:])
-                g = F - _dpotrs(L_task, JW_tau_0, lower=1)[0]  # τ_u = Jᵀg + τ₀ (eq. 2.51)
-                if sel is not None:
-                    tau_u = tau_0.copy()
-                    tau_u[sel] += g
-                else:
-                    tau_u = tau_0 + J.T @ g
-                tau_u_t = tau_0_t + JQ.T @ g
-            qdd_t = qdd0_t.copy()
-            qdd_t[m:] += basis.solve_reduced(tau_u_t[m:])  # eq. 2.47
-            eps_1 = Mt[:m] @ qdd_t  # Q₁ᵀε, ε = M q̈ (eq. 2.48)
-            # Q₁ᵀτ_c = Q₁ᵀ(J_cᵀF_c + h + ε) = R F_c + Q₁ᵀh + Q₁ᵀε
-            c = basis.R_times(F_c) + h_t[:m] + eps_1
-            solved = pidc_torque_from_basis(basis.Q1, self._passive, tau_u_t[:m] - c, tau_u)
-            if solved is None:
-                return None
-            tau, coefficient = solved
-            # λ = (J_cᵀ)⁺(τ − h − ε) = R⁻¹(Q₁ᵀτ − Q₁ᵀh − Q₁ᵀε), Q₁ᵀτ = Q₁ᵀτ_u − coefficient
-            lam = basis.solve_R(tau_u_t[:m] - coefficient - h_t[:m] - eps_1)
+                assert status == FUSED_TASK
+                raise ContactError(
+                    f"system {self.get_name()!r}: the task-space inertia Λ_c is singular "
+                    "(Cholesky failed); is the object held / the task consistent with the "
+                    "contacts?"
+                )
             return _Tick(
                 tau=tau,
                 u=tau[self._actuated_v],
@@ -1034,68 +1171,75 @@ def _make_impl(T, scheme: str):
                 self._object_cache = (key, model)
             return self._object_cache[1]
 
-        def _point_constraint(self, active, all_active, v, X_WO):
-            """J_c, J̇_c q̇, p_WC (active, B × 3), p_WO of point contacts (float, vectorized).
+        def _object_model_fast(self, context) -> ObjectModel:
+            """:meth:`_object_model_value` without a copy when the value is the cached one."""
+            key = self._object_model.EvalBasicVector(context).value().tobytes()
+            if self._object_cache is not None and self._object_cache[0] == key:
+                return self._object_cache[1]  # validated (finite) when it was cached
+            return self._object_model_value(context)
+
+        def _point_constraint(self, context, active, all_active, v, X_WO):
+            """(J_c, J̇_c q̇, F_c, p_WC, p_WO, normals) of point contacts (float, active only).
 
             Per contact one spatial Jacobian and one spatial bias acceleration of the contact
-            point (Drake), the rest on stacked arrays; rigid grasp: J_c_rows = J_a − G_aᵀJ_O with
-            the free body's selection J_O (as :meth:`_constraint`, tested equal).
+            point (Drake); the grasp rows (J_c_rows = J_a − G_aᵀJ_O with the free body's
+            selection J_O, as :meth:`_constraint`, tested equal), the contact points and the
+            centroid forces in :func:`_point_rows_kernel`. p_WC is None when neither the
+            constraint nor the forces need it; normals None unless the force heuristic needs
+            them (the diagnostics compute them lazily).
             """
-            plant, pc, world = self._plant, self._plant_context, self._wv
-            indices = range(self.num_contacts) if all_active else np.flatnonzero(active)
-            J_rows, biases, poses = [], [], []
-            for i in indices:
-                frame, offset = self._contact_frames[i], self._offsets[i]
-                J_rows.append(
-                    plant.CalcJacobianSpatialVelocity(pc, _KV, frame, offset, world, world)[3:]
-                )
-                biases.append(
-                    plant.CalcBiasSpatialAcceleration(
-                        pc, _KV, frame, offset, world, world
-                    ).translational()
-                )
-                if self._need_positions:
-                    poses.append(frame.CalcPoseInWorld(pc).GetAsMatrix34())
-            J_c = np.concatenate(J_rows)
-            Jdot_c_v = np.concatenate(biases)
-            grasp = self._config.constraint == "rigid_grasp"
-            if grasp:
-                J_v = J_c @ v  # contact point velocities v_C (before the object columns change)
-            p_WC = None  # not needed by the torque (absolute constraint, given normals)
-            if self._need_positions:
-                X = np.array(poses)  # (b, 3, 4) = [R_WF | p_WF]
-                offsets = self._offsets_array if all_active else self._offsets_array[indices]
-                p_WC = X[:, :, 3] + (X[:, :, :3] @ offsets[:, :, None])[:, :, 0]
-            p_WO = None
-            if X_WO is not None:
-                p_WO = X_WO[:, 3]
-                if grasp:
-                    ov = self._object_v
-                    r = p_WC - p_WO  # contact points from the object CoM [m]
-                    b = r.shape[0]
-                    J3 = J_c.reshape(b, 3, self.nv)
-                    J3[:, :, ov : ov + 3] += (r @ _LEVI_CIVITA).reshape(b, 3, 3)  # + S(r) J_Oω
-                    J3[:, :, ov + 3 : ov + 6] -= _EYE3  # − J_Ov
-                    r_dot = J_v.reshape(b, 3) - v[ov + 3 : ov + 6]  # ṙ = v_C − v_O
-                    # J̇q̇ adds ṙ × ω_O = ṙ S(ω_O) as rows (the free body's J̇_O q̇ = 0)
-                    S_w = (v[ov : ov + 3] @ _LEVI_CIVITA).reshape(3, 3)
-                    Jdot_c_v = Jdot_c_v + (r_dot @ S_w).reshape(-1)
-            return J_c, Jdot_c_v, p_WC, p_WO
-
-        def _point_forces(self, context, active, all_active, p_WC, p_WO):
-            """Stacked desired forces F_c of point contacts and the normals if computed."""
-            f = self._eval(self._force_desired, context)
-            if not all_active:
-                f = f[active]
-            if f.size and f.min() < 0:
+            plant, pc, W = self._plant, self._plant_context, self._wv
+            if all_active:
+                index, contacts = self._all_index, self._frames_offsets
+            else:
+                index = np.flatnonzero(active)
+                contacts = [self._frames_offsets[i] for i in index]
+            J_c = np.concatenate(
+                [plant.CalcJacobianSpatialVelocity(pc, _KV, F, o, W, W)[3:] for F, o in contacts]
+            )
+            Jdot_c_v = np.concatenate(
+                [
+                    plant.CalcBiasSpatialAcceleration(pc, _KV, F, o, W, W).translational()
+                    for F, o in contacts
+                ]
+            )
+            need_positions = self._need_positions
+            poses = self._no_positions
+            if need_positions:  # (b, 3, 4) = [R_WF | p_WF]
+                poses = np.array([F.CalcPoseInWorld(pc).GetAsMatrix34() for F, _ in contacts])
+            f = self._force_desired.EvalBasicVector(context).value()  # checked by the kernel
+            config = self._config
+            grasp = config.constraint == "rigid_grasp"
+            centroid = config.force_direction == "centroid"
+            p_WO = X_WO[:, 3] if X_WO is not None else None
+            status, p_WC, F_c = _point_rows_kernel(
+                J_c,
+                Jdot_c_v,
+                poses,
+                self._offsets_array,
+                index,
+                p_WO if p_WO is not None else self._origin,
+                v,
+                self._object_v if grasp else 0,
+                grasp,
+                centroid,
+                f,
+            )
+            if status == 2:
+                f = self._eval(self._force_desired, context)  # NonFiniteInputError if not finite
                 raise ContactError(
                     f"system {self.get_name()!r}, port 'contact_force_desired': magnitudes "
-                    f"must be ≥ 0 [N], got {f.tolist()}"
+                    f"must be ≥ 0 [N], got {(f if all_active else f[active]).tolist()}"
                 )
-            if self._config.force_direction == "centroid":
-                return centroid_contact_forces(p_WC, f).reshape(-1), None
-            normals = self._active_normals(active, all_active, p_WC, p_WO)
-            return pushing_contact_forces(normals, f).reshape(-1), normals
+            if status:
+                raise ContactError("centroid_contact_forces: a contact coincides with the centroid")
+            if not need_positions:
+                p_WC = None  # not needed by the torque (absolute constraint, given normals)
+            normals = None
+            if not centroid:
+                normals = self._active_normals(active, all_active, p_WC, p_WO)
+                F_c = pushing_contact_forces(normals, f if all_active else f[active]).reshape(-1)
+            return J_c, Jdot_c_v, F_c, p_WC, p_WO, normals
 
         def _active_normals(self, active, all_active, p_WC, p_WO):
             """Unit normals (b × 3) of the active contacts (radial ones from the positions)."""
@@ -1110,35 +1254,29 @@ def _make_impl(T, scheme: str):
             given = self._given_normals if all_active else self._given_normals[active]
             return np.where(mask[:, None], radial, given)
 
-        def _fast_motion_task(self, context, q, v, X_WO):
-            """(selection or None, J, J̇q̇ or None, ẍ_cmd, wrench or None, x̃) (float)."""
-            config = self._config
-            if self._pose_sel is None:
-                J, Jdot_v, a_cmd, wrench, error = self._motion_task(context, self._terms)
-                return None, J, Jdot_v, a_cmd, wrench, values_of(error)
-            sel = self._pose_sel
-            p_ref, v_ref, a_ref, quat = self._eval_all(self._reference_list, context)
+        def _fast_pose_motion(self, context, q, v, M, h, X_WO):
+            """(ẍ_cmd, wrench (empty: none), x̃, τ₀) of the free-body pose task (float)."""
+            ports = self._reference_list
+            p_ref, v_ref, a_ref, quat = (port.EvalBasicVector(context).value() for port in ports)
             if self._pose_is_object:
                 X = X_WO
             else:
                 X = self._plant.EvalBodyPoseInWorld(self._plant_context, self._pose_body)
                 X = X.GetAsMatrix34()
-            error = np.empty(6)  # pose_error (x̃ = [p_ref − p; log(R_ref Rᵀ)]), inlined
-            error[:3] = p_ref - X[:, 3]
-            error[3:] = rotation_vector(self._rotation_reference(quat) @ X[:, :3].T)
-            error_dot = -v[sel]
-            error_dot[:3] += v_ref
-            feedback = self._kp * error + self._kd * error_dot
-            a_des = np.zeros(6)
-            a_des[:3] = a_ref
-            if config.law == "pd":
-                return sel, None, None, a_des + feedback, None, error
-            return sel, None, None, a_des, feedback, error
+            finite, a_cmd, wrench, error, tau_0 = _pose_motion_kernel(
+                p_ref, v_ref, a_ref, self._rotation_reference(quat, context), X, q, v, M, h,
+                self._pose_sel, self._gains, self._config.law == "pd", *self._secondary_args,
+            )  # fmt: skip
+            if not finite:
+                self._eval_all(ports, context)  # raises NonFiniteInputError for the port
+            return a_cmd, wrench, error, tau_0
 
-        def _rotation_reference(self, quat):
+        def _rotation_reference(self, quat, context):
             """R_ref of the ``orientation_desired`` quaternion (cached on its value)."""
             key = quat.tobytes()
             if self._reference_rotation is None or self._reference_rotation[0] != key:
+                if not np.all(np.isfinite(quat)):  # the references in port order
+                    self._eval_all(self._reference_list, context)  # raises NonFiniteInputError
                 norm = float(np.linalg.norm(quat))
                 if not norm > 1e-9:
                     raise ConfigError(
@@ -1149,22 +1287,6 @@ def _make_impl(T, scheme: str):
                 R_ref = RotationMatrix(Quaternion(quat / norm)).matrix()
                 self._reference_rotation = (key, R_ref)
             return self._reference_rotation[1]
-
-        def _fast_secondary(self, q, v, M, h):
-            """τ_0 = h + M a_post − δ q̇ (as :meth:`_secondary`, float)."""
-            config = self._config
-            if config.delta:
-                tau_0 = h - config.delta * v if config.nullspace_bias else -config.delta * v
-            else:
-                tau_0 = h if config.nullspace_bias else np.zeros(self.nv)
-            if self._posture_on:
-                vi, qi = self._posture_v, self._posture_qi
-                a_post = np.zeros(self.nv)
-                a_post[vi] = config.posture_kp * (self._posture_q[qi] - q[qi]) - (
-                    config.posture_kd * v[vi]
-                )
-                tau_0 = tau_0 + M @ a_post
-            return tau_0
 
         def _motion(self, context, terms, M, h, W, qdd_0):
             """τ_u for the motion mode, given q̈ = W τ_u + q̈_0 (W = M_c⁻¹N_c or N̄M⁻¹)."""

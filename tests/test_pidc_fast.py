@@ -1,0 +1,278 @@
+"""The compiled float kernels of the PIDC fast tick (systems.contact, systems.pidc).
+
+The fused kernel :func:`systems.contact.rotated_pidc_kernel` against the numpy/LAPACK kernels
+(:class:`FullRankConstraintBasis`, :func:`pidc_torque_from_basis`), its status codes, and the
+fast tick against the generic tick for the motion modes and the bad-input errors.
+"""
+
+import numpy as np
+import pytest
+from scipy.linalg import lapack
+
+import models
+from systems.contact import (
+    FUSED_COUPLING,
+    FUSED_DEPENDENT,
+    FUSED_INERTIA,
+    FUSED_NONFINITE,
+    FUSED_OK,
+    FUSED_TASK,
+    ContactError,
+    FullRankConstraintBasis,
+    _householder_q,
+    _householder_rows,
+    pidc_torque_from_basis,
+    rotated_pidc_kernel,
+)
+from systems.errors import ConfigError, NonFiniteInputError
+from systems.pidc import Contact, PidcConfig, ProjectedInverseDynamicsController
+
+TIPS = tuple(f"arm{i}.fingertip" for i in range(4))
+D, M_ROWS, K_TASK = 34, 12, 6
+PASSIVE = np.arange(28, 34)
+
+
+@pytest.fixture(scope="module")
+def hand():
+    """The lwr_hand model (four arms, a free object)."""
+    return models.load("lwr_hand")
+
+
+def _problem(seed):
+    """A random full-row-rank J_c, SPD M (Drake's column-major layout) and task data."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(D, D))
+    return dict(
+        M=np.asfortranarray(A @ A.T + np.eye(D)),
+        h=rng.normal(size=D),
+        J_c=rng.normal(size=(M_ROWS, D)),
+        Jdot_c_v=rng.normal(size=M_ROWS),
+        F_c=rng.normal(size=M_ROWS),
+        J=rng.normal(size=(K_TASK, D)),
+        rhs=rng.normal(size=K_TASK),
+        wrench=rng.normal(size=K_TASK),
+        tau_0=rng.normal(size=D),
+        tau_u=rng.normal(size=D),
+    )
+
+
+def _kernel(p, *, joint=False, use_wrench=True, passive=PASSIVE):
+    return rotated_pidc_kernel(
+        p["M"], p["h"], p["J_c"], p["Jdot_c_v"], p["F_c"], joint, p["tau_u"], p["J"],
+        p["rhs"], p["wrench"], use_wrench, p["tau_0"], passive,
+    )  # fmt: skip
+
+
+def _reference(p, *, joint=False, use_wrench=True, passive=PASSIVE):
+    """The same tick with the numpy/LAPACK kernels (the former float fast path)."""
+    M, h, J = p["M"], p["h"], p["J"]
+    basis = FullRankConstraintBasis(p["J_c"])
+    basis.set_inertia(M)
+    m, Q, Mt = basis.m, basis.Q, basis.Mt
+    h_t = Q.T @ h
+    y1 = basis.solve_R(p["Jdot_c_v"], trans=True)
+    qdd0_t = np.r_[-y1, -basis.solve_reduced(h_t[m:] - Mt[m:, :m] @ y1)]
+    if joint:
+        tau_u = p["tau_u"]
+    else:
+        JQ = J @ Q
+        P = JQ[:, m:]
+        Z = lapack.dtrtrs(basis.L, P.T, lower=1)[0]
+        L_task = np.linalg.cholesky(Z.T @ Z)
+        F = np.linalg.solve(L_task @ L_task.T, p["rhs"] - JQ @ qdd0_t)
+        if use_wrench:
+            F = F + p["wrench"]
+        tau_0_t = Q.T @ p["tau_0"]
+        g = F - np.linalg.solve(L_task @ L_task.T, P @ basis.solve_reduced(tau_0_t[m:]))
+        tau_u = p["tau_0"] + J.T @ g
+    tau_u_t = Q.T @ tau_u
+    qdd_t = qdd0_t.copy()
+    qdd_t[m:] += basis.solve_reduced(tau_u_t[m:])
+    eps_1 = Mt[:m] @ qdd_t
+    c = basis.R_times(p["F_c"]) + h_t[:m] + eps_1
+    tau, coefficient = pidc_torque_from_basis(basis.Q1, passive, tau_u_t[:m] - c, tau_u)
+    lam = basis.solve_R(tau_u_t[:m] - coefficient - h_t[:m] - eps_1)
+    return tau, lam
+
+
+def test_householder_matches_lapack():
+    """The compiled Householder QR and its compact-WY Q equal LAPACK dgeqrf/dorgqr (1e-13)."""
+    J_c = np.random.default_rng(0).normal(size=(M_ROWS, D))
+    A, taus = J_c.copy(), np.empty(M_ROWS)
+    _householder_rows(A, taus)
+    qr_, tau_ref, _, _ = lapack.dgeqrf(J_c.T)
+    np.testing.assert_allclose(np.triu(A.T[:M_ROWS]), np.triu(qr_[:M_ROWS]), atol=1e-13)
+    np.testing.assert_allclose(taus, tau_ref, atol=1e-13)
+    full = np.zeros((D, D), order="F")
+    full[:, :M_ROWS] = qr_
+    Q_ref = lapack.dorgqr(full, tau_ref)[0]
+    Q = _householder_q(A, taus, D)
+    np.testing.assert_allclose(Q, Q_ref, atol=1e-13)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(D), atol=1e-13)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        dict(),
+        dict(use_wrench=False),
+        dict(joint=True),
+        dict(passive=np.zeros(0, dtype=np.int64)),
+    ],
+)
+def test_rotated_kernel_matches_numpy_kernels(options):
+    """rotated_pidc_kernel gives the τ, λ of the numpy/LAPACK kernels (1e-11 relative)."""
+    p = _problem(1)
+    status, tau, lam = _kernel(p, **options)
+    assert status == FUSED_OK
+    tau_ref, lam_ref = _reference(p, **options)
+    np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=1e-11 * np.abs(tau_ref).max())
+    np.testing.assert_allclose(lam, lam_ref, rtol=0, atol=1e-11 * np.abs(lam_ref).max())
+    passive = options.get("passive", PASSIVE)
+    np.testing.assert_allclose(tau[passive], 0.0, atol=1e-10 * np.abs(tau).max())  # (I − S)τ = 0
+
+
+def test_rotated_kernel_status_codes():
+    """Dependent rows, NaN, a singular K or Λ_c and rank(B) < n_u give their status codes."""
+    p = _problem(2)
+    dependent = dict(p, J_c=np.vstack([p["J_c"][:-1], p["J_c"][:1]]))
+    assert _kernel(dependent)[0] == FUSED_DEPENDENT
+    bad = p["J_c"].copy()
+    bad[3, 5] = np.nan
+    assert _kernel(dict(p, J_c=bad))[0] == FUSED_NONFINITE
+    assert _kernel(dict(p, M=np.asfortranarray(np.zeros((D, D)))))[0] == FUSED_INERTIA
+    assert _kernel(dict(p, J=np.zeros((K_TASK, D))))[0] == FUSED_TASK  # J W_c Jᵀ = 0
+    assert _kernel(p, passive=np.arange(D - M_ROWS - 1, D))[0] == FUSED_COUPLING  # n_u > m
+    coupled = np.zeros((M_ROWS, D))  # the constraint never touches coordinate 33
+    coupled[:, :33] = p["J_c"][:, :33]
+    assert _kernel(dict(p, J_c=coupled), passive=np.array([32, 33]))[0] == FUSED_COUPLING
+
+
+def _fix(system, context, values):
+    for name, value in values.items():
+        system.GetInputPort(name).FixValue(context, np.atleast_1d(np.asarray(value, float)))
+
+
+def _compare(controller, context):
+    fast = controller._fast_tick(context)
+    assert fast is not None
+    generic = controller._generic_tick(context)
+    scale = max(1.0, np.abs(generic.tau).max())
+    np.testing.assert_allclose(fast.tau, generic.tau, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(fast.lam, generic.lam, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(fast.task_error, generic.task_error, atol=1e-12)
+    np.testing.assert_allclose(fast.J_c, generic.J_c, atol=1e-12)
+
+
+@pytest.mark.parametrize("motion", ["joint", "task"])
+def test_fast_tick_equals_generic_tick_lwr(motion):
+    """LWR with a normal surface contact (mixed-kind rows): fast = generic for joint and task."""
+    lwr = models.load("lwr")
+    rng = np.random.default_rng(3)
+    options = dict(kp=(100.0,), kd=(20.0,))
+    if motion == "task":
+        options = dict(task_frame="ee", task_axes="xy", posture_kp=10.0, posture_kd=2.0, delta=1.0)
+    config = PidcConfig(
+        contacts=(Contact("ee", "normal", (0.0, 0.0, 1.0)),), motion=motion, **options
+    )
+    controller = ProjectedInverseDynamicsController(lwr, config)
+    context = controller.CreateDefaultContext()
+    n = lwr.plant.num_velocities()
+    q = lwr.default_q + 0.1 * rng.normal(size=n)
+    size = n if motion == "joint" else 2
+    _fix(
+        controller,
+        context,
+        dict(
+            state=np.r_[q, 0.3 * rng.normal(size=n)],
+            position_desired=(q if motion == "joint" else 0.0) + 0.01 * rng.normal(size=size),
+            velocity_desired=0.1 * rng.normal(size=size),
+            acceleration_desired=0.1 * rng.normal(size=size),
+            contact_force_desired=[20.0],
+        ),
+    )
+    _compare(controller, context)
+
+
+def test_fast_tick_equals_generic_tick_anymal_subset():
+    """ANYmal with one foot lifted (an active subset of the point feet): fast = generic tick."""
+    anymal = models.load("anymal")
+    rng = np.random.default_rng(4)
+    feet = tuple(
+        Contact(f"{leg}_FOOT", "point", (0.0, 0.0, 1.0)) for leg in ("LF", "RF", "LH", "RH")
+    )
+    config = PidcConfig(
+        contacts=feet,
+        motion="object",
+        task_frame="base",
+        kp=(1000.0, 1000.0, 1000.0, 300.0, 300.0, 300.0),
+        kd=(350.0, 350.0, 350.0, 40.0, 40.0, 40.0),
+        posture_kp=50.0,
+        posture_kd=5.0,
+    )
+    controller = ProjectedInverseDynamicsController(anymal, config)
+    context = controller.CreateDefaultContext()
+    q = anymal.default_q.copy()
+    q[7:] += 0.05 * rng.normal(size=q.size - 7)
+    nv = anymal.plant.num_velocities()
+    _fix(
+        controller,
+        context,
+        dict(
+            state=np.r_[q, 0.2 * rng.normal(size=nv)],
+            position_desired=q[4:7] + 0.01 * rng.normal(size=3),
+            velocity_desired=0.1 * rng.normal(size=3),
+            acceleration_desired=0.1 * rng.normal(size=3),
+            orientation_desired=[0.9, 0.1, 0.0, 0.0],
+            contact_force_desired=[50.0, 60.0, 70.0, 80.0],
+            contact_active=[1.0, 1.0, 0.0, 1.0],
+        ),
+    )
+    _compare(controller, context)
+
+
+def _error_of(function, context):
+    with pytest.raises((ContactError, ConfigError, NonFiniteInputError)) as info:
+        function(context)
+    return type(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(position_desired=[np.nan, 0.0, 0.3]),
+        dict(velocity_desired=[0.0, np.inf, 0.0]),
+        dict(orientation_desired=[np.nan, 0.0, 0.0, 0.0]),
+        dict(orientation_desired=[0.0, 0.0, 0.0, 0.0]),
+        dict(contact_force_desired=[60.0, -1.0, 60.0, 60.0]),
+        dict(contact_force_desired=[60.0, 60.0, np.nan, 60.0], contact_active=[1.0, 1.0, 0.0, 1.0]),
+        dict(object_model=[np.nan, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0]),
+    ],
+)
+def test_fast_tick_bad_input_raises_as_generic(hand, bad):
+    """Bad input raises the generic tick's error (class and message) on the fast tick."""
+    controller = ProjectedInverseDynamicsController(
+        hand,
+        PidcConfig(
+            contacts=tuple(Contact(f, "point", offset=(0.0, 0.0, 0.025)) for f in TIPS),
+            constraint="rigid_grasp",
+            object_frame="object",
+            force_direction="centroid",
+            motion="object",
+        ),
+    )
+    context = controller.CreateDefaultContext()
+    good = dict(
+        state=np.r_[hand.default_q, np.zeros(34)],
+        position_desired=[0.0, 0.0, 0.3],
+        velocity_desired=np.zeros(3),
+        acceleration_desired=np.zeros(3),
+        orientation_desired=[1.0, 0.0, 0.0, 0.0],
+        contact_force_desired=[60.0] * 4,
+        object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
+    )
+    _fix(controller, context, good)
+    controller._fast_tick(context)  # caches the valid references (rotation, object model)
+    _fix(controller, context, bad)
+    generic = _error_of(controller._generic_tick, context)
+    assert _error_of(controller._fast_tick, context) == generic
