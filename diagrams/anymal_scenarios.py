@@ -598,9 +598,7 @@ def MakeAnymalDiagram(
             sim.scene_graph,
             path=rerun_path,
             extra_ports=extra,
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
         Connect(builder, torque_port, rerun.GetInputPort("torque"))
         Connect(builder, ports["position"], rerun.GetInputPort("torso_position_desired"))

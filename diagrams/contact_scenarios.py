@@ -511,9 +511,7 @@ def MakeHandDiagram(
                 "friction_violation": 1,
                 "slip": 1,
             },
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
         Connect(builder, torque_port, rerun.GetInputPort("torque"))
         Connect(
@@ -927,9 +925,7 @@ def MakeWipingDiagram(
             scene_graph,
             path=rerun_path,
             extra_ports={"ee_position_desired": ["x", "y", "z"], "task_error": 5},
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
         Connect(builder, controller.get_torque_output_port(), rerun.GetInputPort("torque"))
         Connect(

@@ -182,9 +182,7 @@ def MakePlanar2ShapingDiagram(
             plant,
             sim.scene_graph,
             path=rerun_path,
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
     diagram = builder.Build()
     diagram.set_name("planar2_shaping")
@@ -532,9 +530,7 @@ def MakePlanar4GhcDiagram(
             scene_graph,
             path=rerun_path,
             extra_ports=extra,
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
         for label, controller in controllers.items():
             Connect(
@@ -898,9 +894,7 @@ def MakeLwrPrioritySwapDiagram(
             scene_graph,
             path=rerun_path,
             extra_ports=extra,
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
         for label, controller in controllers.items():
             for task in "AB":
@@ -1168,9 +1162,7 @@ def MakeLwr11ExtendedSotDiagram(
             sim.scene_graph,
             path=rerun_path,
             extra_ports=extra,
-            period=scenario.logger.rerun_period,
-            mode=scenario.logger.rerun_mode,
-            viewer_url=scenario.logger.rerun_viewer_url or None,
+            **scenario.logger.rerun_options(),
         )
         Connect(builder, controller.get_torque_output_port(), rerun.get_torque_input_port())
         Connect(builder, schedule.get_activations_output_port(), rerun.GetInputPort("activations"))

@@ -59,6 +59,14 @@ class LoggerConfig:
     rerun_viewer_url: str = ""  # gRPC url of a running viewer ("" = spawn one), viewer mode only
     signal_period: float = 1e-3  # sampling of the logged signals for metrics/plots [s]
 
+    def rerun_options(self) -> dict:
+        """The ``period``/``mode``/``viewer_url`` keyword arguments of ``AddRerunLogger``."""
+        return {
+            "period": self.rerun_period,
+            "mode": self.rerun_mode,
+            "viewer_url": self.rerun_viewer_url or None,
+        }
+
 
 @dataclass
 class JointMotionScenario:
@@ -192,9 +200,7 @@ def MakeJointMotionDiagram(
                 sim.scene_graph,
                 path=rerun_path,
                 extra_ports={"position_desired": nq},
-                period=scenario.logger.rerun_period,
-                mode=scenario.logger.rerun_mode,
-                viewer_url=scenario.logger.rerun_viewer_url or None,
+                **scenario.logger.rerun_options(),
             )
             Connect(builder, controller.get_torque_output_port(), rerun.GetInputPort("torque"))
             Connect(

@@ -657,9 +657,7 @@ def MakeSoftPriorityDiagram(
                 sim.scene_graph,
                 path=rerun_path,
                 extra_ports=extra,
-                period=scenario.logger.rerun_period,
-                mode=scenario.logger.rerun_mode,
-                viewer_url=scenario.logger.rerun_viewer_url or None,
+                **scenario.logger.rerun_options(),
             )
             Connect(builder, controller.get_torque_output_port(), rerun.GetInputPort("torque"))
             for name in extra:
