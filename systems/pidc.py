@@ -107,7 +107,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -974,6 +974,20 @@ def _make_impl(T, scheme: str):
                 [n if n is not None else np.zeros(3) for n in self._normals], dtype=float
             ).reshape(B, 3)
             self._wv = plant.world_frame()
+            # h = C v − τ_g in one inverse-dynamics call (v̇ = 0, the force elements' forces):
+            # exact when gravity is the only force element and no joint has damping (the
+            # force-element sum includes joint damping; CalcBiasTerm does not).
+            self._h_forces = None
+            if (
+                self._fast
+                and plant.num_force_elements() == 1
+                and not any(
+                    np.any(plant.get_joint(j).default_damping_vector())
+                    for j in plant.GetJointIndices()
+                )
+            ):
+                self._h_forces = MultibodyForces(plant)
+                self._zero_vdot = np.zeros(nv)
             # Object: a free body with no joint attached to it (M's object block uncoupled).
             self._object_body = None
             self._object_uncoupled = False
@@ -1050,7 +1064,12 @@ def _make_impl(T, scheme: str):
             plant, pc = self._plant, self._plant_context
             plant.SetPositionsAndVelocities(pc, x)
             M = plant.CalcMassMatrix(pc)
-            h = plant.CalcBiasTerm(pc) - plant.CalcGravityGeneralizedForces(pc)
+            forces = self._h_forces
+            if forces is not None:  # h = C v − τ_g (M v̇ + C v = τ_g + τ with v̇ = 0)
+                plant.CalcForceElementsContribution(pc, forces)
+                h = plant.CalcInverseDynamics(pc, self._zero_vdot, forces)
+            else:
+                h = plant.CalcBiasTerm(pc) - plant.CalcGravityGeneralizedForces(pc)
             # [R_WO | p_WO] of the object (or None), shared by the object terms, the grasp rows
             # and the object pose task.
             X_WO = None
