@@ -31,6 +31,19 @@ One schema (:class:`ContactScenario`, ``kind`` selects the experiment) and two b
 - ``hand_gravity_assist`` (sec. 5.4.4): impedance law with K = 0, zero desired velocity and
   damping only; an external push moves the object, which then stays where it was left.
 
+Fingertips (``fingertip``, :mod:`models.lwr_hand`): ``"plate"`` (the YAMLs; the thesis'
+triangular plate with three rubber feet) or ``"sphere"`` (one contact sphere). The controller
+has one controlled contact point per finger either way (the plate centre in the feet's contact
+plane, ``FINGERTIP_POINT``), so it treats the fingertip's rotation as free: a sphere rolls on
+the object (box circle: flange rotation up to 73° relative to the box, 14 mm contact drift, an
+estimated yaw 0.017–0.023 rad off), the plates hold it (1.2°, 0.4 mm, 3e-5 rad). The plates
+resist only a limited moment (normal force × a few cm), so the nullspace posture gains are weak
+(5 / 10): a stiff posture (400 / 40, needed against the sphere's rolling) tips them during the
+lift (≈ 35°) and, in the mass-change experiment, carries the extra load through the plates'
+moments (the cylinder sinks 1 mm instead of the 27 mm the impedance predicts). Fast lifts tip
+the plates too (≈ 12° for a 0.8 s lift, the sphere ≈ 45°): the controller's inverse dynamics
+moves the flange in directions its point-contact model treats as free.
+
 Diagram (hand)::
 
     sources (lift/circle, squeeze ramp, object model) ──► PIDC ──torque──► plant ──state──┐
@@ -43,10 +56,11 @@ the SAP plant steps at ``time_step`` = 2.5 ms and the controller is evaluated on
 step (``controller.period: 0``: the torque from x(t_k) is held over the step), i.e. 400 Hz, as
 for ANYmal; the signals are logged every 10 ms (a multiple of the step, so the loggers do not
 evaluate the controller between steps). The short experiments (tests) pass at 1, 2, 2.5 and
-4 ms; 2.5 ms against the former 1 ms: circle RMS error 6.53 vs 6.45 mm, final mass-change
-error 0.30 vs 0.07 mm, gravity-assist drift 1.54 vs 1.56 mm/s. At 5 ms (or a 5 ms hold on a
-2.5 ms plant) the cylinder of the mass-change experiment slips out after the first model
-update, so 2.5 ms keeps a factor-2 margin (``--set time_step=0.001`` is the former setting).
+4 ms; 2.5 ms against the former 1 ms (sphere fingertips, posture 400 / 40): circle RMS
+error 6.53 vs 6.45 mm, final mass-change error 0.30 vs 0.07 mm, gravity-assist drift 1.54 vs
+1.56 mm/s. At 5 ms (or a 5 ms hold on a 2.5 ms plant) the cylinder of the mass-change
+experiment slips out after the first model update, so 2.5 ms keeps a factor-2 margin
+(``--set time_step=0.001`` is the former setting).
 ``controller.period > 0`` adds a zero-order hold at that period instead (its state starts at
 the torque of the initial state). Only the fingertips, the object and the table are collision
 geometry candidates (:func:`models.lwr_hand.filter_arm_link_collisions`), and the plant's
@@ -81,6 +95,7 @@ from pydrake.trajectories import PiecewisePolynomial
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
+from models.lwr_hand import FINGERTIP_CONTACT_OFFSET
 from systems.errors import ConfigError, UnknownNameError
 from systems.pidc import (
     Contact,
@@ -194,6 +209,7 @@ class ContactScenario:
 
     kind: str = "hand"  # "wiping" or "hand"
     obj: str = "box"  # hand object: "box" or "cylinder"
+    fingertip: str = "plate"  # hand fingertips: "plate" (3 feet, models.lwr_hand) or "sphere"
     duration: float = 10.0  # [s]
     time_step: float = 1e-3  # plant step [s]
     contact_approximation: str = "sap"  # Drake discrete contact approximation (sap, lagged, ...)
@@ -302,9 +318,9 @@ class SwitchedReference(LeafSystem):
 # ----------------------------------------------------------------------------------------------
 
 FINGERTIPS = tuple(f"arm{i}.fingertip" for i in range(4))
-# The sphere's surface point facing the object (its initial contact point), in the fingertip
-# frame (z along the flange axis, toward the object; models/lwr.py): the controlled point.
-FINGERTIP_POINT = (0.0, 0.0, 0.025)
+# The controlled point in the fingertip frame (z along the flange axis, toward the object): the
+# sphere's surface point facing the object / the plate centre in the feet's contact plane.
+FINGERTIP_POINT = FINGERTIP_CONTACT_OFFSET
 
 
 def hand_pidc_config(scenario: ContactScenario) -> PidcConfig:
@@ -395,12 +411,13 @@ def MakeHandDiagram(
         time_step=scenario.time_step,
         discrete_contact_approximation=scenario.contact_approximation,
         obj=scenario.obj,
+        fingertip=scenario.fingertip,
         sampled_output_ports=False,  # the loop reads only the state (no contact results)
     )
     from models.lwr_hand import filter_arm_link_collisions
 
     filter_arm_link_collisions(sim.plant, sim.scene_graph)  # fingertip/object pairs only
-    ctrl_model = models.load("lwr_hand", obj=scenario.obj)
+    ctrl_model = models.load("lwr_hand", obj=scenario.obj, fingertip=scenario.fingertip)
     plant = sim.plant
     from systems.estimators import ObjectStateEstimator
 
@@ -721,7 +738,7 @@ RigidGraspChart = RigidGraspChart_[None]
 def _make_hand_linearization(scenario: ContactScenario) -> BuiltDiagram:
     """Rigid-grasp closed loop at rest (constant references, true state) for Linearize."""
     builder = DiagramBuilder()
-    ctrl_model = models.load("lwr_hand", obj=scenario.obj)
+    ctrl_model = models.load("lwr_hand", obj=scenario.obj, fingertip=scenario.fingertip)
     x_star = np.r_[ctrl_model.default_q, np.zeros(ctrl_model.plant.num_velocities())]
     chart = builder.AddSystem(RigidGraspChart(ctrl_model, x_star))
     chart.set_name("rigid_grasp_hand")
@@ -1162,6 +1179,47 @@ def contact_drift(built, root_context, stride: int = 10) -> np.ndarray:
     return np.array(drift)
 
 
+def fingertip_rotation(built, root_context, stride: int = 10) -> np.ndarray:
+    """Largest fingertip rotation relative to the object per sample [rad].
+
+    The angle of R_OF(t) R_OF(0)ᵀ (true simulated state), the worst of the four fingertips: a
+    point contact rolls (the sphere), the plate's three feet hold the orientation.
+    """
+    t, x = _log(built, "state", root_context)
+    plant = built.plant
+    context = plant.CreateDefaultContext()
+    frames = [
+        plant.GetFrameByName("fingertip", plant.GetModelInstanceByName(f"arm{i}")) for i in range(4)
+    ]
+    body = plant.GetBodyByName("object")
+    reference, angles = None, []
+    for k in range(0, x.shape[1], stride):
+        plant.SetPositionsAndVelocities(context, x[:, k])
+        R_OW = plant.EvalBodyPoseInWorld(context, body).rotation().inverse()
+        R = [R_OW.multiply(f.CalcPoseInWorld(context).rotation()) for f in frames]
+        if reference is None:
+            reference = R
+        angles.append(
+            max(Ri.multiply(R0.inverse()).ToAngleAxis().angle() for Ri, R0 in zip(R, reference))
+        )
+    return np.array(angles)
+
+
+def _yaw_error(estimated: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """Yaw (about world z) of the estimated minus the true object orientation [rad] per sample.
+
+    Columns of ``estimated``/``true`` are poses [p; q_wxyz] (7).
+    """
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RollPitchYaw
+
+    def yaw(q):
+        return RollPitchYaw(Quaternion(q / np.linalg.norm(q))).yaw_angle()
+
+    d = np.array([yaw(e) - yaw(t) for e, t in zip(estimated[3:7].T, true[3:7].T)])
+    return (d + np.pi) % (2 * np.pi) - np.pi
+
+
 def hand_metrics(built, scenario, root_context) -> dict:
     """Tracking, hold, slip/drop and (mass change / push) numbers of a hand run."""
     m, mc, pu = scenario.motion, scenario.mass_change, scenario.push
@@ -1179,6 +1237,8 @@ def hand_metrics(built, scenario, root_context) -> dict:
         "object_height_final": float(true[2, -1] - p0[2]),  # [m] relative to the start
         "estimate_error_max": float(np.linalg.norm(est[:3] - true[:3], axis=0).max()),  # [m]
         "contact_drift_max": float(contact_drift(built, root_context).max()),  # [m]
+        "fingertip_rotation_max": float(fingertip_rotation(built, root_context).max()),  # [rad]
+        "yaw_error_max": float(np.abs(_yaw_error(est, true)).max()),  # [rad] estimated − true
         "friction_violation_fraction": float(violation.mean()),
         "slip_flag_fraction": float(slip.mean()),
         "friction_margin_min": float(margin.min()),  # [N]

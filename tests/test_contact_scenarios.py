@@ -285,19 +285,27 @@ def test_full_experiments(name):
             assert m[f"{scheme}_tracking_error_rms"] < 5e-3
 
 
-def test_hand_collision_candidates_are_fingertips_object_and_table():
+@pytest.mark.parametrize("fingertip, candidates", [("sphere", 15), ("plate", 79)])
+def test_hand_collision_candidates_are_fingertips_object_and_table(fingertip, candidates):
     """After the filter only fingertip/object/table pairs are checked; the links are clear.
 
     At the grasp posture every filtered arm-link geometry is ≥ 2 cm from every other geometry
-    (so the filter removes no contact the experiments could have).
+    (so the filter removes no contact the experiments could have). Candidates: sphere 6
+    geometries → C(6, 2) = 15 pairs; plate 12 feet + object + table → C(14, 2) − 4·C(3, 2) = 79
+    (the feet of one plate are one body).
     """
     from pydrake.systems.framework import DiagramBuilder
 
     import models
     from models.lwr_hand import filter_arm_link_collisions
 
+    def kept(name: str) -> bool:
+        return name in {"fingertip_collision", "object_collision", "top"} or (
+            fingertip == "plate" and name.startswith("fingertip_foot")
+        )
+
     builder = DiagramBuilder()
-    model = models.load("lwr_hand", builder=builder, time_step=1e-3)
+    model = models.load("lwr_hand", builder=builder, time_step=1e-3, fingertip=fingertip)
     inspector = model.scene_graph.model_inspector()
     unfiltered = inspector.GetCollisionCandidates()
     diagram = builder.Build()
@@ -306,19 +314,38 @@ def test_hand_collision_candidates_are_fingertips_object_and_table():
         model.scene_graph.GetMyContextFromRoot(context)
     )
     distances = query.ComputeSignedDistancePairwiseClosestPoints(max_distance=0.05)
-    kept = {"fingertip_collision", "object_collision", "top"}
     for pair in distances:
-        names = {inspector.GetName(g).split("::")[1] for g in (pair.id_A, pair.id_B)}
-        if not names <= kept:
+        names = [inspector.GetName(g).split("::")[1] for g in (pair.id_A, pair.id_B)]
+        if not all(kept(n) for n in names):
             assert pair.distance > 0.02, names
     assert len(unfiltered) > 600
 
     builder = DiagramBuilder()
-    model = models.load("lwr_hand", builder=builder, time_step=1e-3)
-    assert filter_arm_link_collisions(model.plant, model.scene_graph) == 15
+    model = models.load("lwr_hand", builder=builder, time_step=1e-3, fingertip=fingertip)
+    assert filter_arm_link_collisions(model.plant, model.scene_graph) == candidates
     inspector = model.scene_graph.model_inspector()
     for a, b in inspector.GetCollisionCandidates():
-        assert {inspector.GetName(a).split("::")[1], inspector.GetName(b).split("::")[1]} <= kept
+        assert all(kept(inspector.GetName(g).split("::")[1]) for g in (a, b))
+
+
+def test_hand_plate_fingertips_do_not_roll_during_the_lift():
+    """Plate fingertips (the YAML default): lifting the box 0.1 m, no fingertip turns > 3°.
+
+    The YAML's lift (minimum jerk over 1.5 s), deterministic (no random input). Measured
+    ≈ 1.2°; the estimated yaw stays within 1e-3 rad of the true yaw and the fingertip points
+    drift < 2 mm on the faces. (The sphere pitches ≈ 35° in the full experiment; the plates do
+    tip during faster lifts: ≈ 6° over 1.1 s, ≈ 12° over 0.8 s, the sphere ≈ 45° there.)
+    """
+    scenario = load_scenario("hand_box_circle")
+    assert scenario.fingertip == "plate"
+    m = _run(
+        "hand_box_circle",
+        ["duration=1.8", "motion.lift_start=0.1", "motion.circle_diameter=0.0"],
+    )
+    assert abs(m["object_height_final"] - 0.1) < 0.01  # [m] lifted
+    assert m["fingertip_rotation_max"] < np.radians(3.0)  # [rad]
+    assert m["yaw_error_max"] < 1e-3  # [rad]
+    assert m["contact_drift_max"] < 2e-3  # [m]
 
 
 def test_hand_control_period_hold_starts_at_the_initial_torque():

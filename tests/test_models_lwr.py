@@ -325,3 +325,89 @@ def test_hand_reach_posture_out_of_reach_raises():
     """reach_posture raises ModelError for a point beyond the LWR's 0.79 m upper+fore-arm reach."""
     with pytest.raises(ModelError):
         lwr_hand.reach_posture(1.2, 0.3, 0.025)
+
+
+def _plate_diagram(obj: str):
+    builder = DiagramBuilder()
+    model = models.load("lwr_hand", builder=builder, time_step=1e-3, obj=obj, fingertip="plate")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    query = model.scene_graph.get_query_output_port().Eval(
+        model.scene_graph.GetMyContextFromRoot(context)
+    )
+    return model, query
+
+
+def test_hand_plate_feet_geometry_and_contact_plane():
+    """Plate fingertip: three feet on a circle of 25 mm, apex up, tips in the controlled plane.
+
+    Checked in world at default_q against the fingertip frame and the object (1e-9 m): every
+    foot centre is foot_radius behind the plane through the controlled contact point normal to
+    the flange axis, the three are 120° apart, and foot 0 is straight above the plate centre.
+    """
+    model, query = _plate_diagram("box")
+    plate = lwr_hand.PLATE
+    inspector = query.inspector()
+    context = model.plant.CreateDefaultContext()
+    for i in range(4):
+        X_WF = model.frame(f"arm{i}.fingertip").CalcPoseInWorld(context)
+        p_WP = X_WF.multiply(np.asarray(lwr_hand.FINGERTIP_CONTACT_OFFSET))  # controlled point
+        n_W = X_WF.rotation().col(2)  # flange axis, towards the object
+        centers = []
+        for k in range(3):
+            (gid,) = [
+                g
+                for g in inspector.GetAllGeometryIds(Role.kProximity)
+                if inspector.GetName(g) == f"arm{i}::fingertip_foot{k}"
+            ]
+            centers.append(query.GetPoseInWorld(gid).translation())
+        centers = np.array(centers)
+        np.testing.assert_allclose((centers - p_WP) @ n_W, -plate.foot_radius, atol=1e-9)
+        radial = centers - p_WP - np.outer((centers - p_WP) @ n_W, n_W)
+        np.testing.assert_allclose(np.linalg.norm(radial, axis=1), plate.foot_circumradius)
+        np.testing.assert_allclose(radial[0] / plate.foot_circumradius, [0, 0, 1], atol=1e-9)
+        np.testing.assert_allclose(radial.sum(axis=0), 0, atol=1e-9)
+
+
+@pytest.mark.parametrize("obj", ["box", "cylinder"])
+def test_hand_plate_feet_touch_object(obj):
+    """At default_q every foot penetrates the object by SQUEEZE (1e-6 m), also on the cylinder.
+
+    On the cylinder the lower feet are y = ρ√3/2 beside the line of contact; a flange pitch of
+    0 would leave them √((R + r − SQUEEZE)² + y²) − R − r ≈ +1 mm off (checked as well).
+    """
+    model, query = _plate_diagram(obj)
+    inspector = query.inspector()
+    ids = {inspector.GetName(g): g for g in inspector.GetAllGeometryIds(Role.kProximity)}
+    assert "arm0::fingertip_collision" not in ids
+    for i in range(4):
+        for k in range(3):
+            pair = query.ComputeSignedDistancePairClosestPoints(
+                ids[f"arm{i}::fingertip_foot{k}"], ids["object::object_collision"]
+            )
+            assert pair.distance == pytest.approx(-lwr_hand.SQUEEZE, abs=1e-6), (i, k)
+    u, dz, pitch = lwr_hand.plate_grasp(lwr_hand.hand_object(obj))
+    if obj == "box":
+        assert pitch == 0.0 and dz == 0.0
+    else:
+        R, r = lwr_hand.CYLINDER_RADIUS, lwr_hand.PLATE.foot_radius
+        y = lwr_hand.PLATE.foot_circumradius * np.sqrt(3) / 2
+        flat_gap = np.hypot(R + r - lwr_hand.SQUEEZE, y) - R - r  # [m] without the pitch
+        assert 0.5e-3 < flat_gap < 2e-3 and 0.01 < pitch < 0.1  # [rad]
+
+
+def test_hand_plate_same_frames_mass_and_posture_as_sphere():
+    """Box: the plate keeps the sphere's fingertip frames, default_q and mass matrix (1e-12)."""
+    sphere = models.load("lwr_hand")
+    plate = models.load("lwr_hand", fingertip="plate")
+    np.testing.assert_allclose(plate.default_q, sphere.default_q, atol=1e-12)
+    mass_matrices, tip_poses = [], []
+    for model in (sphere, plate):
+        context = model.plant.CreateDefaultContext()
+        mass_matrices.append(model.plant.CalcMassMatrix(context))
+        X = [model.frame(f"arm{i}.fingertip").CalcPoseInWorld(context) for i in range(4)]
+        tip_poses.append(np.array([x.GetAsMatrix4() for x in X]))
+    np.testing.assert_allclose(mass_matrices[1], mass_matrices[0], atol=1e-12)
+    np.testing.assert_allclose(tip_poses[1], tip_poses[0], atol=1e-12)
+    with pytest.raises(ConfigError, match="plate"):
+        models.load("lwr_hand", fingertip="disc")

@@ -3,6 +3,7 @@
 # under Cartesian PD on the object (underactuated PIDC, eq. 5.7, with the object dynamics).
 kind: hand
 obj: box
+fingertip: plate          # three rubber feet per fingertip (thesis sec. 5.4.1; models/lwr_hand.py)
 duration: 8.0            # [s] (lift, then one circle of 5 s)
 time_step: 0.0025        # [s] SAP plant step; the controller runs once per step (400 Hz)
 motion:
@@ -19,8 +20,12 @@ controller:
   law: pd
   kp: [400.0, 400.0, 400.0, 400.0, 400.0, 400.0]   # [1/s²]
   kd: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0]         # [1/s]
-  posture_kp: 400.0      # nullspace posture K [1/s²] (keeps the fingertips from rolling)
-  posture_kd: 40.0       # [1/s]
+  # Nullspace posture PD. A weak K: the plates hold the flange orientation, and the fixed
+  # posture target (default_q) otherwise tips them during the lift and (mass change) carries the
+  # load through the plates' moments. With fingertip: sphere use 400 / 40 (keeps them from
+  # rolling).
+  posture_kp: 5.0        # [1/s²]
+  posture_kd: 10.0       # [1/s]
   neglect_object: false   # true: m_o = 0, I_o = 0 in the controller
   state_source: estimated
 logger:

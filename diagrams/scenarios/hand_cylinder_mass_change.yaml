@@ -3,6 +3,7 @@
 # then increased in three 1 kg steps. The object must return to its target height.
 kind: hand
 obj: cylinder
+fingertip: plate          # three rubber feet per fingertip (thesis sec. 5.4.1; models/lwr_hand.py)
 duration: 10.0
 time_step: 0.0025        # [s] SAP plant step; the controller runs once per step (400 Hz)
 motion:
@@ -14,8 +15,12 @@ controller:
   law: impedance          # eq. 5.17: F = Λ(...) + K x̃ + D x̃̇
   kp: [1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0]  # K [N/m, N·m/rad]
   kd: [200.0, 200.0, 200.0, 20.0, 20.0, 20.0]        # D [N·s/m, N·m·s/rad]
-  posture_kp: 400.0      # nullspace posture K [1/s²] (keeps the fingertips from rolling)
-  posture_kd: 40.0       # [1/s]
+  # Nullspace posture PD. A weak K: the plates hold the flange orientation, and the fixed
+  # posture target (default_q) otherwise tips them during the lift and (mass change) carries the
+  # load through the plates' moments. With fingertip: sphere use 400 / 40 (keeps them from
+  # rolling).
+  posture_kp: 5.0        # [1/s²]
+  posture_kd: 10.0       # [1/s]
 mass_change:
   enabled: true
   time: 1.0               # [s]

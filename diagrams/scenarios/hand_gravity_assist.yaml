@@ -2,6 +2,7 @@
 # velocity, damping only; a push moves the box, which stays where it is left and stays grasped.
 kind: hand
 obj: box
+fingertip: plate          # three rubber feet per fingertip (thesis sec. 5.4.1; models/lwr_hand.py)
 duration: 5.0
 time_step: 0.0025        # [s] SAP plant step; the controller runs once per step (400 Hz)
 motion:
