@@ -1153,26 +1153,33 @@ def plot_wiping(built, scenario, root_context, out_dir: Path) -> list:
     return [path]
 
 
-def contact_drift(built, root_context, stride: int = 10) -> np.ndarray:
-    """Largest fingertip-point displacement in the object frame per sample [m].
+def _fingertips_in_object(built, root_context, stride: int):
+    """Per logged sample (every ``stride``-th): the four ``fingertip`` frames' poses X_OF.
 
-    Relative to its grasp-time position [m] (true simulated state: slip / rolling).
+    In the object's body frame, from the true simulated state.
     """
-    from systems.estimators import fit_rigid_transform  # noqa: F401  (same frames)
-
-    t, x = _log(built, "state", root_context)
+    _, x = _log(built, "state", root_context)
     plant = built.plant
     context = plant.CreateDefaultContext()
     frames = [
         plant.GetFrameByName("fingertip", plant.GetModelInstanceByName(f"arm{i}")) for i in range(4)
     ]
     body = plant.GetBodyByName("object")
-    point = np.asarray(FINGERTIP_POINT)
-    reference, drift = None, []
     for k in range(0, x.shape[1], stride):
         plant.SetPositionsAndVelocities(context, x[:, k])
         X_OW = plant.EvalBodyPoseInWorld(context, body).inverse()
-        p = np.array([X_OW.multiply(f.CalcPoseInWorld(context).multiply(point)) for f in frames])
+        yield [X_OW.multiply(f.CalcPoseInWorld(context)) for f in frames]
+
+
+def contact_drift(built, root_context, stride: int = 10) -> np.ndarray:
+    """Largest fingertip-point displacement in the object frame per sample [m].
+
+    Relative to its grasp-time position [m] (true simulated state: slip / rolling).
+    """
+    point = np.asarray(FINGERTIP_POINT)
+    reference, drift = None, []
+    for X_OF in _fingertips_in_object(built, root_context, stride):
+        p = np.array([X.multiply(point) for X in X_OF])
         if reference is None:
             reference = p
         drift.append(np.linalg.norm(p - reference, axis=1).max())
@@ -1185,18 +1192,9 @@ def fingertip_rotation(built, root_context, stride: int = 10) -> np.ndarray:
     The angle of R_OF(t) R_OF(0)ᵀ (true simulated state), the worst of the four fingertips: a
     point contact rolls (the sphere), the plate's three feet hold the orientation.
     """
-    t, x = _log(built, "state", root_context)
-    plant = built.plant
-    context = plant.CreateDefaultContext()
-    frames = [
-        plant.GetFrameByName("fingertip", plant.GetModelInstanceByName(f"arm{i}")) for i in range(4)
-    ]
-    body = plant.GetBodyByName("object")
     reference, angles = None, []
-    for k in range(0, x.shape[1], stride):
-        plant.SetPositionsAndVelocities(context, x[:, k])
-        R_OW = plant.EvalBodyPoseInWorld(context, body).rotation().inverse()
-        R = [R_OW.multiply(f.CalcPoseInWorld(context).rotation()) for f in frames]
+    for X_OF in _fingertips_in_object(built, root_context, stride):
+        R = [X.rotation() for X in X_OF]
         if reference is None:
             reference = R
         angles.append(
