@@ -128,7 +128,10 @@ class TorqueControllerMixin:
         x = self._eval(self._state, context)
         self._terms.set_state(x)
         tau = self.CalcGeneralizedForces(context, self._terms)
-        u = np.asarray(tau)[self._actuated_v]
+        self._set_finite_torque(output, np.asarray(tau)[self._actuated_v])
+
+    def _set_finite_torque(self, output, u) -> None:
+        """Writes the actuation u to ``output``; NonFiniteOutputError on NaN/inf (never NaN τ)."""
         if u.dtype != object:
             if not math.isfinite(u.sum()) and not np.all(np.isfinite(u)):
                 raise NonFiniteOutputError(self.get_name(), "torque", u)

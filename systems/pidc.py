@@ -136,7 +136,7 @@ from systems.contact import (
     uniform_scalars,
 )
 from systems.controller import TorqueControllerMixin
-from systems.errors import ConfigError, ModelError, NonFiniteOutputError, UnknownNameError
+from systems.errors import ConfigError, ModelError, UnknownNameError
 from systems.object_dynamics import (
     ObjectModel,
     ObjectModelError,
@@ -372,6 +372,22 @@ class _FrameView:
 
     def frame(self, name: str):
         return self.plant.get_frame(self._model.frame(name).index())
+
+
+def _rotation_of_quaternion(system_name: str, quat) -> np.ndarray:
+    """R_ref (3 × 3) of the ``orientation_desired`` quaternion (w, x, y, z), normalized.
+
+    Raises:
+        ConfigError: the quaternion is (numerically) zero.
+    """
+    norm = float(np.linalg.norm(quat))
+    if not norm > 1e-9:
+        raise ConfigError(
+            f"system {system_name!r}: orientation_desired must be a nonzero quaternion "
+            "(w, x, y, z)",
+            key="orientation_desired",
+        )
+    return RotationMatrix(Quaternion(np.asarray(quat, dtype=float) / norm)).matrix()
 
 
 def _free_body_velocity_start(frame) -> int | None:
@@ -860,14 +876,7 @@ def _make_impl(T, scheme: str):
                 X_WF = terms.pose(frame)
                 p_ref = self._eval(self._references["position_desired"], context)
                 quat = values_of(self._eval(self._references["orientation_desired"], context))
-                norm = np.linalg.norm(quat)
-                if not norm > 1e-9:
-                    raise ConfigError(
-                        f"system {self.get_name()!r}: orientation_desired must be a nonzero "
-                        "quaternion (w, x, y, z)",
-                        key="orientation_desired",
-                    )
-                R_ref = RotationMatrix(Quaternion(quat / norm)).matrix()
+                R_ref = _rotation_of_quaternion(self.get_name(), quat)
                 with np.errstate(divide="ignore", invalid="ignore"):  # AutoDiffXd √0 at x̃ = 0
                     error = pose_error(p_ref, R_ref, X_WF.translation(), X_WF.rotation().matrix())
                 v_ref = self._eval(self._references["velocity_desired"], context)
@@ -903,15 +912,7 @@ def _make_impl(T, scheme: str):
 
         def _calc_torque(self, context, output):
             """Output ``torque`` u = Bᵀτ from the cached tick (never NaN)."""
-            u = self._result.Eval(context).u
-            if u.dtype != object:
-                if not math.isfinite(u.sum()):
-                    raise NonFiniteOutputError(self.get_name(), "torque", u)
-            else:
-                checked = values_of(u)
-                if checked is not None and not np.all(np.isfinite(checked)):
-                    raise NonFiniteOutputError(self.get_name(), "torque", checked)
-            output.SetFromVector(u)
+            self._set_finite_torque(output, self._result.Eval(context).u)
 
         def _calc_tick(self, context, abstract_value):
             tick = self._fast_tick(context) if self._fast else None
@@ -1296,14 +1297,7 @@ def _make_impl(T, scheme: str):
             if self._reference_rotation is None or self._reference_rotation[0] != key:
                 if not np.all(np.isfinite(quat)):  # the references in port order
                     self._eval_all(self._reference_list, context)  # raises NonFiniteInputError
-                norm = float(np.linalg.norm(quat))
-                if not norm > 1e-9:
-                    raise ConfigError(
-                        f"system {self.get_name()!r}: orientation_desired must be a nonzero "
-                        "quaternion (w, x, y, z)",
-                        key="orientation_desired",
-                    )
-                R_ref = RotationMatrix(Quaternion(quat / norm)).matrix()
+                R_ref = _rotation_of_quaternion(self.get_name(), quat)
                 self._reference_rotation = (key, R_ref)
             return self._reference_rotation[1]
 
