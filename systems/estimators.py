@@ -8,7 +8,8 @@ model's state with the object's six virtual joints replaced by the estimate.
 
 - **Pose**: the fingertip points p_OCᵢ (object frame) are recorded once at the grasp
   configuration; at run time the rigid transform X_WO that maps them best onto the measured
-  p_WCᵢ (least squares, the Kabsch/Procrustes solution with the det-correction) is the estimate.
+  p_WCᵢ (least squares over rotations: the Kabsch/Procrustes problem, solved by Horn's
+  unit-quaternion method in :func:`rigid_grasp_estimate_kernel`) is the estimate.
   Only positions are used: the controlled contacts are points (no contact moments,
   sec. 5.4.1), so a fingertip may rotate about its contact without the object moving, and the
   fingertip orientations carry no information about the object (the frame-based
@@ -26,27 +27,39 @@ rigid-grasp manifold).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem, ValueProducer
-from scipy.linalg import lapack
 
-from systems.contact import ContactError, grasp_matrix, partial_grasp_matrix
+from systems.contact import (
+    ContactError,
+    _cho_solve,
+    _cholesky_lower,
+    grasp_matrix,
+    njit,
+    partial_grasp_matrix,
+)
 from systems.errors import UnknownNameError
+from systems.kinematic_forest import (
+    KinematicForest,
+    UnsupportedForestError,
+    forest_points_kernel,
+)
 from systems.object_dynamics import estimate_object_twist
 from systems.ports import EvalFiniteVector
 
 SOURCES = ("estimated", "true")
-_FLIP = np.array([1.0, 1.0, -1.0])
 _LEVI_CIVITA = np.array([np.cross(e, np.eye(3)).T.reshape(9) for e in np.eye(3)])  # S(r) = r @ ·
-_dgesdd, _dgesv = lapack.dgesdd, lapack.dgesv
 
 
 def fit_rigid_transform(p_A: np.ndarray, p_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R_WA, p_WA) minimizing Σ‖R p_Aᵢ + p − p_Wᵢ‖² over rotations (Kabsch with det fix).
+    """(R_WA, p_WA) minimizing Σ‖R p_Aᵢ + p − p_Wᵢ‖² over rotations.
+
+    The minimizer of the Kabsch/Procrustes problem (SVD with the det-correction), computed by
+    Horn's quaternion method in :func:`rigid_grasp_estimate_kernel`.
 
     Args:
         p_A: points in frame A (n × 3), n ≥ 3 and not collinear.
@@ -59,29 +72,171 @@ def fit_rigid_transform(p_A: np.ndarray, p_W: np.ndarray) -> tuple[np.ndarray, n
     if p_A.shape != p_W.shape or p_A.ndim != 2 or p_A.shape[0] < 3 or p_A.shape[1] != 3:
         raise ContactError(f"fit_rigid_transform: need ≥ 3 point pairs, got {p_A.shape}")
     c_A = p_A.sum(axis=0) / p_A.shape[0]
-    return _kabsch(p_A - c_A, c_A, p_W)
-
-
-def _kabsch(q_A: np.ndarray, c_A: np.ndarray, p_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`fit_rigid_transform` given the centroid c_A and the centered points q_A = p_A − c_A.
-
-    Raises:
-        ContactError: collinear points.
-    """
-    c_W = p_W.sum(axis=0) / p_W.shape[0]
-    U, s, Vt, info = _dgesdd(q_A.T @ (p_W - c_W))  # H = Σ q_Aᵢ (p_Wᵢ − c_W)ᵀ; LAPACK svd
-    if info != 0 or not s[1] > 1e-9 * max(s[0], 1e-300):
+    R, p, twist, quat = np.zeros((3, 3)), np.zeros(3), np.zeros(6), np.zeros(4)
+    if rigid_grasp_estimate_kernel(p_A - c_A, c_A, p_W, np.zeros_like(p_W), R, p, twist, quat):
         raise ContactError("fit_rigid_transform: the points are collinear")
-    V_Ut = Vt.T @ U.T
-    d = np.sign(_det3(V_Ut)) or 1.0
-    R = V_Ut if d > 0 else (Vt.T * _FLIP) @ U.T  # Vt.T diag(1, 1, d) Uᵀ
-    return R, c_W - R @ c_A
+    return R, p
 
 
-def _det3(A: np.ndarray) -> float:
-    """The determinant of a 3 × 3 matrix (rule of Sarrus, Python floats)."""
-    (a, b, c), (d, e, f), (g, h, i) = A.tolist()
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+@njit
+def _symmetric_eigen_jacobi(A):
+    """(eigenvalues, eigenvectors as columns) of a small symmetric matrix (cyclic Jacobi, numba).
+
+    Rotations until the off-diagonal part is below 1e-15 of the Frobenius norm (≤ 30 sweeps;
+    quadratic convergence, 4 × 4 needs ≈ 5).
+    """
+    n = A.shape[0]
+    A = A.copy()
+    V = np.eye(n)
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale += A[i, j] * A[i, j]
+    tol = 1e-30 * max(scale, 1e-300)
+    for _ in range(30):
+        off = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                off += A[i, j] * A[i, j]
+        if off <= tol:
+            break
+        for p in range(n):
+            for q in range(p + 1, n):
+                if A[p, q] == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # A ← A J (columns p, q)
+                    akp, akq = A[k, p], A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(n):  # A ← Jᵀ A (rows p, q)
+                    apk, aqk = A[p, k], A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                for k in range(n):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    w = np.empty(n)
+    for i in range(n):
+        w[i] = A[i, i]
+    return w, V
+
+
+@njit
+def rigid_grasp_estimate_kernel(q_OC, c_OC, p_WC, v_WC, R_out, p_out, twist_out, quat_out):
+    """Status; R_WO, p_WO, [v_o; ω_o], quaternion (w ≥ 0) of R_WO into the outputs (numba).
+
+    The pose minimizing Σ‖R p_OCᵢ + p − p_WCᵢ‖² over rotations (the problem of
+    :func:`fit_rigid_transform`, there by Kabsch's SVD with the det-correction), here by Horn's
+    unit-quaternion solution (B. K. P. Horn, "Closed-form solution of absolute orientation
+    using unit quaternions", JOSA A 4(4), 1987): the quaternion is the eigenvector of the
+    largest eigenvalue of the symmetric 4 × 4 matrix built from H = Σ q_OCᵢ (p_WCᵢ − c_W)ᵀ
+    (q_OC = p_OC − c_OC the centered points in the object frame, c_OC their centroid). Its
+    eigenvalue gap is 2 (s₂ + sign(det H) s₃) (s the singular values of H), zero for collinear
+    points. The twist is that of :meth:`ObjectStateEstimator.estimate`: least squares on
+    G_aᵀẋ_o = V with row blocks [I, −S(r_i)], r_i = p_WCi − p_WO, through the 6 × 6 normal
+    equations (Cholesky). Returns 1: the rotation is not observable (collinear points; the
+    outputs are not written); 0: ok. (Outputs are arguments: boxing returned arrays costs
+    ≈ 1.5 µs each.)
+    """
+    n = p_WC.shape[0]
+    c_W = np.zeros(3)
+    for i in range(n):
+        c_W += p_WC[i]
+    c_W /= n
+    H = np.zeros((3, 3))  # Σ q_Aᵢ (p_Wᵢ − c_W)ᵀ
+    for i in range(n):
+        for a in range(3):
+            for b in range(3):
+                H[a, b] += q_OC[i, a] * (p_WC[i, b] - c_W[b])
+    (xx, xy, xz), (yx, yy, yz), (zx, zy, zz) = (
+        (H[0, 0], H[0, 1], H[0, 2]),
+        (H[1, 0], H[1, 1], H[1, 2]),
+        (H[2, 0], H[2, 1], H[2, 2]),
+    )
+    K = np.array(
+        [
+            [xx + yy + zz, yz - zy, zx - xz, xy - yx],
+            [yz - zy, xx - yy - zz, xy + yx, zx + xz],
+            [zx - xz, xy + yx, -xx + yy - zz, yz + zy],
+            [xy - yx, zx + xz, yz + zy, -xx - yy + zz],
+        ]
+    )
+    w, V = _symmetric_eigen_jacobi(K)
+    top, second = 0, 1
+    if w[1] > w[0]:
+        top, second = 1, 0
+    for k in range(2, 4):
+        if w[k] > w[top]:
+            top, second = k, top
+        elif w[k] > w[second]:
+            second = k
+    size = 0.0
+    for a in range(3):
+        for b in range(3):
+            size += H[a, b] * H[a, b]
+    if not w[top] - w[second] > 2e-9 * math.sqrt(size):
+        return 1
+    R, p = R_out, p_out
+    qw, qx, qy, qz = V[0, top], V[1, top], V[2, top], V[3, top]
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if qw < 0.0:  # the canonical sign (w ≥ 0), as Drake's RotationMatrix.ToQuaternion
+        norm = -norm
+    qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+    quat_out[0], quat_out[1], quat_out[2], quat_out[3] = qw, qx, qy, qz
+    R[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
+    R[0, 1] = 2.0 * (qx * qy - qw * qz)
+    R[0, 2] = 2.0 * (qx * qz + qw * qy)
+    R[1, 0] = 2.0 * (qx * qy + qw * qz)
+    R[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
+    R[1, 2] = 2.0 * (qy * qz - qw * qx)
+    R[2, 0] = 2.0 * (qx * qz - qw * qy)
+    R[2, 1] = 2.0 * (qy * qz + qw * qx)
+    R[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+    for a in range(3):
+        p[a] = c_W[a] - R[a, 0] * c_OC[0] - R[a, 1] * c_OC[1] - R[a, 2] * c_OC[2]
+    # Normal equations of A x = V, A's row block i = [I, −S(r_i)]: AᵀA = [[n I, −ΣS], [ΣS, ΣSᵀS]]
+    # (S(r)ᵀ = −S(r), SᵀS = ‖r‖² I − r rᵀ), AᵀV = [Σ v_i; Σ r_i × v_i].
+    N = np.zeros((6, 6))
+    rhs = np.zeros(6)
+    r_sum = np.zeros(3)
+    for i in range(n):
+        r0, r1, r2 = p_WC[i, 0] - p[0], p_WC[i, 1] - p[1], p_WC[i, 2] - p[2]
+        v0, v1, v2 = v_WC[i, 0], v_WC[i, 1], v_WC[i, 2]
+        r_sum[0] += r0
+        r_sum[1] += r1
+        r_sum[2] += r2
+        rr = r0 * r0 + r1 * r1 + r2 * r2
+        N[3, 3] += rr - r0 * r0
+        N[4, 4] += rr - r1 * r1
+        N[5, 5] += rr - r2 * r2
+        N[3, 4] -= r0 * r1
+        N[3, 5] -= r0 * r2
+        N[4, 5] -= r1 * r2
+        rhs[0] += v0
+        rhs[1] += v1
+        rhs[2] += v2
+        rhs[3] += r1 * v2 - r2 * v1
+        rhs[4] += r2 * v0 - r0 * v2
+        rhs[5] += r0 * v1 - r1 * v0
+    N[4, 3], N[5, 3], N[5, 4] = N[3, 4], N[3, 5], N[4, 5]
+    x, y, z = r_sum[0], r_sum[1], r_sum[2]
+    # ΣS = S(Σr) in the lower-left block, its negative (= its transpose) in the upper-right
+    S = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
+    for a in range(3):
+        N[a, a] = n
+        for b in range(3):
+            N[3 + a, b] = S[a][b]
+            N[a, 3 + b] = -S[a][b]
+    L, ok = _cholesky_lower(N)
+    if not ok:
+        return 1
+    twist_out[:] = _cho_solve(L, rhs)
+    return 0
 
 
 class ObjectStateEstimator(LeafSystem):
@@ -157,8 +312,19 @@ class ObjectStateEstimator(LeafSystem):
         p_WC = self._points()
         self._p_OC = (X_WO.rotation().matrix().T @ (p_WC - X_WO.translation()).T).T
         fit_rigid_transform(self._p_OC, p_WC)  # raises for collinear contacts
-        self._A0 = np.zeros((len(self._frames), 3, 6))
-        self._A0[:, :, :3] = np.eye(3)
+        self._R_WO, self._p_WO, self._twist = np.zeros((3, 3)), np.zeros(3), np.zeros(6)
+        self._quat = np.zeros(4)  # of R_WO (w, x, y, z)
+        # The fingertip points and velocities by the kinematic forest (one numba call) when the
+        # plant is one (revolute trees + free bodies), else by Drake's body poses/velocities.
+        self._forest = self._forest_points = None
+        try:
+            self._forest = KinematicForest.from_plant(self._plant)
+            self._forest_points = self._forest.points(self._frames, points)
+        except UnsupportedForestError:
+            self._forest = None
+        b = len(self._frames)
+        self._nq = self._plant.num_positions()
+        self._p_WC, self._v_WC, self._R_WF = np.zeros((b, 3)), np.zeros((b, 3)), np.zeros((b, 3, 3))
         self._c_OC = self._p_OC.mean(axis=0)
         self._q_OC = self._p_OC - self._c_OC  # centered once (the fit's constant half)
         n = self._plant.num_positions() + self._plant.num_velocities()
@@ -213,31 +379,43 @@ class ObjectStateEstimator(LeafSystem):
 
     def estimate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(p_WO, R_WO, [v_o; ω_o]) estimated from the fingertips at the plant state x."""
+        if self._forest is not None:
+            p_WC, v_WC, points = self._p_WC, self._v_WC, self._forest_points
+            x = np.ascontiguousarray(x, dtype=float)
+            forest_points_kernel(
+                *self._forest.arrays, x[: self._nq], x[self._nq :], points.bodies,
+                points.p_BP, points.R_BF, p_WC, v_WC, self._R_WF,
+            )  # fmt: skip
+        else:
+            p_WC, v_WC = self._drake_points_and_velocities(x)
+        R_WO, p_WO, twist = self._R_WO, self._p_WO, self._twist
+        if rigid_grasp_estimate_kernel(
+            self._q_OC, self._c_OC, p_WC, v_WC, R_WO, p_WO, twist, self._quat
+        ):
+            raise ContactError(
+                f"system {self.get_name()!r}: the fingertip points are collinear (object pose "
+                "not observable)"
+            )
+        return p_WO.copy(), R_WO.copy(), twist.copy()
+
+    def _drake_points_and_velocities(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(p_WC, v_WC) of the tracked points from Drake's body poses and velocities."""
         plant, context = self._plant, self._context
         plant.SetPositionsAndVelocities(context, x)
         X = self._poses()
         offset_W = (X[:, :, :3] @ self._offsets_B[:, :, None])[:, :, 0]  # R_WB p_BP
         p_WC = X[:, :, 3] + offset_W
-        R_WO, p_WO = _kabsch(self._q_OC, self._c_OC, p_WC)
         # Tracked point velocities v_P = v_B + ω_B × (R_WB p_BP), stacked (Drake: V = [ω; v]).
         V_WB = np.array(
             [plant.EvalBodySpatialVelocityInWorld(context, b).get_coeffs() for b in self._bodies]
         )
         S_w = (V_WB[:, :3] @ _LEVI_CIVITA).reshape(-1, 3, 3)  # S(ω_B)
-        V = V_WB[:, 3:] + (S_w @ offset_W[:, :, None])[:, :, 0]
-        # Least squares on G_aᵀẋ_o = V (estimate_object_twist, in closed form for point
-        # contacts: row block i is [I, −S(r_i)], r_i = p_Ci − p_O; tested equal).
-        r = p_WC - p_WO
-        b = r.shape[0]
-        A = self._A0.copy()  # the [I, ·] blocks
-        A[:, :, 3:] = -(r @ _LEVI_CIVITA).reshape(b, 3, 3)
-        A = A.reshape(3 * b, 6)
-        twist = _dgesv(A.T @ A, A.T @ V.reshape(-1))[2]
-        return p_WO, R_WO, twist
+        return p_WC, V_WB[:, 3:] + (S_w @ offset_W[:, :, None])[:, :, 0]
 
     def estimate_with_kernels(self, x: np.ndarray) -> np.ndarray:
         """The twist of :meth:`estimate` via the grasp-matrix kernels (for tests)."""
         p_WO, _, _ = self.estimate(x)
+        self._plant.SetPositionsAndVelocities(self._context, x)
         p_WC = self._points()
         V = []
         for body, offset in zip(self._bodies, self._offsets):
@@ -250,7 +428,7 @@ class ObjectStateEstimator(LeafSystem):
     def _calc(self, context, value):
         x = EvalFiniteVector(self, self._input, context).copy()
         p_WO, R_WO, twist = self.estimate(x)
-        quat = RotationMatrix(R_WO).ToQuaternion().wxyz()
+        quat = self._quat.copy()  # of R_WO (the estimate's)
         qs = self._q_start
         true_pose = np.concatenate([x[qs + 4 : qs + 7], x[qs : qs + 4]])
         estimated_pose = np.concatenate([p_WO, quat])

@@ -137,6 +137,12 @@ from systems.contact import (
 )
 from systems.controller import TorqueControllerMixin
 from systems.errors import ConfigError, ModelError, UnknownNameError
+from systems.kinematic_forest import (
+    KinematicForest,
+    UnsupportedForestError,
+    forest_dynamics_kernel,
+    free_body_pose_kernel,
+)
 from systems.object_dynamics import (
     ObjectModel,
     ObjectModelError,
@@ -1049,6 +1055,75 @@ def _make_impl(T, scheme: str):
             self._no_task = (np.zeros((0, nv)), np.zeros(0))
             self._no_positions = np.zeros((0, 3, 4))
             self._origin = np.zeros(3)
+            self._prepare_forest(config)
+
+        def _prepare_forest(self, config):
+            """The kinematic forest of the fast tick (or None: Drake's calls).
+
+            :class:`systems.kinematic_forest.KinematicForest` gives M, h, the contact points'
+            Jacobians, biases and poses in one numba call. Used when the plant is revolute /
+            prismatic trees plus at most the free object (its M, h block then comes from the
+            ``object_model`` input, eqs. 5.13–5.14; the object's pose from its q), the contacts
+            are points and the motion is joint space or the object's pose; the tick equals the
+            Drake-call tick (tested).
+            """
+            self._forest = None
+            plant = self._plant
+            pose_is_object = self._pose_sel is not None and getattr(self, "_pose_is_object", False)
+            if not (self._fast and self._all_points and self.num_contacts):
+                return
+            if not (config.motion == "joint" or pose_is_object):
+                return
+            try:
+                forest = KinematicForest.from_plant(plant)
+            except UnsupportedForestError:
+                return
+            free = list(forest.free_velocity_starts)
+            self._forest_object_q = -1
+            if free:
+                body = self._object_body
+                if body is None or free != [self._object_v] or not self._object_uncoupled:
+                    return
+                floating = [
+                    plant.get_joint(j)
+                    for j in plant.GetJointIndices()
+                    if plant.get_joint(j).child_body().index() == body.index()
+                ]
+                if len(floating) != 1 or floating[0].type_name() != "quaternion_floating":
+                    return
+                joint = floating[0]
+                if (
+                    joint.frame_on_parent().index() != plant.world_frame().index()
+                    or joint.frame_on_child().index() != body.body_frame().index()
+                ):
+                    return
+                self._forest_object_q = joint.position_start()
+            frames = [frame for frame, _ in self._frames_offsets]
+            offsets = [offset for _, offset in self._frames_offsets]
+            self._forest_points = forest.points(frames, offsets)
+            self._zero_offsets = np.zeros_like(self._offsets_array)
+            self._forest = forest
+
+        def _forest_terms(self, q, v):
+            """(M, h, X_WO, (J, J̇v, X_WP) of all contacts) from the kinematic forest (float)."""
+            nv, B = self.nv, self.num_contacts
+            M, h = np.zeros((nv, nv)), np.zeros(nv)
+            J, Jdot_v, X_WP = np.empty((3 * B, nv)), np.empty(3 * B), np.empty((B, 3, 4))
+            points = self._forest_points
+            forest_dynamics_kernel(
+                *self._forest.arrays, q, v, points.bodies, points.p_BP, points.R_BF,
+                M, h, J, Jdot_v, X_WP,
+            )  # fmt: skip
+            X_WO = None
+            if self._forest_object_q >= 0:
+                X_WO = np.empty((3, 4))
+                if free_body_pose_kernel(q, self._forest_object_q, X_WO):
+                    raise ContactError(
+                        f"system {self.get_name()!r}, port 'state': the object's quaternion "
+                        f"{q[self._forest_object_q : self._forest_object_q + 4].tolist()} is zero "
+                        "or not finite"
+                    )
+            return M, h, X_WO, (J, Jdot_v, X_WP)
 
         def _fast_tick(self, context):
             """The float tick of eq. 5.7 in the rotated coordinates of FullRankConstraintBasis.
@@ -1062,20 +1137,26 @@ def _make_impl(T, scheme: str):
             x = self._eval(self._state, context)
             nq = self.nq
             q, v = x[:nq], x[nq:]
-            plant, pc = self._plant, self._plant_context
-            plant.SetPositionsAndVelocities(pc, x)
-            M = plant.CalcMassMatrix(pc)
-            forces = self._h_forces
-            if forces is not None:  # h = C v − τ_g (M v̇ + C v = τ_g + τ with v̇ = 0)
-                plant.CalcForceElementsContribution(pc, forces)
-                h = plant.CalcInverseDynamics(pc, self._zero_vdot, forces)
+            rows = None  # the contacts' (J, J̇v, X_WP) when the forest computed them
+            if self._forest is not None and (
+                self._forest_object_q < 0 or self._object_model.HasValue(context)
+            ):
+                M, h, X_WO, rows = self._forest_terms(q, v)
             else:
-                h = plant.CalcBiasTerm(pc) - plant.CalcGravityGeneralizedForces(pc)
-            # [R_WO | p_WO] of the object (or None), shared by the object terms, the grasp rows
-            # and the object pose task.
-            X_WO = None
-            if self._object_body is not None:
-                X_WO = plant.EvalBodyPoseInWorld(pc, self._object_body).GetAsMatrix34()
+                plant, pc = self._plant, self._plant_context
+                plant.SetPositionsAndVelocities(pc, x)
+                M = plant.CalcMassMatrix(pc)
+                forces = self._h_forces
+                if forces is not None:  # h = C v − τ_g (M v̇ + C v = τ_g + τ with v̇ = 0)
+                    plant.CalcForceElementsContribution(pc, forces)
+                    h = plant.CalcInverseDynamics(pc, self._zero_vdot, forces)
+                else:
+                    h = plant.CalcBiasTerm(pc) - plant.CalcGravityGeneralizedForces(pc)
+                # [R_WO | p_WO] of the object (or None), shared by the object terms, the grasp
+                # rows and the object pose task.
+                X_WO = None
+                if self._object_body is not None:
+                    X_WO = plant.EvalBodyPoseInWorld(pc, self._object_body).GetAsMatrix34()
             if self._object_model is not None and self._object_model.HasValue(context):
                 if not self._object_uncoupled:
                     return None
@@ -1097,7 +1178,7 @@ def _make_impl(T, scheme: str):
             p_WO = None
             if self._all_points:
                 J_c, Jdot_c_v, F_c, p_WC, p_WO, normals = self._point_constraint(
-                    context, active, all_active, v, X_WO
+                    context, active, all_active, v, X_WO, rows
                 )
                 slices = self._point_slices[: J_c.shape[0] // 3]
                 kinds = self._point_kinds[: len(slices)]
@@ -1198,11 +1279,12 @@ def _make_impl(T, scheme: str):
                 return self._object_cache[1]  # validated (finite) when it was cached
             return self._object_model_value(context)
 
-        def _point_constraint(self, context, active, all_active, v, X_WO):
+        def _point_constraint(self, context, active, all_active, v, X_WO, rows=None):
             """(J_c, J̇_c q̇, F_c, p_WC, p_WO, normals) of point contacts (float, active only).
 
             Per contact one spatial Jacobian and one spatial bias acceleration of the contact
-            point (Drake); the grasp rows (J_c_rows = J_a − G_aᵀJ_O with the free body's
+            point (Drake), or all contacts' ``rows`` (J, J̇v, X_WP) of the kinematic forest;
+            the grasp rows (J_c_rows = J_a − G_aᵀJ_O with the free body's
             selection J_O, as :meth:`_constraint`, tested equal), the contact points and the
             centroid forces in :func:`_point_rows_kernel`. p_WC is None when neither the
             constraint nor the forces need it; normals None unless the force heuristic needs
@@ -1214,19 +1296,29 @@ def _make_impl(T, scheme: str):
             else:
                 index = np.flatnonzero(active)
                 contacts = [self._frames_offsets[i] for i in index]
-            J_c = np.concatenate(
-                [plant.CalcJacobianSpatialVelocity(pc, _KV, F, o, W, W)[3:] for F, o in contacts]
-            )
-            Jdot_c_v = np.concatenate(
-                [
-                    plant.CalcBiasSpatialAcceleration(pc, _KV, F, o, W, W).translational()
-                    for F, o in contacts
-                ]
-            )
             need_positions = self._need_positions
-            poses = self._no_positions
-            if need_positions:  # (b, 3, 4) = [R_WF | p_WF]
-                poses = np.array([F.CalcPoseInWorld(pc).GetAsMatrix34() for F, _ in contacts])
+            poses, offsets = self._no_positions, self._offsets_array
+            if rows is not None:  # the forest's: poses at the contact points (zero offsets)
+                J_c, Jdot_c_v, poses = rows
+                offsets = self._zero_offsets
+                if not all_active:
+                    take = (3 * index[:, None] + np.arange(3)).reshape(-1)
+                    J_c, Jdot_c_v, poses = J_c[take], Jdot_c_v[take], poses[index]
+            else:
+                J_c = np.concatenate(
+                    [
+                        plant.CalcJacobianSpatialVelocity(pc, _KV, F, o, W, W)[3:]
+                        for F, o in contacts
+                    ]
+                )
+                Jdot_c_v = np.concatenate(
+                    [
+                        plant.CalcBiasSpatialAcceleration(pc, _KV, F, o, W, W).translational()
+                        for F, o in contacts
+                    ]
+                )
+                if need_positions:  # (b, 3, 4) = [R_WF | p_WF]
+                    poses = np.array([F.CalcPoseInWorld(pc).GetAsMatrix34() for F, _ in contacts])
             f = self._force_desired.EvalBasicVector(context).value()  # checked by the kernel
             config = self._config
             grasp = config.constraint == "rigid_grasp"
@@ -1236,7 +1328,7 @@ def _make_impl(T, scheme: str):
                 J_c,
                 Jdot_c_v,
                 poses,
-                self._offsets_array,
+                offsets,
                 index,
                 p_WO if p_WO is not None else self._origin,
                 v,

@@ -468,7 +468,7 @@ def test_sot_rejects_underactuated(hand):
 
 
 def test_fit_rigid_transform_recovers_pose():
-    """Kabsch: a random rigid transform of random points is recovered to 1e-12."""
+    """A random rigid transform of random points is recovered to 1e-12; collinear → error."""
     from pydrake.math import RollPitchYaw, RotationMatrix
 
     rng = np.random.default_rng(7)
@@ -480,6 +480,51 @@ def test_fit_rigid_transform_recovers_pose():
     np.testing.assert_allclose(p_fit, p, atol=1e-12)
     with pytest.raises(ContactError):
         fit_rigid_transform(np.outer(np.arange(3.0), [1, 0, 0]), np.zeros((3, 3)))
+
+
+def _kabsch_svd_reference(p_A, p_W):
+    """Kabsch by numpy's SVD with the det-correction (the reference for Horn's method)."""
+    c_A, c_W = p_A.mean(axis=0), p_W.mean(axis=0)
+    U, _, Vt = np.linalg.svd((p_A - c_A).T @ (p_W - c_W))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return R, c_W - R @ c_A
+
+
+@pytest.mark.parametrize("case", ["general", "coplanar", "noisy", "reflection"])
+def test_rigid_grasp_kernel_equals_svd_kabsch_and_least_squares(case):
+    """Horn's quaternion pose = SVD Kabsch (1e-10; its quaternion = Drake's of R), twist = lstsq.
+
+    "coplanar": four points in a plane (the hand's fingertips); "noisy": the points do not fit
+    exactly; "reflection": a mirrored point set (the det-correction's case).
+    """
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    from systems.contact import grasp_matrix, partial_grasp_matrix
+    from systems.estimators import rigid_grasp_estimate_kernel
+    from systems.object_dynamics import estimate_object_twist
+
+    rng = np.random.default_rng(21)
+    for _ in range(10):
+        p_A = rng.normal(size=(4, 3))
+        if case == "coplanar":
+            p_A[:, 2] = 0.1
+        R = RotationMatrix(RollPitchYaw(rng.normal(size=3))).matrix()
+        p_W = p_A @ R.T + rng.normal(size=3)
+        if case == "noisy":
+            p_W += 0.05 * rng.normal(size=p_W.shape)
+        if case == "reflection":
+            p_W = p_W * [1.0, 1.0, -1.0]
+        v_W = rng.normal(size=(4, 3))
+        c_A = p_A.mean(axis=0)
+        R_k, p_k, twist, quat = np.zeros((3, 3)), np.zeros(3), np.zeros(6), np.zeros(4)
+        assert rigid_grasp_estimate_kernel(p_A - c_A, c_A, p_W, v_W, R_k, p_k, twist, quat) == 0
+        R_ref, p_ref = _kabsch_svd_reference(p_A, p_W)
+        np.testing.assert_allclose(R_k, R_ref, atol=1e-10)
+        np.testing.assert_allclose(quat, RotationMatrix(R_ref).ToQuaternion().wxyz(), atol=1e-10)
+        np.testing.assert_allclose(p_k, p_ref, atol=1e-10)
+        G_a = grasp_matrix([partial_grasp_matrix(p - p_k, point=True) for p in p_W])
+        np.testing.assert_allclose(twist, estimate_object_twist(G_a, v_W.reshape(-1)), atol=1e-10)
 
 
 def test_estimator_exact_on_rigid_grasp(hand):

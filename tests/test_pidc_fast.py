@@ -276,3 +276,103 @@ def test_fast_tick_bad_input_raises_as_generic(hand, bad):
     _fix(controller, context, bad)
     generic = _error_of(controller._generic_tick, context)
     assert _error_of(controller._fast_tick, context) == generic
+
+
+def _hand_controller(hand):
+    return ProjectedInverseDynamicsController(
+        hand,
+        PidcConfig(
+            contacts=tuple(Contact(f, "point", offset=(0.0, 0.0, 0.025)) for f in TIPS),
+            constraint="rigid_grasp",
+            object_frame="object",
+            force_direction="centroid",
+            motion="object",
+            posture_kp=5.0,
+            posture_kd=10.0,
+        ),
+    )
+
+
+@pytest.mark.parametrize("active", [[1.0] * 4, [1.0, 0.0, 1.0, 1.0]])
+def test_forest_tick_equals_drake_call_tick(hand, active):
+    """The hand's tick on the kinematic forest = the tick on Drake's calls (1e-10 relative).
+
+    Seeded random states (a non-unit object quaternion included), all contacts and a subset;
+    the forest is used for the hand and not for ANYmal (a floating base with legs).
+    """
+    rng = np.random.default_rng(11)
+    with_forest, drake_calls = _hand_controller(hand), _hand_controller(hand)
+    assert with_forest._forest is not None
+    drake_calls._forest = None
+    contexts = [c.CreateDefaultContext() for c in (with_forest, drake_calls)]
+    for _ in range(10):
+        q = hand.default_q.copy()
+        q[:28] += 0.05 * rng.normal(size=28)
+        q[28:32] *= 1.0 + 0.1 * rng.random()  # non-unit quaternion
+        inputs = dict(
+            state=np.r_[q, 0.3 * rng.normal(size=34)],
+            position_desired=[0.0, 0.0, 0.3] + 0.01 * rng.normal(size=3),
+            velocity_desired=0.1 * rng.normal(size=3),
+            acceleration_desired=0.1 * rng.normal(size=3),
+            orientation_desired=[1.0, 0.0, 0.0, 0.0],
+            contact_force_desired=[60.0, 70.0, 80.0, 90.0],
+            contact_active=active,
+            object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
+        )
+        ticks = []
+        for controller, context in zip((with_forest, drake_calls), contexts):
+            _fix(controller, context, inputs)
+            ticks.append(controller._fast_tick(context))
+        scale = np.abs(ticks[1].tau).max()
+        np.testing.assert_allclose(ticks[0].tau, ticks[1].tau, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(ticks[0].lam, ticks[1].lam, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(ticks[0].J_c, ticks[1].J_c, atol=1e-12)
+    anymal = models.load("anymal")
+    feet = tuple(
+        Contact(f"{leg}_FOOT", "point", (0.0, 0.0, 1.0)) for leg in ("LF", "RF", "LH", "RH")
+    )
+    config = PidcConfig(contacts=feet, motion="object", task_frame="base")
+    assert ProjectedInverseDynamicsController(anymal, config)._forest is None
+
+
+def test_forest_tick_zero_object_quaternion_raises(hand):
+    """A zero object quaternion in the state is a ContactError naming the port, not NaN τ."""
+    controller = _hand_controller(hand)
+    context = controller.CreateDefaultContext()
+    q = hand.default_q.copy()
+    q[28:32] = 0.0
+    _fix(
+        controller,
+        context,
+        dict(
+            state=np.r_[q, np.zeros(34)],
+            position_desired=[0.0, 0.0, 0.3],
+            velocity_desired=np.zeros(3),
+            acceleration_desired=np.zeros(3),
+            orientation_desired=[1.0, 0.0, 0.0, 0.0],
+            contact_force_desired=[60.0] * 4,
+            object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
+        ),
+    )
+    with pytest.raises(ContactError, match="'state'.*quaternion"):
+        controller.get_torque_output_port().Eval(context)
+
+
+def test_estimator_forest_equals_drake_points(hand):
+    """The estimator's forest points/velocities = Drake's body poses/velocities (1e-12)."""
+    from systems.estimators import ObjectStateEstimator
+
+    rng = np.random.default_rng(12)
+    offsets = [(0.0, 0.0, 0.025)] * 4
+    estimator = ObjectStateEstimator(hand, TIPS, "object", offsets=offsets)
+    assert estimator._forest is not None
+    for _ in range(10):
+        q = hand.default_q.copy()
+        q[:28] += 0.05 * rng.normal(size=28)
+        x = np.r_[q, rng.normal(size=34)]
+        forest = [a.copy() for a in estimator.estimate(x)]
+        estimator._forest, saved = None, estimator._forest
+        drake = estimator.estimate(x)
+        estimator._forest = saved
+        for a, b in zip(forest, drake):
+            np.testing.assert_allclose(a, b, atol=1e-12)
