@@ -357,7 +357,7 @@ def _object_model_schedule(scenario, nominal: np.ndarray):
     return times, values
 
 
-def _add_hand_references(builder, scenario, p0):
+def _hand_reference_sources(builder, scenario, p0):
     """Lift (min-jerk) then circle (sec. 5.4.2); returns the system with the 3 outputs."""
     from systems.trajectories import CircleSource, MinimumJerkSource
 
@@ -385,6 +385,31 @@ def _add_hand_references(builder, scenario, p0):
         Connect(builder, lift.GetOutputPort(name), switch.GetInputPort(f"a_{name}"))
         Connect(builder, circle.GetOutputPort(name), switch.GetInputPort(f"b_{name}"))
     return switch
+
+
+def _add_hand_references(builder, scenario, p0):
+    """The hand's object reference: the closed-form sources, tabulated at the control period.
+
+    :func:`systems.trajectories.MakeTabulatedReference` samples them at every controller tick
+    (multiples of the control period, through the run's end + 1 s), so the controller sees the
+    closed-form values and the simulation runs no Python reference code per step.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.trajectories import MakeTabulatedReference
+
+    exact = DiagramBuilder()
+    source = _hand_reference_sources(exact, scenario, p0)
+    for name in ("position", "velocity", "acceleration"):
+        exact.ExportOutput(source.GetOutputPort(name), name)
+    period = scenario.controller.period or scenario.time_step
+    if not (period > 0):
+        period = 1e-3  # a continuous plant: the reference's knots every millisecond
+    count = int(math.ceil((scenario.duration + 1.0) / period)) + 1
+    reference = builder.AddSystem(
+        MakeTabulatedReference(exact.Build(), period * np.arange(count), name="object_reference")
+    )
+    return reference
 
 
 def MakeHandDiagram(

@@ -235,9 +235,12 @@ class PostureTask(TaskTerm):
                 self.q_indices[hits] = joint.position_start()
         if np.any(self.q_indices < 0):
             bad = self.v_indices[self.q_indices < 0].tolist()
-            raise ConfigError(f"task {name!r}: velocities {bad} do not belong to 1-DoF joints "
-                              "(a posture task controls revolute/prismatic joints only)",
-                              key=f"{name}.joints", value=bad)
+            raise ConfigError(
+                f"task {name!r}: velocities {bad} do not belong to 1-DoF joints "
+                "(a posture task controls revolute/prismatic joints only)",
+                key=f"{name}.joints",
+                value=bad,
+            )
         self.selection = np.eye(nv)[self.v_indices]
 
     def Evaluate(self, terms, q_des, v_des, a_des) -> TaskState:

@@ -331,3 +331,31 @@ def test_closed_form_sources_convert_inside_a_diagram():
         expected = diagram.GetOutputPort(name).Eval(context)
         result = autodiff.GetOutputPort(name).Eval(autodiff_context)
         assert np.allclose([r.value() for r in result], expected, atol=1e-14)
+
+
+def test_tabulated_reference_exact_at_knots_and_close_between():
+    """MakeTabulatedReference = the closed-form circle at the knots (1e-12), close between.
+
+    Between the knots (h = 5 ms) the Hermite position is within 1e-9 m and the linear
+    acceleration within 1e-3 m/s² of the closed form; bad times → ConfigError.
+    """
+    from systems.trajectories import CircleSource, MakeTabulatedReference
+
+    circle = CircleSource([0.1, 0.0, 0.3], 0.05, frequency=0.2, phase=0.3)
+    knots = 0.005 * np.arange(401)
+    table = MakeTabulatedReference(circle, knots)
+    exact_context, table_context = circle.CreateDefaultContext(), table.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    for t, at_knot in [(t, True) for t in knots[::37]] + [
+        (t, False) for t in rng.uniform(0.0, 2.0, 20)
+    ]:
+        exact_context.SetTime(t)
+        table_context.SetTime(t)
+        for name, tolerance in (("position", 1e-9), ("velocity", 1e-6), ("acceleration", 1e-3)):
+            exact = circle.GetOutputPort(name).Eval(exact_context)
+            tabulated = table.GetOutputPort(name).Eval(table_context)
+            np.testing.assert_allclose(tabulated, exact, atol=1e-12 if at_knot else tolerance)
+    with pytest.raises(ConfigError):
+        MakeTabulatedReference(circle, [0.0])
+    with pytest.raises(ConfigError):
+        MakeTabulatedReference(circle, [0.0, 0.2, 0.1])

@@ -5,7 +5,7 @@ kind: hand
 obj: box
 fingertip: plate          # three rubber feet per fingertip (thesis sec. 5.4.1; models/lwr_hand.py)
 duration: 8.0            # [s] (lift, then one circle of 5 s)
-time_step: 0.0025        # [s] SAP plant step; the controller runs once per step (400 Hz)
+time_step: 0.005         # [s] SAP plant step; the controller runs once per step (200 Hz)
 motion:
   squeeze_start: 100.0   # [N] per finger
   squeeze: 100.0         # [N]
