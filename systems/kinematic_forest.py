@@ -227,6 +227,24 @@ def _inertia_times(row, k, x, out, o):
 
 
 @njit
+def _point_pose(work, k, p_BP, R_BF, p_WP_out, R_WF_out):
+    """p_WP = p_WB + R_WB p_BP and R_WF = R_WB R_BF of a point on node k (after the kinematics)."""
+    for r in range(3):
+        p_WP_out[r] = (
+            work[k, _W_P + r]
+            + work[k, _W_R + 3 * r] * p_BP[0]
+            + work[k, _W_R + 3 * r + 1] * p_BP[1]
+            + work[k, _W_R + 3 * r + 2] * p_BP[2]
+        )
+        for col in range(3):
+            R_WF_out[r, col] = (
+                work[k, _W_R + 3 * r] * R_BF[0, col]
+                + work[k, _W_R + 3 * r + 1] * R_BF[1, col]
+                + work[k, _W_R + 3 * r + 2] * R_BF[2, col]
+            )
+
+
+@njit
 def forest_dynamics_kernel(
     nodes_i,
     nodes_f,
@@ -365,19 +383,7 @@ def forest_dynamics_kernel(
     # Points: X_WP, J_WP (columns of the ancestors' DoFs), J̇v = a_WP with v̇ = 0.
     for b in range(point_bodies.shape[0]):
         k = point_bodies[b]
-        for r in range(3):
-            X_WP_out[b, r, 3] = (
-                work[k, _W_P + r]
-                + work[k, _W_R + 3 * r] * points_B[b, 0]
-                + work[k, _W_R + 3 * r + 1] * points_B[b, 1]
-                + work[k, _W_R + 3 * r + 2] * points_B[b, 2]
-            )
-            for col in range(3):
-                X_WP_out[b, r, col] = (
-                    work[k, _W_R + 3 * r] * R_BF[b, 0, col]
-                    + work[k, _W_R + 3 * r + 1] * R_BF[b, 1, col]
-                    + work[k, _W_R + 3 * r + 2] * R_BF[b, 2, col]
-                )
+        _point_pose(work, k, points_B[b], R_BF[b], X_WP_out[b, :, 3], X_WP_out[b, :, :3])
         for r in range(3):
             for col in range(nv):
                 J_out[3 * b + r, col] = 0.0
@@ -432,19 +438,7 @@ def forest_points_kernel(
     _forward_kinematics(nodes_i, nodes_f, q, v, work)
     for b in range(point_bodies.shape[0]):
         k = point_bodies[b]
-        for r in range(3):
-            p_WP_out[b, r] = (
-                work[k, _W_P + r]
-                + work[k, _W_R + 3 * r] * points_B[b, 0]
-                + work[k, _W_R + 3 * r + 1] * points_B[b, 1]
-                + work[k, _W_R + 3 * r + 2] * points_B[b, 2]
-            )
-            for col in range(3):
-                R_WF_out[b, r, col] = (
-                    work[k, _W_R + 3 * r] * R_BF[b, 0, col]
-                    + work[k, _W_R + 3 * r + 1] * R_BF[b, 1, col]
-                    + work[k, _W_R + 3 * r + 2] * R_BF[b, 2, col]
-                )
+        _point_pose(work, k, points_B[b], R_BF[b], p_WP_out[b], R_WF_out[b])
         x0, x1, x2 = p_WP_out[b, 0], p_WP_out[b, 1], p_WP_out[b, 2]
         w0, w1, w2 = work[k, _W_V], work[k, _W_V + 1], work[k, _W_V + 2]
         v_WP_out[b, 0] = work[k, _W_V + 3] + w1 * x2 - w2 * x1

@@ -237,6 +237,34 @@ def _error_of(function, context):
     return type(info.value), str(info.value)
 
 
+def _hand_controller(hand, **options):
+    """PIDC of the hand: rigid grasp, centroid forces, object pose task (``options`` added)."""
+    return ProjectedInverseDynamicsController(
+        hand,
+        PidcConfig(
+            contacts=tuple(Contact(f, "point", offset=(0.0, 0.0, 0.025)) for f in TIPS),
+            constraint="rigid_grasp",
+            object_frame="object",
+            force_direction="centroid",
+            motion="object",
+            **options,
+        ),
+    )
+
+
+def _hand_inputs(hand):
+    """Valid inputs of :func:`_hand_controller`: the grasp at rest, box model, 60 N squeeze."""
+    return dict(
+        state=np.r_[hand.default_q, np.zeros(34)],
+        position_desired=[0.0, 0.0, 0.3],
+        velocity_desired=np.zeros(3),
+        acceleration_desired=np.zeros(3),
+        orientation_desired=[1.0, 0.0, 0.0, 0.0],
+        contact_force_desired=[60.0] * 4,
+        object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
+    )
+
+
 @pytest.mark.parametrize(
     "bad",
     [
@@ -251,46 +279,13 @@ def _error_of(function, context):
 )
 def test_fast_tick_bad_input_raises_as_generic(hand, bad):
     """Bad input raises the generic tick's error (class and message) on the fast tick."""
-    controller = ProjectedInverseDynamicsController(
-        hand,
-        PidcConfig(
-            contacts=tuple(Contact(f, "point", offset=(0.0, 0.0, 0.025)) for f in TIPS),
-            constraint="rigid_grasp",
-            object_frame="object",
-            force_direction="centroid",
-            motion="object",
-        ),
-    )
+    controller = _hand_controller(hand)
     context = controller.CreateDefaultContext()
-    good = dict(
-        state=np.r_[hand.default_q, np.zeros(34)],
-        position_desired=[0.0, 0.0, 0.3],
-        velocity_desired=np.zeros(3),
-        acceleration_desired=np.zeros(3),
-        orientation_desired=[1.0, 0.0, 0.0, 0.0],
-        contact_force_desired=[60.0] * 4,
-        object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
-    )
-    _fix(controller, context, good)
+    _fix(controller, context, _hand_inputs(hand))
     controller._fast_tick(context)  # caches the valid references (rotation, object model)
     _fix(controller, context, bad)
     generic = _error_of(controller._generic_tick, context)
     assert _error_of(controller._fast_tick, context) == generic
-
-
-def _hand_controller(hand):
-    return ProjectedInverseDynamicsController(
-        hand,
-        PidcConfig(
-            contacts=tuple(Contact(f, "point", offset=(0.0, 0.0, 0.025)) for f in TIPS),
-            constraint="rigid_grasp",
-            object_frame="object",
-            force_direction="centroid",
-            motion="object",
-            posture_kp=5.0,
-            posture_kd=10.0,
-        ),
-    )
 
 
 @pytest.mark.parametrize("active", [[1.0] * 4, [1.0, 0.0, 1.0, 1.0]])
@@ -301,7 +296,8 @@ def test_forest_tick_equals_drake_call_tick(hand, active):
     the forest is used for the hand and not for ANYmal (a floating base with legs).
     """
     rng = np.random.default_rng(11)
-    with_forest, drake_calls = _hand_controller(hand), _hand_controller(hand)
+    posture = dict(posture_kp=5.0, posture_kd=10.0)
+    with_forest, drake_calls = _hand_controller(hand, **posture), _hand_controller(hand, **posture)
     assert with_forest._forest is not None
     drake_calls._forest = None
     contexts = [c.CreateDefaultContext() for c in (with_forest, drake_calls)]
@@ -341,19 +337,7 @@ def test_forest_tick_zero_object_quaternion_raises(hand):
     context = controller.CreateDefaultContext()
     q = hand.default_q.copy()
     q[28:32] = 0.0
-    _fix(
-        controller,
-        context,
-        dict(
-            state=np.r_[q, np.zeros(34)],
-            position_desired=[0.0, 0.0, 0.3],
-            velocity_desired=np.zeros(3),
-            acceleration_desired=np.zeros(3),
-            orientation_desired=[1.0, 0.0, 0.0, 0.0],
-            contact_force_desired=[60.0] * 4,
-            object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
-        ),
-    )
+    _fix(controller, context, dict(_hand_inputs(hand), state=np.r_[q, np.zeros(34)]))
     with pytest.raises(ContactError, match="'state'.*quaternion"):
         controller.get_torque_output_port().Eval(context)
 
