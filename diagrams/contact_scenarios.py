@@ -175,6 +175,13 @@ class HandControllerConfig:
     mu: float = 1.0  # friction used for the margins
     neglect_object: bool = False  # controller object model m_o = 0, I_o = 0
     state_source: str = "estimated"  # "estimated" (fingertips) or "true"
+    # Contact forces: "heuristic" (the thesis: squeeze toward the centroid) or "qp" (beyond the
+    # thesis: the squeeze closest to it that keeps the predicted forces in the friction cones
+    # with qp_margin [N] and ≥ qp_force_min [N] normal force; PidcConfig).
+    force_distribution: str = "heuristic"
+    qp_solver: str = "osqp"
+    qp_margin: float = 2.0  # [N]
+    qp_force_min: float = 1.0  # [N]
     # Control period [s]: the torque is sampled into a zero-order hold at this rate (a multiple
     # of the plant step); 0: the controller is evaluated at every plant step (no hold).
     period: float = 0.0
@@ -339,6 +346,10 @@ def hand_pidc_config(scenario: ContactScenario) -> PidcConfig:
         posture_kp=c.posture_kp,
         posture_kd=c.posture_kd,
         delta=c.delta,
+        force_distribution=c.force_distribution,
+        qp_solver=c.qp_solver,
+        qp_margin=c.qp_margin,
+        qp_force_min=c.qp_force_min,
     )
 
 

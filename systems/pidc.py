@@ -135,6 +135,12 @@ from systems.contact import (
     skew,
     uniform_scalars,
 )
+from systems.contact_qp import SOLVERS as QP_SOLVERS
+from systems.contact_qp import (
+    ContactForceQPError,
+    contact_force_map,
+    distribute_contact_forces,
+)
 from systems.controller import TorqueControllerMixin
 from systems.errors import ConfigError, ModelError, UnknownNameError
 from systems.kinematic_forest import (
@@ -215,6 +221,19 @@ class PidcConfig:
         posture_kp, posture_kd: posture PD on the actuated joints in the nullspace [1/s², 1/s].
         delta: joint velocity damping δ of τ_0 = −δ q̇ [N·m·s/rad] (eq. 5.16).
         nullspace_bias: add h to τ_0 (gravity compensation of the nullspace motion).
+        force_distribution: ``"heuristic"`` (the thesis: F_c from ``force_direction`` and the
+            magnitudes) or ``"qp"`` (beyond the thesis, point contacts, PIDC, float only):
+            F_c such that the predicted contact forces λ = A F_c + b of this tick (eq. 5.7,
+            :func:`systems.contact_qp.contact_force_map`) lie in the friction cones with
+            ``qp_margin`` and push with at least ``qp_force_min``, closest to the heuristic's
+            F_c (``qp_reference="heuristic"``) or minimal (``"zero"``);
+            :func:`systems.contact_qp.distribute_contact_forces`, solver ``qp_solver``.
+        qp_solver: ``"osqp"``, ``"clarabel"`` or ``"clarabel_socp"`` (exact cones).
+        qp_force_min: minimum normal force per contact [N].
+        qp_margin: friction margin the QP keeps [N].
+        qp_weight: weight of ‖F_c − F_ref‖² (the cost also has 1e-6 ‖F_c‖²).
+        qp_facets: facets of the linearized friction pyramid (≥ 3).
+        qp_reference: ``"heuristic"`` or ``"zero"`` (F_ref).
     """
 
     contacts: tuple[Contact, ...] = ()
@@ -238,6 +257,17 @@ class PidcConfig:
     posture_kd: float = 0.0
     delta: float = 0.0
     nullspace_bias: bool = True
+    force_distribution: str = "heuristic"
+    qp_solver: str = "osqp"
+    qp_force_min: float = 1.0  # [N]
+    qp_margin: float = 0.0  # [N]
+    qp_weight: float = 1.0
+    qp_facets: int = 4
+    qp_reference: str = "heuristic"
+
+
+FORCE_DISTRIBUTIONS = ("heuristic", "qp")
+QP_REFERENCES = ("heuristic", "zero")
 
 
 @dataclass
@@ -368,6 +398,23 @@ def _check_config(model, config: PidcConfig) -> None:
         raise ConfigError(f"delta must be ≥ 0, got {config.delta}", key="delta")
     if not (np.isfinite(config.slip_threshold) and config.slip_threshold >= 0):
         raise ConfigError("slip_threshold must be ≥ 0", key="slip_threshold")
+    if config.force_distribution not in FORCE_DISTRIBUTIONS:
+        raise UnknownNameError("force distribution", config.force_distribution, FORCE_DISTRIBUTIONS)
+    if config.force_distribution == "qp":
+        if config.qp_solver not in QP_SOLVERS:
+            raise UnknownNameError("QP solver", config.qp_solver, QP_SOLVERS)
+        if config.qp_reference not in QP_REFERENCES:
+            raise UnknownNameError("QP reference", config.qp_reference, QP_REFERENCES)
+        if any(contact.kind != "point" for contact in config.contacts):
+            raise ConfigError(
+                "force_distribution 'qp' needs point contacts", key="force_distribution"
+            )
+        for key in ("qp_force_min", "qp_margin", "qp_weight"):
+            value = getattr(config, key)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"{key} must be finite and ≥ 0, got {value}", key=key)
+        if not config.qp_facets >= 3:
+            raise ConfigError(f"qp_facets must be ≥ 3, got {config.qp_facets}", key="qp_facets")
 
 
 class _FrameView:
@@ -534,6 +581,11 @@ def _make_impl(T, scheme: str):
         def _construct(self, model, config: PidcConfig, converter=None):
             LeafSystem_[T].__init__(self, converter)
             _check_config(model, config)
+            if scheme == "sot" and config.force_distribution != "heuristic":
+                raise ConfigError(
+                    "the SoT baseline takes the heuristic contact forces (its λ = F_c)",
+                    key="force_distribution",
+                )
             self._model, self._config = model, config
             plant = model.plant
             self._init_controller(T, plant)
@@ -943,7 +995,7 @@ def _make_impl(T, scheme: str):
             J_c, Jdot_c_v, slices, p_WC, normals, kinds = self._constraint(terms, active)
             F_c, _ = self._desired_forces(context, active, p_WC, normals, kinds)
             if scheme == "pidc":
-                tau, lam, error = self._pidc(context, terms, M, h, v, J_c, Jdot_c_v, F_c)
+                tau, lam, error = self._pidc(context, terms, M, h, v, J_c, Jdot_c_v, F_c, normals)
             else:
                 tau, lam, error = self._sot(context, terms, M, h, v, J_c, Jdot_c_v, F_c)
             return _Tick(
@@ -967,7 +1019,13 @@ def _make_impl(T, scheme: str):
             B = self.num_contacts
             nv = self.nv
             plant = self._plant
-            self._fast = T is float and scheme == "pidc" and HAVE_NUMBA
+            # (The QP force distribution runs on the generic tick.)
+            self._fast = (
+                T is float
+                and scheme == "pidc"
+                and HAVE_NUMBA
+                and config.force_distribution == "heuristic"
+            )
             self._all_active = np.ones(B, dtype=bool)
             self._passive = np.flatnonzero(~self._actuated).astype(np.int64)
             self._all_points = all(kind == "point" for kind in self._kinds)
@@ -1421,7 +1479,36 @@ def _make_impl(T, scheme: str):
             tau_u = J.T @ F + tau_0 - J.T @ linalg.cho_solve(L, JW @ tau_0)
             return tau_u, error
 
-        def _pidc(self, context, terms, M, h, v, J_c, Jdot_c_v, F_c):
+        def _distribute_forces(self, J_c, tau_u, tau_rest, normals, F_c):
+            """F_c of the QP force distribution (``force_distribution="qp"``, float only)."""
+            config = self._config
+            if not (is_float_array(J_c) and is_float_array(tau_u)):
+                raise ConfigError(
+                    f"system {self.get_name()!r}: force_distribution 'qp' is float-only (a QP "
+                    "solution is not differentiable); linearize with 'heuristic'",
+                    key="force_distribution",
+                )
+            try:
+                A, b = contact_force_map(J_c, self._actuated, tau_u, tau_rest)
+                solution = distribute_contact_forces(
+                    A,
+                    b,
+                    np.asarray(normals, dtype=float).reshape(-1, 3),
+                    config.mu,
+                    f_min=config.qp_force_min,
+                    margin=config.qp_margin,
+                    F_ref=F_c if config.qp_reference == "heuristic" else None,
+                    weight=config.qp_weight,
+                    solver=config.qp_solver,
+                    facets=config.qp_facets,
+                )
+            except ContactForceQPError as error:
+                raise ContactForceQPError(
+                    error.solver, error.status, f"system {self.get_name()!r}"
+                ) from error
+            return solution.F
+
+        def _pidc(self, context, terms, M, h, v, J_c, Jdot_c_v, F_c, normals=None):
             fast = None
             if is_float_array(J_c) and is_float_array(M) and J_c.shape[0]:
                 fast = FullRankConstraintBasis(J_c)
@@ -1443,6 +1530,8 @@ def _make_impl(T, scheme: str):
             tau_u, error = self._motion(context, terms, M, h, W, qdd_0)
             qdd = Mc_inv(nullspace.apply(tau_u - h) + Ndot_v)  # eq. 2.47
             epsilon = M @ qdd  # eq. 2.48
+            if self._config.force_distribution == "qp" and J_c.shape[0]:
+                F_c = self._distribute_forces(J_c, tau_u, h + epsilon, normals, F_c)
             tau_c = (J_c.T @ F_c if J_c.shape[0] else h * 0.0) + h + epsilon
             if fast is not None:
                 tau = pidc_torque(J_c, self._actuated, tau_u, tau_c)

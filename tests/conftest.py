@@ -41,3 +41,16 @@ def chain_plant():
 def rng():
     """A seeded random generator."""
     return np.random.default_rng(1234)
+
+
+def hand_pidc_inputs(hand, squeeze: float = 60.0) -> dict:
+    """Valid PIDC inputs for the lwr_hand: the grasp at rest, the box model, equal squeezes [N]."""
+    return dict(
+        state=np.r_[hand.default_q, np.zeros(34)],
+        position_desired=[0.0, 0.0, 0.3],
+        velocity_desired=np.zeros(3),
+        acceleration_desired=np.zeros(3),
+        orientation_desired=[1.0, 0.0, 0.0, 0.0],
+        contact_force_desired=[squeeze] * 4,
+        object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
+    )

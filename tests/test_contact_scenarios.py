@@ -58,6 +58,32 @@ def test_hand_box_lift_and_circle_short():
     assert m["contact_drift_max"] < 0.02  # [m] fingertip points relative to the object
 
 
+def test_qp_force_distribution_holds_the_box_the_heuristic_drops():
+    """20 N squeeze per finger (4 × 20 N × μ 1 < m g = 90 N): the heuristic drops the box.
+
+    With ``controller.force_distribution=qp`` (predicted forces kept in the cones of the
+    controller's μ = 0.5 with a 2 N margin) the squeeze rises as needed: the box is lifted
+    and held, no predicted force leaves its cone.
+    """
+    common = [
+        "duration=1.6",
+        "motion.lift_start=0.1",
+        "motion.lift_duration=0.8",
+        "motion.circle_diameter=0.0",
+        "motion.squeeze=20.0",
+        "motion.squeeze_start=20.0",
+        "controller.mu=0.5",
+    ]
+    heuristic = _run("hand_box_circle", common)
+    qp = _run("hand_box_circle", [*common, "controller.force_distribution=qp"])
+    assert heuristic["object_drop_max"] > 0.02  # [m] slipped out
+    assert heuristic["friction_violation_fraction"] > 0.5
+    assert qp["object_drop_max"] < 1e-3
+    assert abs(qp["object_height_final"] - 0.1) < 0.01  # lifted
+    assert qp["friction_violation_fraction"] == 0.0
+    assert qp["friction_margin_min"] > 1.0  # [N] (2 N on the pyramid, up to solver tolerance)
+
+
 def test_neglecting_object_dynamics_causes_steady_state_error():
     """With m_o = 0, I_o = 0 the held box sags by centimeters; with the model it does not."""
     common = [

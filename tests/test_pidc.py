@@ -4,6 +4,7 @@ import logging
 
 import numpy as np
 import pytest
+from conftest import hand_pidc_inputs
 from pydrake.multibody.tree import JacobianWrtVariable
 
 import models
@@ -16,7 +17,7 @@ from systems.contact import (
     centroid_contact_forces,
     drake_to_thesis_rows,
 )
-from systems.errors import NonFiniteInputError, UnknownNameError
+from systems.errors import ConfigError, NonFiniteInputError, UnknownNameError
 from systems.estimators import ObjectStateEstimator, fit_rigid_transform
 from systems.model_terms import ModelTerms
 from systems.object_dynamics import (
@@ -651,3 +652,48 @@ def test_diagnostics_are_computed_only_when_evaluated(hand, monkeypatch):
     controller.GetOutputPort("friction_margin").Eval(context)
     controller.GetOutputPort("slip").Eval(context)
     assert len(calls) == 1
+
+
+@pytest.mark.parametrize("solver", ["osqp", "clarabel"])
+def test_qp_force_distribution_keeps_predicted_forces_in_the_cones(hand, solver):
+    """force_distribution="qp": the hand holding the 9.2 kg box with a 5 N squeeze (μ = 0.5).
+
+    The heuristic's predicted contact forces leave the friction cones (flagged); with the QP
+    every predicted force is inside with the requested 2 N margin (pyramid, 1e-6), no
+    violation is flagged, and the motion part is unchanged: N_c τ equals the heuristic's
+    (1e-9 relative; the QP only changes the internal forces). Float only: the AutoDiffXd tick
+    raises ConfigError; SoT with the QP is a ConfigError.
+    """
+    from systems.contact import ContactNullspace
+
+    base = dict(mu=0.5, posture_kp=5.0, posture_kd=10.0)
+    heuristic = ProjectedInverseDynamicsController(hand, _hand_config(**base))
+    qp = ProjectedInverseDynamicsController(
+        hand,
+        _hand_config(
+            **base, force_distribution="qp", qp_solver=solver, qp_margin=2.0, qp_force_min=1.0
+        ),
+    )
+    results = []
+    for controller in (heuristic, qp):
+        context = controller.CreateDefaultContext()
+        _fix(controller, context, hand_pidc_inputs(hand, 5.0))
+        margin = controller.GetOutputPort("friction_margin").Eval(context).copy()
+        violation = controller.GetOutputPort("friction_violation").Eval(context)[0]
+        tick = controller._result.Eval(context)
+        results.append((margin, violation, tick))
+    (m_h, v_h, t_h), (m_q, v_q, t_q) = results
+    assert v_h == 1.0 and m_h.min() < 0
+    assert v_q == 0.0 and m_q.min() >= 2.0 - 1e-6
+    N_c = ContactNullspace(t_h.J_c).matrix()
+    scale = np.abs(N_c @ t_h.tau).max()
+    np.testing.assert_allclose(N_c @ t_q.tau, N_c @ t_h.tau, atol=1e-9 * scale)
+    differentiable = qp.ToAutoDiffXd()
+    context = differentiable.CreateDefaultContext()
+    _fix(differentiable, context, hand_pidc_inputs(hand, 5.0))
+    with pytest.raises(ConfigError, match="float-only"):
+        differentiable.get_torque_output_port().Eval(context)
+    with pytest.raises(ConfigError):
+        StackOfTasksContactController(hand, _hand_config(force_distribution="qp"))
+    with pytest.raises(ConfigError):
+        ProjectedInverseDynamicsController(hand, _hand_config(force_distribution="qp", qp_facets=2))

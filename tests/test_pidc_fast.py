@@ -7,6 +7,7 @@ fast tick against the generic tick for the motion modes and the bad-input errors
 
 import numpy as np
 import pytest
+from conftest import hand_pidc_inputs
 from scipy.linalg import lapack
 
 import models
@@ -252,19 +253,6 @@ def _hand_controller(hand, **options):
     )
 
 
-def _hand_inputs(hand):
-    """Valid inputs of :func:`_hand_controller`: the grasp at rest, box model, 60 N squeeze."""
-    return dict(
-        state=np.r_[hand.default_q, np.zeros(34)],
-        position_desired=[0.0, 0.0, 0.3],
-        velocity_desired=np.zeros(3),
-        acceleration_desired=np.zeros(3),
-        orientation_desired=[1.0, 0.0, 0.0, 0.0],
-        contact_force_desired=[60.0] * 4,
-        object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
-    )
-
-
 @pytest.mark.parametrize(
     "bad",
     [
@@ -281,7 +269,7 @@ def test_fast_tick_bad_input_raises_as_generic(hand, bad):
     """Bad input raises the generic tick's error (class and message) on the fast tick."""
     controller = _hand_controller(hand)
     context = controller.CreateDefaultContext()
-    _fix(controller, context, _hand_inputs(hand))
+    _fix(controller, context, hand_pidc_inputs(hand))
     controller._fast_tick(context)  # caches the valid references (rotation, object model)
     _fix(controller, context, bad)
     generic = _error_of(controller._generic_tick, context)
@@ -337,7 +325,7 @@ def test_forest_tick_zero_object_quaternion_raises(hand):
     context = controller.CreateDefaultContext()
     q = hand.default_q.copy()
     q[28:32] = 0.0
-    _fix(controller, context, dict(_hand_inputs(hand), state=np.r_[q, np.zeros(34)]))
+    _fix(controller, context, dict(hand_pidc_inputs(hand), state=np.r_[q, np.zeros(34)]))
     with pytest.raises(ContactError, match="'state'.*quaternion"):
         controller.get_torque_output_port().Eval(context)
 
