@@ -702,6 +702,16 @@ class PidcProjection:
 _PASSIVE_CACHE: dict[bytes, np.ndarray | slice] = {}
 
 
+def _passive_array(actuated: np.ndarray) -> np.ndarray:
+    """Indices of the passive coordinates as an int64 array (memoized; numba kernels)."""
+    mask = np.asarray(actuated, dtype=bool)
+    key = (b"array", mask.tobytes())
+    index = _PASSIVE_CACHE.get(key)
+    if index is None:
+        index = _PASSIVE_CACHE[key] = np.flatnonzero(~mask).astype(np.int64)
+    return index
+
+
 def passive_index(actuated: np.ndarray) -> np.ndarray | slice:
     """Indices of the passive coordinates (I − S) of a mask, as a slice when contiguous.
 
@@ -753,12 +763,13 @@ def pidc_torque_from_basis(Q1, passive, coefficient, tau_u):
 def pidc_torque(J_c: np.ndarray, actuated: np.ndarray, tau_u: np.ndarray, tau_c: np.ndarray):
     """τ of eq. 5.7 in one call: the per-tick kernel.
 
-    Float inputs with an exactly resolved underactuation take a fused LAPACK path: one QR of
-    J_cᵀ (unpivoted for independent rows such as :attr:`ContactKinematics.J_c_rows` or an
-    absolute constraint, column-pivoted and truncated at the rank for eq. 2.36's J_c), the
-    basis Q₁ of its first r reflectors, and one small QR of Bᵀ
-    (:func:`pidc_torque_from_basis`). The other cases (rank(B) < n_u, AutoDiffXd) go through
-    :class:`PidcProjection`; both give the same τ (tested).
+    Float inputs with an exactly resolved underactuation take a fused path: independent rows
+    (such as :attr:`ContactKinematics.J_c_rows` or an absolute constraint) the numba
+    :func:`pidc_torque_kernel` (unpivoted Householder QR of J_cᵀ, Q₁, the small QR of Bᵀ);
+    dependent rows (eq. 2.36's J_c) one column-pivoted LAPACK QR truncated at the rank, the
+    basis Q₁ of its first r reflectors, and :func:`pidc_torque_from_basis`. The other cases
+    (rank(B) < n_u, AutoDiffXd) go through :class:`PidcProjection`; all give the same τ
+    (tested).
 
     Raises:
         ContactError: non-finite J_c (any path) or non-finite τ_u, τ_c (fused path), or shapes
@@ -770,6 +781,23 @@ def pidc_torque(J_c: np.ndarray, actuated: np.ndarray, tau_u: np.ndarray, tau_c:
     m, D = J_c.shape
     if m == 0 or np.shape(actuated) != (D,):
         return PidcProjection(ContactNullspace(J_c), actuated).torque(tau_u, tau_c)
+    if HAVE_NUMBA and m <= D and tau_u.shape == (D,) and tau_c.shape == (D,):
+        out = np.empty(D)
+        status = pidc_torque_kernel(
+            np.ascontiguousarray(J_c, dtype=float),
+            _passive_array(actuated),
+            np.ascontiguousarray(tau_u, dtype=float),
+            np.ascontiguousarray(tau_c, dtype=float),
+            out,
+        )
+        if status == FUSED_OK:
+            return out
+        if status == FUSED_NONFINITE:
+            if not math.isfinite(J_c.sum()):
+                raise ContactError("pidc_torque: J_c has non-finite entries")
+            raise ContactError("pidc_torque: non-finite τ_u or τ_c")
+        if status == FUSED_COUPLING:
+            return PidcProjection(ContactNullspace(J_c), actuated).torque(tau_u, tau_c)
     qr_ = None
     if m <= D:  # try without pivoting: independent rows need no rank decision
         qr_, tau, _, _ = _dgeqrf(J_c.T)
@@ -976,6 +1004,65 @@ def _r_solve_t(A, b):
 
 
 @njit
+def _passive_correction(Q1, passive, tau_u, coefficient):
+    """In place c ← c + B⁺y_u of eq. 5.7 (:func:`pidc_torque_from_basis`, numba).
+
+    B = UᵀQ₁ (the passive rows of Q₁), y_u = Uᵀτ_u − B c, B⁺ = Q_t R_t⁻ᵀ from Bᵀ = Q_t R_t.
+    Returns False (c unchanged) when rank(B) < n_u (a pivot ≤ COUPLING_ATOL, or r < n_u).
+    """
+    n_u, m = passive.size, Q1.shape[1]
+    if not n_u:
+        return True
+    if m < n_u:
+        return False
+    B = np.empty((n_u, m))
+    for r in range(n_u):
+        B[r] = Q1[passive[r]]
+    y_u = tau_u[passive] - B @ coefficient
+    taub = np.empty(n_u)
+    _householder_rows(B, taub)  # the columns of Bᵀ are the rows of B
+    for j in range(n_u):
+        if abs(B[j, j]) <= COUPLING_ATOL:
+            return False
+    z = _r_solve_t(B, y_u)  # R_t⁻ᵀ y_u
+    coefficient += _householder_q(B, taub, n_u) @ z
+    return True
+
+
+@njit
+def pidc_torque_kernel(J_c, passive, tau_u, tau_c, tau_out):
+    """τ of eq. 5.7 for a full-row-rank J_c into ``tau_out`` (float, numba); a status code.
+
+    The math of :func:`pidc_torque`'s unpivoted path: J_cᵀ = Q₁R (Householder, LAPACK's
+    reflectors), c = Q₁ᵀ(τ_u − τ_c), the passive correction c + B⁺y_u
+    (:func:`_passive_correction`), τ = τ_u − Q₁c. Returns ``FUSED_OK``, ``FUSED_NONFINITE``
+    (J_c, τ_u or τ_c not finite), ``FUSED_DEPENDENT`` (a pivot of R ≤ RANK_RTOL·max: the
+    caller takes the pivoted path) or ``FUSED_COUPLING`` (rank(B) < n_u: the least-squares
+    branch); ``tau_out`` is written only for OK.
+    """
+    m, D = J_c.shape
+    if not (np.isfinite(J_c).all() and np.isfinite(tau_u).all() and np.isfinite(tau_c).all()):
+        return FUSED_NONFINITE
+    if not (m and m <= D):
+        return FUSED_DEPENDENT
+    A = J_c.copy()
+    taus = np.empty(m)
+    _householder_rows(A, taus)
+    d_min, d_max = np.inf, 0.0
+    for j in range(m):
+        d = abs(A[j, j])
+        d_min, d_max = min(d_min, d), max(d_max, d)
+    if not d_min > RANK_RTOL * d_max:
+        return FUSED_DEPENDENT
+    Q1 = _householder_q(A, taus, m)
+    coefficient = Q1.T @ (tau_u - tau_c)
+    if not _passive_correction(Q1, passive, tau_u, coefficient):
+        return FUSED_COUPLING
+    tau_out[:] = tau_u - Q1 @ coefficient
+    return FUSED_OK
+
+
+@njit
 def rotated_pidc_kernel(
     M, h, J_c, Jdot_c_v, F_c, joint, tau_u_joint, J, rhs, wrench, use_wrench, tau_0, passive
 ):
@@ -1060,22 +1147,8 @@ def rotated_pidc_kernel(
         for j in range(i, m):
             RF[i] += A[j, i] * F_c[j]
     coefficient = tau_u_t[:m] - (RF + h_t[:m] + eps_1)  # Q₁ᵀ(τ_u − τ_c)
-    n_u = passive.size
-    if n_u:  # pidc_torque_from_basis: B = UᵀQ₁, Bᵀ = Q_t R_t, B⁺ = Q_t R_t⁻ᵀ
-        if m < n_u:
-            return FUSED_COUPLING, tau, lam
-        B = np.empty((n_u, m))
-        y_u = np.empty(n_u)
-        for r in range(n_u):
-            B[r] = Q1[passive[r]]
-        y_u = tau_u[passive] - B @ coefficient
-        taub = np.empty(n_u)
-        _householder_rows(B, taub)  # the columns of Bᵀ are the rows of B
-        for j in range(n_u):
-            if abs(B[j, j]) <= COUPLING_ATOL:
-                return FUSED_COUPLING, tau, lam
-        z = _r_solve_t(B, y_u)  # R_t⁻ᵀ y_u
-        coefficient = coefficient + _householder_q(B, taub, n_u) @ z
+    if not _passive_correction(Q1, passive, tau_u, coefficient):
+        return FUSED_COUPLING, tau, lam
     tau = tau_u - Q1 @ coefficient
     lam = _r_solve(A, tau_u_t[:m] - coefficient - h_t[:m] - eps_1)
     return FUSED_OK, tau, lam

@@ -348,3 +348,34 @@ def test_estimator_forest_equals_drake_points(hand):
         estimator._forest = saved
         for a, b in zip(forest, drake):
             np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_pidc_torque_kernel_matches_lapack_basis_and_status_codes():
+    """pidc_torque_kernel = pidc_torque_from_basis on numpy's QR basis (1e-12 relative).
+
+    Seeded random full-row-rank J_c (12 × 34, six passive coordinates) and the fully actuated
+    case; status codes for non-finite input, dependent rows and rank(B) < n_u.
+    """
+    from systems.contact import pidc_torque_from_basis, pidc_torque_kernel
+
+    rng = np.random.default_rng(31)
+    for passive in (PASSIVE, np.zeros(0, dtype=np.int64)):
+        for _ in range(5):
+            J_c = rng.normal(size=(M_ROWS, D))
+            tau_u, tau_c = rng.normal(size=D), rng.normal(size=D)
+            out = np.empty(D)
+            assert pidc_torque_kernel(J_c, passive, tau_u, tau_c, out) == FUSED_OK
+            Q1 = np.linalg.qr(J_c.T)[0]
+            reference = pidc_torque_from_basis(Q1, passive, Q1.T @ (tau_u - tau_c), tau_u)[0]
+            np.testing.assert_allclose(out, reference, atol=1e-12 * np.abs(reference).max())
+    out = np.empty(D)
+    J_c = rng.normal(size=(M_ROWS, D))
+    bad = J_c.copy()
+    bad[0, 0] = np.nan
+    assert pidc_torque_kernel(bad, PASSIVE, tau_u, tau_c, out) == FUSED_NONFINITE
+    dependent = J_c.copy()
+    dependent[1] = 2.0 * dependent[0]
+    assert pidc_torque_kernel(dependent, PASSIVE, tau_u, tau_c, out) == FUSED_DEPENDENT
+    uncoupled = J_c.copy()
+    uncoupled[:, PASSIVE] = 0.0  # the contacts do not reach the passive coordinates
+    assert pidc_torque_kernel(uncoupled, PASSIVE, tau_u, tau_c, out) == FUSED_COUPLING
