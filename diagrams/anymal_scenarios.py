@@ -42,6 +42,7 @@ through a zero-order hold at that period (a multiple of ``time_step``).
 # No `from __future__ import annotations` here: yaml_load_typed needs real (not string)
 # annotations on the scenario dataclasses.
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,7 +50,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 import models
@@ -348,6 +349,11 @@ class FootContactMonitor(LeafSystem):
             "contact_results",
             AbstractValue.Make(plant.get_contact_results_output_port().Allocate().get_value()),
         )
+        self._per_foot = self.DeclareCacheEntry(
+            "per_foot",
+            ValueProducer(allocate=lambda: AbstractValue.Make(object()), calc=self._calc_per_foot),
+            prerequisites_of_calc={self._contact_results.ticket()},
+        )
         self._foot_forces = self.DeclareVectorOutputPort("foot_forces", 3 * n, self._calc_forces)
         self._normal_forces = self.DeclareVectorOutputPort("normal_forces", n, self._calc_normal)
         self._slip_speeds = self.DeclareVectorOutputPort("slip_speeds", n, self._calc_slip)
@@ -359,28 +365,29 @@ class FootContactMonitor(LeafSystem):
 
     def forces(self, context) -> np.ndarray:
         """F_i (B × 3) [N] on each foot from the environment."""
-        results = self._contact_results.Eval(context)
-        forces = np.zeros((len(self._bodies), 3))
-        for k in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(k)
-            f_Bc_W = info.contact_force()  # on body B, at the contact point
-            for i, body in enumerate(self._bodies):
-                if info.bodyA_index() == body:
-                    forces[i] -= f_Bc_W
-                elif info.bodyB_index() == body:
-                    forces[i] += f_Bc_W
-        return forces
+        return self._per_foot.Eval(context)[0]
 
     def slip_speeds(self, context) -> np.ndarray:
         """Per foot, the largest tangential relative speed of its contact points [m/s]."""
+        return self._per_foot.Eval(context)[1]
+
+    def _calc_per_foot(self, context, value):
+        """(forces B × 3, slip speeds B) in one pass over the point-pair contacts."""
         results = self._contact_results.Eval(context)
+        forces = np.zeros((len(self._bodies), 3))
         speeds = np.zeros(len(self._bodies))
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)
+            f_Bc_W = info.contact_force()  # on body B, at the contact point
+            a, b = info.bodyA_index(), info.bodyB_index()
             for i, body in enumerate(self._bodies):
-                if body in (info.bodyA_index(), info.bodyB_index()):
+                if a == body:
+                    forces[i] -= f_Bc_W
+                elif b == body:
+                    forces[i] += f_Bc_W
+                if body in (a, b):
                     speeds[i] = max(speeds[i], info.slip_speed())
-        return speeds
+        value.set_value((forces, speeds))
 
     def _calc_slip(self, context, output):
         output.SetFromVector(self.slip_speeds(context))
@@ -455,7 +462,7 @@ def MakeAnymalDiagram(
         UnknownNameError: unknown model name.
     """
     from systems.pidc import Contact, PidcConfig, ProjectedInverseDynamicsController
-    from systems.trajectories import CircleSource_
+    from systems.trajectories import CircleSource_, MakeTabulatedReference
 
     if linearization:
         raise ConfigError(
@@ -512,8 +519,11 @@ def MakeAnymalDiagram(
 
     r = scenario.reference
     if r.kind == "circle":
+        # The closed-form circle blended from rest, tabulated at the controller ticks
+        # (MakeTabulatedReference: the exact values there, no Python per simulation step).
+        exact = DiagramBuilder()
         u = np.array([1.0, 0.0, 0.0])
-        circle = builder.AddSystem(
+        circle = exact.AddSystem(
             CircleSource_[float](
                 center=p0 - r.radius * u,  # θ(0) = 0 puts the circle's start at p0
                 radius=r.radius,
@@ -523,9 +533,15 @@ def MakeAnymalDiagram(
             )
         )
         circle.set_name("circle")
-        reference = builder.AddSystem(BlendFromRest(p0, r.ramp_time))
+        blend = exact.AddSystem(BlendFromRest(p0, r.ramp_time))
         for name in ("position", "velocity", "acceleration"):
-            Connect(builder, circle.GetOutputPort(name), reference.GetInputPort(f"{name}_in"))
+            Connect(exact, circle.GetOutputPort(name), blend.GetInputPort(f"{name}_in"))
+            exact.ExportOutput(blend.GetOutputPort(name), name)
+        period = c.period or scenario.time_step
+        count = int(math.ceil((scenario.duration + 1.0) / period)) + 1
+        reference = builder.AddSystem(
+            MakeTabulatedReference(exact.Build(), period * np.arange(count), name="torso_reference")
+        )
         ports = {
             name: reference.GetOutputPort(name) for name in ("position", "velocity", "acceleration")
         }
