@@ -15,11 +15,11 @@ controller:
   law: impedance          # eq. 5.17: F = Λ(...) + K x̃ + D x̃̇
   kp: [1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0]  # K [N/m, N·m/rad]
   kd: [200.0, 200.0, 200.0, 20.0, 20.0, 20.0]        # D [N·s/m, N·m·s/rad]
-  # Nullspace posture PD. A weak K: the plates hold the flange orientation, and the fixed
-  # posture target (default_q) otherwise tips them during the lift and (mass change) carries the
-  # load through the plates' moments. With fingertip: sphere use 400 / 40 (keeps them from
-  # rolling).
-  posture_kp: 5.0        # [1/s²]
+  # Nullspace posture PD. No lift here, so K = 25 (the box's 5 tips the plates in its lift):
+  # its nullspace pole is no longer the slowest mode of the height (K = 5: the error before each
+  # model update was −20.5 / −19.1 / −11.3 mm in the short run, 25: −17.9 / −14.2 / −7.6 mm, the
+  # thirds of the 3 kg the model misses). With fingertip: sphere use 400 / 40.
+  posture_kp: 25.0       # [1/s²]
   posture_kd: 10.0       # [1/s]
 mass_change:
   enabled: true
