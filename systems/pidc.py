@@ -443,6 +443,24 @@ def _rotation_of_quaternion(system_name: str, quat) -> np.ndarray:
     return RotationMatrix(Quaternion(np.asarray(quat, dtype=float) / norm)).matrix()
 
 
+def _world_quaternion_joint_q(plant, body) -> int:
+    """The q index of ``body``'s quaternion_floating joint (world → body frame), else −1."""
+    joints = [
+        plant.get_joint(j)
+        for j in plant.GetJointIndices()
+        if plant.get_joint(j).child_body().index() == body.index()
+    ]
+    if len(joints) != 1 or joints[0].type_name() != "quaternion_floating":
+        return -1
+    joint = joints[0]
+    if (
+        joint.frame_on_parent().index() != plant.world_frame().index()
+        or joint.frame_on_child().index() != body.body_frame().index()
+    ):
+        return -1
+    return joint.position_start()
+
+
 def _free_body_velocity_start(frame) -> int | None:
     body = frame.body()
     if body.is_floating_base_body():
@@ -1070,6 +1088,7 @@ def _make_impl(T, scheme: str):
                         self._object_uncoupled = False
             # Motion: the pose of a free body's own frame has a selection Jacobian.
             self._pose_sel = self._pose_body = self._pose_J = None
+            self._pose_is_object = False
             self._need_positions = (
                 config.constraint == "rigid_grasp"
                 or config.force_direction == "centroid"
@@ -1119,51 +1138,58 @@ def _make_impl(T, scheme: str):
             """The kinematic forest of the fast tick (or None: Drake's calls).
 
             :class:`systems.kinematic_forest.KinematicForest` gives M, h, the contact points'
-            Jacobians, biases and poses in one numba call. Used when the plant is revolute /
-            prismatic trees plus at most the free object (its M, h block then comes from the
-            ``object_model`` input, eqs. 5.13–5.14; the object's pose from its q), the contacts
-            are points and the motion is joint space or the object's pose; the tick equals the
+            Jacobians, biases and poses in one numba call. Used when the plant is a forest the
+            kernel models (revolute/prismatic trees, a floating base) plus at most the free
+            object (its M, h block then comes from the ``object_model`` input, eqs. 5.13–5.14),
+            the contacts are points and the motion is joint space or the pose of a free body
+            (the object, a floating base; its pose from its quaternion q); the tick equals the
             Drake-call tick (tested).
             """
             self._forest = None
             plant = self._plant
-            pose_is_object = self._pose_sel is not None and getattr(self, "_pose_is_object", False)
             if not (self._fast and self._all_points and self.num_contacts):
                 return
-            if not (config.motion == "joint" or pose_is_object):
+            if not (config.motion == "joint" or self._pose_sel is not None):
                 return
             try:
                 forest = KinematicForest.from_plant(plant)
             except UnsupportedForestError:
                 return
             free = list(forest.free_velocity_starts)
-            self._forest_object_q = -1
+            self._forest_object_q = self._forest_pose_q = -1
             if free:
                 body = self._object_body
                 if body is None or free != [self._object_v] or not self._object_uncoupled:
                     return
-                floating = [
-                    plant.get_joint(j)
-                    for j in plant.GetJointIndices()
-                    if plant.get_joint(j).child_body().index() == body.index()
-                ]
-                if len(floating) != 1 or floating[0].type_name() != "quaternion_floating":
+                self._forest_object_q = _world_quaternion_joint_q(plant, body)
+                if self._forest_object_q < 0:
                     return
-                joint = floating[0]
-                if (
-                    joint.frame_on_parent().index() != plant.world_frame().index()
-                    or joint.frame_on_child().index() != body.body_frame().index()
-                ):
+            if self._pose_sel is not None and not self._pose_is_object:
+                self._forest_pose_q = _world_quaternion_joint_q(plant, self._pose_body)
+                if self._forest_pose_q < 0:
                     return
-                self._forest_object_q = joint.position_start()
             frames = [frame for frame, _ in self._frames_offsets]
             offsets = [offset for _, offset in self._frames_offsets]
             self._forest_points = forest.points(frames, offsets)
             self._zero_offsets = np.zeros_like(self._offsets_array)
             self._forest = forest
 
+        def _forest_pose(self, q, q_start, what):
+            """[R | p] (3 × 4) of a quaternion free body from q (ContactError if zero)."""
+            X = np.empty((3, 4))
+            if free_body_pose_kernel(q, q_start, X):
+                raise ContactError(
+                    f"system {self.get_name()!r}, port 'state': the {what}'s quaternion "
+                    f"{q[q_start : q_start + 4].tolist()} is zero or not finite"
+                )
+            return X
+
         def _forest_terms(self, q, v):
-            """(M, h, X_WO, (J, J̇v, X_WP) of all contacts) from the kinematic forest (float)."""
+            """(M, h, X_WO, X_pose, (J, J̇v, X_WP) of all contacts) from the forest (float).
+
+            X_WO: the object's pose (None: no object); X_pose: the pose task's body's when it is
+            not the object (None: none or the object).
+            """
             nv, B = self.nv, self.num_contacts
             M, h = np.zeros((nv, nv)), np.zeros(nv)
             J, Jdot_v, X_WP = np.empty((3 * B, nv)), np.empty(3 * B), np.empty((B, 3, 4))
@@ -1172,16 +1198,12 @@ def _make_impl(T, scheme: str):
                 *self._forest.arrays, q, v, points.bodies, points.p_BP, points.R_BF,
                 M, h, J, Jdot_v, X_WP,
             )  # fmt: skip
-            X_WO = None
+            X_WO = X_pose = None
             if self._forest_object_q >= 0:
-                X_WO = np.empty((3, 4))
-                if free_body_pose_kernel(q, self._forest_object_q, X_WO):
-                    raise ContactError(
-                        f"system {self.get_name()!r}, port 'state': the object's quaternion "
-                        f"{q[self._forest_object_q : self._forest_object_q + 4].tolist()} is zero "
-                        "or not finite"
-                    )
-            return M, h, X_WO, (J, Jdot_v, X_WP)
+                X_WO = self._forest_pose(q, self._forest_object_q, "object")
+            if self._forest_pose_q >= 0:
+                X_pose = self._forest_pose(q, self._forest_pose_q, "pose body")
+            return M, h, X_WO, X_pose, (J, Jdot_v, X_WP)
 
         def _fast_tick(self, context):
             """The float tick of eq. 5.7 in the rotated coordinates of FullRankConstraintBasis.
@@ -1195,11 +1217,11 @@ def _make_impl(T, scheme: str):
             x = self._eval(self._state, context)
             nq = self.nq
             q, v = x[:nq], x[nq:]
-            rows = None  # the contacts' (J, J̇v, X_WP) when the forest computed them
+            rows = X_pose = None  # the contacts' (J, J̇v, X_WP) when the forest computed them
             if self._forest is not None and (
                 self._forest_object_q < 0 or self._object_model.HasValue(context)
             ):
-                M, h, X_WO, rows = self._forest_terms(q, v)
+                M, h, X_WO, X_pose, rows = self._forest_terms(q, v)
             else:
                 plant, pc = self._plant, self._plant_context
                 plant.SetPositionsAndVelocities(pc, x)
@@ -1254,7 +1276,9 @@ def _make_impl(T, scheme: str):
                 tau_u_joint = M @ a + h
             elif self._pose_sel is not None:
                 J = self._pose_J
-                rhs, wrench, error, tau_0 = self._fast_pose_motion(context, q, v, M, h, X_WO)
+                rhs, wrench, error, tau_0 = self._fast_pose_motion(
+                    context, q, v, M, h, X_WO, X_pose
+                )
             else:
                 J, Jdot_v, rhs, wrench, error = self._motion_task(context, self._terms)
                 wrench = self._no_task[1] if wrench is None else wrench
@@ -1424,12 +1448,17 @@ def _make_impl(T, scheme: str):
             given = self._given_normals if all_active else self._given_normals[active]
             return np.where(mask[:, None], radial, given)
 
-        def _fast_pose_motion(self, context, q, v, M, h, X_WO):
-            """(ẍ_cmd, wrench (empty: none), x̃, τ₀) of the free-body pose task (float)."""
+        def _fast_pose_motion(self, context, q, v, M, h, X_WO, X_pose=None):
+            """(ẍ_cmd, wrench (empty: none), x̃, τ₀) of the free-body pose task (float).
+
+            X_WO: the object's pose; X_pose: the pose body's (the forest's), else Drake's.
+            """
             ports = self._reference_list
             p_ref, v_ref, a_ref, quat = (port.EvalBasicVector(context).value() for port in ports)
             if self._pose_is_object:
                 X = X_WO
+            elif X_pose is not None:
+                X = X_pose
             else:
                 X = self._plant.EvalBodyPoseInWorld(self._plant_context, self._pose_body)
                 X = X.GetAsMatrix34()
