@@ -1004,6 +1004,20 @@ def _r_solve_t(A, b):
 
 
 @njit
+def _qr_of_rows(J_c):
+    """(A, τ, min |R_jj|, max |R_jj|): :func:`_householder_rows` of a copy of J_c (m × D)."""
+    m = J_c.shape[0]
+    A = J_c.copy()
+    taus = np.empty(m)
+    _householder_rows(A, taus)
+    d_min, d_max = np.inf, 0.0
+    for j in range(m):
+        d = abs(A[j, j])
+        d_min, d_max = min(d_min, d), max(d_max, d)
+    return A, taus, d_min, d_max
+
+
+@njit
 def _passive_correction(Q1, passive, tau_u, coefficient):
     """In place c ← c + B⁺y_u of eq. 5.7 (:func:`pidc_torque_from_basis`, numba).
 
@@ -1045,13 +1059,7 @@ def pidc_torque_kernel(J_c, passive, tau_u, tau_c, tau_out):
         return FUSED_NONFINITE
     if not (m and m <= D):
         return FUSED_DEPENDENT
-    A = J_c.copy()
-    taus = np.empty(m)
-    _householder_rows(A, taus)
-    d_min, d_max = np.inf, 0.0
-    for j in range(m):
-        d = abs(A[j, j])
-        d_min, d_max = min(d_min, d), max(d_max, d)
+    A, taus, d_min, d_max = _qr_of_rows(J_c)
     if not d_min > RANK_RTOL * d_max:
         return FUSED_DEPENDENT
     Q1 = _householder_q(A, taus, m)
@@ -1097,13 +1105,7 @@ def rotated_pidc_kernel(
     lam = np.zeros(m)
     if not np.isfinite(J_c).all():
         return FUSED_NONFINITE, tau, lam
-    A = J_c.copy()
-    taus = np.empty(m)
-    _householder_rows(A, taus)
-    d_min, d_max = np.inf, 0.0
-    for j in range(m):
-        d = abs(A[j, j])
-        d_min, d_max = min(d_min, d), max(d_max, d)
+    A, taus, d_min, d_max = _qr_of_rows(J_c)
     if not math.isfinite(d_max):
         return FUSED_NONFINITE, tau, lam
     if not (m and m <= D and d_min > RANK_RTOL * d_max):
