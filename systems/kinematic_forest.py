@@ -1,10 +1,10 @@
 """A numba "kinematic forest": M, h, point Jacobians and poses of revolute/prismatic trees.
 
-One compiled call computes what a controller tick of a fixed-base (or free-object) robot asks
-Drake for in ~15 separate calls: the joint-space mass matrix M(q), the bias h(q, v) =
-C(q, v) v − τ_g(q) (thesis eq. 2.9), and for a set of points P fixed on the bodies the
-translational Jacobians J_P (world frame, w.r.t. v), the bias accelerations J̇_P v and the
-poses X_WP. The arrays are extracted once from a float ``MultibodyPlant``
+One compiled call computes what a controller tick of a fixed-base (or free-object, or
+floating-base) robot asks Drake for in ~15 separate calls: the joint-space mass matrix M(q),
+the bias h(q, v) = C(q, v) v − τ_g(q) (thesis eq. 2.9), and for a set of points P fixed on
+the bodies the translational Jacobians J_P (world frame, w.r.t. v), the bias accelerations
+J̇_P v and the poses X_WP. The arrays are extracted once from a float ``MultibodyPlant``
 (:meth:`KinematicForest.from_plant`); at run time the kernels do not call Drake.
 
 Algorithms (Featherstone, "Rigid Body Dynamics Algorithms", Springer 2008):
@@ -32,10 +32,25 @@ The forest (what :meth:`KinematicForest.from_plant` accepts):
   body's **node** (its spatial inertia is merged into the node's, its frame is a fixed offset
   in the node frame); a body welded (directly or through other welds) to the world is static
   and belongs to node 0, the world;
-- free bodies (``quaternion_floating`` / ``rpy_floating`` joint to the world) are allowed only
-  when no other body is attached to them; their six velocities are the caller's "free DoFs"
+- free bodies (``quaternion_floating`` / ``rpy_floating`` joint to the world) with no other
+  body attached: their six velocities are the caller's "free DoFs"
   (:attr:`KinematicForest.free_velocity_starts`): the kernels leave their rows/columns of M and
   h untouched and write zero Jacobian columns for them;
+- a **floating base** (ANYmal's torso): a ``quaternion_floating`` or ``rpy_floating`` joint
+  from the world frame to the body frame B of a body with bodies attached is a 6-DoF node
+  (:data:`FLOATING` / :data:`RPY_FLOATING`, node frame N = B) with Drake's coordinates:
+  q = [qw, qx, qy, qz, x, y, z] (R_WB of the quaternion normalized, as Drake's rotation of a
+  non-unit quaternion) or [roll, pitch, yaw, x, y, z] (R_WB = Rz(yaw) Ry(pitch) Rx(roll)),
+  p_WBo = (x, y, z), and v = [ω_WB; v_WBo], both in W (q̇ ≠ v; the kernels only use v). In
+  the absolute coordinates below its 6 × 6 motion subspace is S = [[1, 0], [[p_WBo]ₓ, 1]]
+  (v_Wo = v_WBo + p_WBo × ω) with Ṡ v = [0; v_WBo × ω]; its CRBA block is Sᵀ I^c S, the
+  block coupling it with a DoF i below it (subspace S_i) is Sᵀ I^c_i S_i, its generalized force
+  Sᵀ f = [n_Bo; f] (the moment about Bo). The base's tree is evaluated as if Bo were at Wo
+  (M, h, J and J̇v do not depend on the base position; the tree's point positions are shifted
+  back by p_WBo), so the rounding errors of the absolute coordinates (∝ m |p|²) do not grow
+  with the distance from Wo. Its angular / translational joint damping (one coefficient
+  each) is treated as the 1-DoF joints' damping. A floating joint with another
+  parent frame (an offset frame on the world) or child frame than the body frame is refused;
 - actuators' reflected rotor inertia ρ·g² (``JointActuator.calc_reflected_inertia``) is added
   exactly to M's diagonal, as Drake's ``CalcMassMatrix`` does;
 - joint damping D: Drake's ``CalcBiasTerm`` (and therefore h of :mod:`systems.model_terms`)
@@ -46,29 +61,33 @@ The forest (what :meth:`KinematicForest.from_plant` accepts):
 - the only force element allowed is the ``UniformGravityFieldElement``, enabled for every model
   instance; gravity g_W is ``plant.gravity_field().gravity_vector()`` [m/s²].
 
-Anything else — a floating base with bodies attached (ANYmal), ball/universal/planar/screw
-joints, reversed moving joints, kinematic loops, other force elements — raises
-:class:`UnsupportedForestError` naming the joint, body or element. Parameters (body inertias,
-frame offsets, damping, rotor inertias) are read from the context passed to ``from_plant`` (by
-default the plant's default context) at extraction time; a later change of a context parameter
-needs a new forest.
+Anything else — a floating joint not between the world frame and a body frame,
+ball/universal/planar/screw joints, reversed moving joints, kinematic loops, other force
+elements — raises :class:`UnsupportedForestError` naming the joint, body or element.
+Parameters (body inertias, frame offsets, damping, rotor inertias) are read from the context
+passed to ``from_plant`` (by default the plant's default context) at extraction time; a later
+change of a context parameter needs a new forest.
 
-Node frames. Each moving node has a frame N: the joint's child frame M, rotated (fixed) so that
-its z axis is the joint axis, X_PN(q) = X_PF' · Rz(q) (revolute) or X_PF' · [I | z q]
-(prismatic), where P is the parent node's frame and F' Drake's parent-side joint frame F with
-the same rotation. N is **not** a Drake frame: points and frames are converted with
-:meth:`KinematicForest.point` / :meth:`KinematicForest.rotation` (or
-:meth:`KinematicForest.points`), which give p_NP [m] and R_NF of a Drake frame F (the
-kernels call the node frame B: their arguments ``points_B`` = p_BP and ``R_BF``; their
-``X_WP_out`` is [R_WF | p_WP], the pose of F shifted to P, as ``frame.CalcPoseInWorld``).
+Node frames. A floating base's node frame is its body frame B. Each 1-DoF node has a frame
+N: the joint's child frame M, rotated (fixed) so that its z axis is the joint axis, X_PN(q) =
+X_PF' · Rz(q) (revolute) or X_PF' · [I | z q] (prismatic), where P is the parent node's frame
+and F' Drake's parent-side joint frame F with the same rotation. N is **not** a Drake frame:
+points and frames are converted with :meth:`KinematicForest.point` /
+:meth:`KinematicForest.rotation` (or :meth:`KinematicForest.points`), which give p_NP [m] and
+R_NF of a Drake frame F (the kernels call the node frame B: their arguments ``points_B`` =
+p_BP and ``R_BF``; their ``X_WP_out`` is [R_WF | p_WP], the pose of F shifted to P, as
+``frame.CalcPoseInWorld``).
 
 Array layout (explicit arguments of the kernels; ``forest.arrays`` is the tuple of the first
 four): ``nodes_i`` (n × 4 int64, columns :data:`PARENT`, :data:`JOINT_TYPE`, :data:`Q_INDEX`,
-:data:`V_INDEX`; node 0 is the world, parents precede children), ``nodes_f`` (n ×
-:data:`NODE_FLOAT_SIZE` float64: R_PF' row-major, p_PF' [m], mass [kg], p_NNcm [m], central
-inertia I_Ncm_N [kg·m²] row-major, reflected inertia, damping), ``gravity_W`` (3) [m/s²] and a
-scratch array ``work`` (n × :data:`WORK_SIZE`). One ``work`` array must not be used by two
-threads at once (:meth:`KinematicForest.workspace` makes another).
+:data:`V_INDEX`; node 0 is the world, parents precede children; a floating base's Q_INDEX /
+V_INDEX are its first position / velocity, its parent is 0), ``nodes_f`` (n ×
+:data:`NODE_FLOAT_SIZE` float64: R_PF' row-major, p_PF' [m] (identity / zero, unused, for a
+floating base), mass [kg], p_NNcm [m], central inertia I_Ncm_N [kg·m²] row-major, reflected
+inertia, damping (a floating base's angular one), a floating base's translational damping),
+``gravity_W`` (3) [m/s²] and a scratch array ``work`` (n × :data:`WORK_SIZE`). One ``work``
+array must not be used by two threads at once (:meth:`KinematicForest.workspace` makes
+another).
 """
 
 from __future__ import annotations
@@ -87,14 +106,16 @@ from systems.errors import ModelError
 # ---------------------------------------------------------------------------------------------
 # Columns of nodes_i (int64).
 PARENT = 0  # parent node (−1 for node 0, the world)
-JOINT_TYPE = 1  # WORLD, REVOLUTE or PRISMATIC
-Q_INDEX = 2  # index of the joint's position in the plant's q (−1: none)
-V_INDEX = 3  # index of the joint's velocity in the plant's v (−1: none)
+JOINT_TYPE = 1  # WORLD, REVOLUTE, PRISMATIC, FLOATING or RPY_FLOATING
+Q_INDEX = 2  # index of the joint's (first) position in the plant's q (−1: none)
+V_INDEX = 3  # index of the joint's (first) velocity in the plant's v (−1: none)
 NODE_INT_SIZE = 4
 
 WORLD = 0
 REVOLUTE = 1
 PRISMATIC = 2
+FLOATING = 3  # 6-DoF base, Drake's quaternion_floating: q = [qw qx qy qz x y z], v = [ω_W; v_WBo]
+RPY_FLOATING = 4  # 6-DoF base, Drake's rpy_floating: q = [roll pitch yaw x y z], v as FLOATING
 
 # Columns of nodes_f (float64).
 _R_PF = 0  # 9: R_PF', row-major (F': the joint's parent-side frame with z = joint axis)
@@ -103,25 +124,130 @@ _MASS = 12  # node mass [kg] (the joint's child body and everything welded to it
 _COM = 13  # 3: p_NoNcm_N [m]
 _I_CM = 16  # 9: I_Ncm_N, the central rotational inertia [kg·m²], row-major
 _REFLECTED = 25  # reflected rotor inertia ρ·g² [kg·m²] (revolute) or [kg] (prismatic)
-_DAMPING = 26  # viscous joint damping [N·m·s/rad] / [N·s/m] (0 unless include_damping)
-NODE_FLOAT_SIZE = 27
+_DAMPING = 26  # viscous joint damping [N·m·s/rad] / [N·s/m] (0 unless include_damping);
+#                a floating base's angular damping [N·m·s] (on ω)
+_DAMPING_T = 27  # a floating base's translational damping [N·s/m] (on v_WBo)
+NODE_FLOAT_SIZE = 28
 
 # Columns of the scratch array (per node).
 _W_R = 0  # 9: R_WN row-major
-_W_P = 9  # 3: p_WNo [m]
-_W_S = 12  # 6: motion subspace S = [ω; v_Wo] per unit joint rate, about Wo, in W
+_W_P = 9  # 3: p_WNo [m] (in a floating base's tree: p_WNo − p_WBo, see _W_SHIFT)
+_W_S = 12  # 6: motion subspace S = [ω; v_Wo] per unit joint rate, about Wo, in W (1-DoF)
 _W_V = 18  # 6: spatial velocity V_WN = [ω_WN [rad/s]; v_Wo [m/s]]
 _W_A = 24  # 6: spatial acceleration with q̈ = 0, base acceleration [0; −g_W]
 _W_F = 30  # 6: RNEA force [n_Wo [N·m]; f [N]], then the subtree's
 _W_IC = 36  # 13: (composite) spatial inertia about Wo in W: m, m·p_WoNcm, I_Wo (row-major)
 _W_RF = 49  # 9: R_WF' row-major (temporary)
 _W_TMP = 58  # 6: temporary spatial vector (I V in the RNEA, I^c S in the CRBA)
-WORK_SIZE = 64
+_W_X = 64  # 6: temporary motion vector (a column of a floating base's S in the CRBA)
+_W_Y = 70  # 6: temporary (Sᵀ I^c S_a of a floating base in the CRBA)
+_W_SHIFT = 76  # 3: a floating base's p_WBo [m] (its tree is computed with Bo at Wo)
+WORK_SIZE = 79
 
 
 # ---------------------------------------------------------------------------------------------
 # Kernels
 # ---------------------------------------------------------------------------------------------
+@njit
+def _quaternion_rotation(w, x, y, z):
+    """R (9, row-major) of the quaternion (w, x, y, z) normalized (Drake's RotationMatrix(q)).
+
+    R = 1 + 2/|q|² (w [v]ₓ + [v]ₓ²) with v = (x, y, z); no check (|q| > 0 is the caller's).
+    """
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return (
+        1.0 - s * (y * y + z * z),
+        s * (x * y - w * z),
+        s * (x * z + w * y),
+        s * (x * y + w * z),
+        1.0 - s * (x * x + z * z),
+        s * (y * z - w * x),
+        s * (x * z - w * y),
+        s * (y * z + w * x),
+        1.0 - s * (x * x + y * y),
+    )
+
+
+@njit
+def _rpy_rotation(roll, pitch, yaw):
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (9, row-major), Drake's ``RollPitchYaw`` rotation."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+        -sp,
+        cp * sr,
+        cp * cr,
+    )
+
+
+@njit
+def _floating_kinematics(nodes_i, q, v, work, i):
+    """R_WB and V = [ω; v_WBo + p × ω] of a floating base i (its parent: the world), p = 0.
+
+    The base's 6 × 6 motion subspace S = [[1, 0], [[p]ₓ, 1]] (about Wo, in W) maps Drake's
+    v = [ω_WB; v_WBo] (both in W) to the spatial velocity; it is not stored (the kernels
+    build its columns from p = work[i, _W_P:]). The base's tree is computed with Bo at Wo
+    (p = 0; p_WBo is kept in work[i, _W_SHIFT:] and added to the tree's point positions):
+    M, h, J and J̇v do not depend on the base position, and the rounding errors of the
+    absolute coordinates (∝ m |p|²) then do not grow with the distance from Wo.
+    """
+    qs = nodes_i[i, Q_INDEX]
+    vs = nodes_i[i, V_INDEX]
+    if nodes_i[i, JOINT_TYPE] == FLOATING:
+        R = _quaternion_rotation(q[qs], q[qs + 1], q[qs + 2], q[qs + 3])
+        o = qs + 4
+    else:  # RPY_FLOATING
+        R = _rpy_rotation(q[qs], q[qs + 1], q[qs + 2])
+        o = qs + 3
+    for k in range(9):
+        work[i, _W_R + k] = R[k]
+    for k in range(3):
+        work[i, _W_SHIFT + k] = q[o + k]
+        work[i, _W_P + k] = 0.0
+    for k in range(6):
+        work[i, _W_S + k] = 0.0
+        work[i, _W_V + k] = v[vs + k]  # p = 0: v_Wo = v_WBo
+
+
+@njit
+def _add_tree_shift(nodes_i, work, k, out, o):
+    """out[o:o + 3] += p_WBo of the floating base at the root of node k's tree (if any)."""
+    r = k
+    while r > 0 and nodes_i[r, PARENT] > 0:
+        r = nodes_i[r, PARENT]
+    if r > 0 and nodes_i[r, JOINT_TYPE] >= FLOATING:
+        for c in range(3):
+            out[o + c] += work[r, _W_SHIFT + c]
+
+
+@njit
+def _floating_transpose_into(F, o, x0, x1, x2, out, k):
+    """out[k:k + 6] = Sᵀ F[o:o + 6] for a floating base at p = x: [n − x × f; f].
+
+    The moment of the force [n_Wo; f] about Bo, then the force (the base's generalized force).
+    """
+    f0, f1, f2 = F[o + 3], F[o + 4], F[o + 5]
+    out[k] = F[o] - (x1 * f2 - x2 * f1)
+    out[k + 1] = F[o + 1] - (x2 * f0 - x0 * f2)
+    out[k + 2] = F[o + 2] - (x0 * f1 - x1 * f0)
+    out[k + 3] = f0
+    out[k + 4] = f1
+    out[k + 5] = f2
+
+
+@njit
+def _num_dofs(nodes_i, i):
+    """Velocities of node i: 6 for a floating base, else 1."""
+    return 6 if nodes_i[i, JOINT_TYPE] >= FLOATING else 1
+
+
 @njit
 def _forward_kinematics(nodes_i, nodes_f, q, v, work):
     """Poses, motion subspaces and spatial velocities of every node (in ``work``)."""
@@ -132,6 +258,9 @@ def _forward_kinematics(nodes_i, nodes_f, q, v, work):
     work[0, _W_R + 4] = 1.0
     work[0, _W_R + 8] = 1.0
     for i in range(1, n):
+        if nodes_i[i, JOINT_TYPE] >= FLOATING:
+            _floating_kinematics(nodes_i, q, v, work, i)
+            continue
         p = nodes_i[i, PARENT]
         # R_WF' = R_WP R_PF', p_WF = p_WP + R_WP p_PF
         for r in range(3):
@@ -245,6 +374,29 @@ def _point_pose(work, k, p_BP, R_BF, p_WP_out, R_WF_out):
 
 
 @njit
+def _floating_mass_block(work, i, vi, M_out):
+    """M[vi:vi + 6, vi:vi + 6] = Sᵀ I^c S of floating base i (I^c: its composite inertia).
+
+    Column a: F = I^c S_a (S_a = [e_a; p × e_a] for ω, [0; e_a] for v_WBo, p = work[i, _W_P:],
+    0 in the shifted tree), then Sᵀ F; the lower triangle is mirrored (exactly symmetric).
+    """
+    x0, x1, x2 = work[i, _W_P], work[i, _W_P + 1], work[i, _W_P + 2]
+    for a in range(6):
+        for k in range(6):
+            work[i, _W_X + k] = 0.0
+        work[i, _W_X + a] = 1.0
+        if a < 3:
+            _cross_into(
+                x0, x1, x2, work[i, _W_X], work[i, _W_X + 1], work[i, _W_X + 2], work[i], _W_X + 3
+            )
+        _inertia_times(work[i], _W_IC, work[i, _W_X : _W_X + 6], work[i], _W_TMP)
+        _floating_transpose_into(work[i], _W_TMP, x0, x1, x2, work[i], _W_Y)
+        for c in range(a, 6):
+            M_out[vi + c, vi + a] = work[i, _W_Y + c]
+            M_out[vi + a, vi + c] = work[i, _W_Y + c]
+
+
+@njit
 def forest_dynamics_kernel(
     nodes_i,
     nodes_f,
@@ -274,7 +426,8 @@ def forest_dynamics_kernel(
         nodes_f: float node table (n × NODE_FLOAT_SIZE), :attr:`KinematicForest.nodes_f`.
         gravity_W: g_W (3) [m/s²].
         work: scratch (n × WORK_SIZE), overwritten.
-        q: the plant's positions (nq) [rad, m] (free bodies' entries ignored).
+        q: the plant's positions (nq) [rad, m] (free bodies' entries ignored; a floating
+            base's quaternion must be nonzero — :func:`free_body_pose_kernel` checks it).
         v: the plant's velocities (nv) [rad/s, m/s].
         point_bodies: forest node of each point (int64, b).
         points_B: p_NP of each point in its node frame (b × 3) [m].
@@ -294,16 +447,22 @@ def forest_dynamics_kernel(
     # Forward pass of the RNEA: A_i = A_p + V_i ×ₘ S_i q̇_i, f_i = I_i A_i + V_i ×* I_i V_i.
     for i in range(1, n):
         p = nodes_i[i, PARENT]
-        qd = v[nodes_i[i, V_INDEX]]
+        vi = nodes_i[i, V_INDEX]
         w0, w1, w2 = work[i, _W_V], work[i, _W_V + 1], work[i, _W_V + 2]
         u0, u1, u2 = work[i, _W_V + 3], work[i, _W_V + 4], work[i, _W_V + 5]
-        s0, s1, s2 = work[i, _W_S] * qd, work[i, _W_S + 1] * qd, work[i, _W_S + 2] * qd
-        t0, t1, t2 = work[i, _W_S + 3] * qd, work[i, _W_S + 4] * qd, work[i, _W_S + 5] * qd
         for k in range(6):
             work[i, _W_A + k] = work[p, _W_A + k]
-        _cross_into(w0, w1, w2, s0, s1, s2, work[i], _W_A)
-        _cross_into(w0, w1, w2, t0, t1, t2, work[i], _W_A + 3)
-        _cross_into(u0, u1, u2, s0, s1, s2, work[i], _W_A + 3)
+        if nodes_i[i, JOINT_TYPE] >= FLOATING:
+            # Ṡ v = [0; v_WBo × ω] (S depends on p_WBo, ṗ_WBo = v_WBo); V ×ₘ S v = V ×ₘ V = 0.
+            # Check: the base origin's bias acceleration a_Wo + ω̇ × p + ω × v_WBo is 0.
+            _cross_into(v[vi + 3], v[vi + 4], v[vi + 5], w0, w1, w2, work[i], _W_A + 3)
+        else:
+            qd = v[vi]
+            s0, s1, s2 = work[i, _W_S] * qd, work[i, _W_S + 1] * qd, work[i, _W_S + 2] * qd
+            t0, t1, t2 = work[i, _W_S + 3] * qd, work[i, _W_S + 4] * qd, work[i, _W_S + 5] * qd
+            _cross_into(w0, w1, w2, s0, s1, s2, work[i], _W_A)
+            _cross_into(w0, w1, w2, t0, t1, t2, work[i], _W_A + 3)
+            _cross_into(u0, u1, u2, s0, s1, s2, work[i], _W_A + 3)
         # Spatial inertia about Wo in W: c_W = p_WNo + R_WN c_N, Ī = R I_cm Rᵀ + m(|c|²1 − ccᵀ).
         m = nodes_f[i, _MASS]
         base = _W_IC
@@ -357,7 +516,14 @@ def forest_dynamics_kernel(
     for i in range(n - 1, 0, -1):
         p = nodes_i[i, PARENT]
         vi = nodes_i[i, V_INDEX]
-        h_out[vi] = _dot6(work[i], _W_S, work[i], _W_F) + nodes_f[i, _DAMPING] * v[vi]
+        if nodes_i[i, JOINT_TYPE] >= FLOATING:
+            x0, x1, x2 = work[i, _W_P], work[i, _W_P + 1], work[i, _W_P + 2]
+            _floating_transpose_into(work[i], _W_F, x0, x1, x2, h_out, vi)
+            for k in range(3):
+                h_out[vi + k] += nodes_f[i, _DAMPING] * v[vi + k]
+                h_out[vi + 3 + k] += nodes_f[i, _DAMPING_T] * v[vi + 3 + k]
+        else:
+            h_out[vi] = _dot6(work[i], _W_S, work[i], _W_F) + nodes_f[i, _DAMPING] * v[vi]
         if p > 0:
             for k in range(6):
                 work[p, _W_F + k] += work[i, _W_F + k]
@@ -368,17 +534,39 @@ def forest_dynamics_kernel(
         vi = nodes_i[i, V_INDEX]
         for j in range(1, n):
             M_out[vi, nodes_i[j, V_INDEX]] = 0.0
+    has_floating = False
+    for j in range(1, n):  # a floating base's other five rows and columns
+        if nodes_i[j, JOINT_TYPE] < FLOATING:
+            continue
+        has_floating = True
+        vj = nodes_i[j, V_INDEX]
+        for i in range(1, n):
+            vi = nodes_i[i, V_INDEX]
+            for a in range(_num_dofs(nodes_i, i)):
+                for c in range(1, 6):
+                    M_out[vj + c, vi + a] = 0.0
+                    M_out[vi + a, vj + c] = 0.0
     for i in range(1, n):
         vi = nodes_i[i, V_INDEX]
+        if nodes_i[i, JOINT_TYPE] >= FLOATING:
+            _floating_mass_block(work, i, vi, M_out)
+            continue  # a floating base's parent is the world: no ancestors
         F = work[i, _W_TMP : _W_TMP + 6]
         _inertia_times(work[i], _W_IC, work[i, _W_S : _W_S + 6], F, 0)
         M_out[vi, vi] = _dot6(work[i], _W_S, F, 0) + nodes_f[i, _REFLECTED]
         j = nodes_i[i, PARENT]
         while j > 0:
             vj = nodes_i[j, V_INDEX]
-            value = _dot6(work[j], _W_S, F, 0)
-            M_out[vi, vj] = value
-            M_out[vj, vi] = value
+            if nodes_i[j, JOINT_TYPE] >= FLOATING:  # the 6 × 1 block S_jᵀ F
+                x0, x1, x2 = work[j, _W_P], work[j, _W_P + 1], work[j, _W_P + 2]
+                _floating_transpose_into(F, 0, x0, x1, x2, work[i], _W_Y)
+                for c in range(6):
+                    M_out[vi, vj + c] = work[i, _W_Y + c]
+                    M_out[vj + c, vi] = work[i, _W_Y + c]
+            else:
+                value = _dot6(work[j], _W_S, F, 0)
+                M_out[vi, vj] = value
+                M_out[vj, vi] = value
             j = nodes_i[j, PARENT]
     # Points: X_WP, J_WP (columns of the ancestors' DoFs), J̇v = a_WP with v̇ = 0.
     for b in range(point_bodies.shape[0]):
@@ -391,10 +579,25 @@ def forest_dynamics_kernel(
         j = k
         while j > 0:
             vj = nodes_i[j, V_INDEX]
-            a0, a1, a2 = work[j, _W_S], work[j, _W_S + 1], work[j, _W_S + 2]
-            J_out[3 * b, vj] = work[j, _W_S + 3] + a1 * x2 - a2 * x1
-            J_out[3 * b + 1, vj] = work[j, _W_S + 4] + a2 * x0 - a0 * x2
-            J_out[3 * b + 2, vj] = work[j, _W_S + 5] + a0 * x1 - a1 * x0
+            if nodes_i[j, JOINT_TYPE] >= FLOATING:
+                # v_WP = v_WBo + ω × r with r = p_WP − p_WBo: columns [−[r]ₓ | 1].
+                r0 = x0 - work[j, _W_P]
+                r1 = x1 - work[j, _W_P + 1]
+                r2 = x2 - work[j, _W_P + 2]
+                J_out[3 * b, vj + 1] = r2
+                J_out[3 * b, vj + 2] = -r1
+                J_out[3 * b + 1, vj] = -r2
+                J_out[3 * b + 1, vj + 2] = r0
+                J_out[3 * b + 2, vj] = r1
+                J_out[3 * b + 2, vj + 1] = -r0
+                J_out[3 * b, vj + 3] = 1.0
+                J_out[3 * b + 1, vj + 4] = 1.0
+                J_out[3 * b + 2, vj + 5] = 1.0
+            else:
+                a0, a1, a2 = work[j, _W_S], work[j, _W_S + 1], work[j, _W_S + 2]
+                J_out[3 * b, vj] = work[j, _W_S + 3] + a1 * x2 - a2 * x1
+                J_out[3 * b + 1, vj] = work[j, _W_S + 4] + a2 * x0 - a0 * x2
+                J_out[3 * b + 2, vj] = work[j, _W_S + 5] + a0 * x1 - a1 * x0
             j = nodes_i[j, PARENT]
         # a_WP = a_Wo + ω̇ × p + ω × v_WP with the bias acceleration A − [0; −g] of the body.
         w0, w1, w2 = work[k, _W_V], work[k, _W_V + 1], work[k, _W_V + 2]
@@ -411,6 +614,8 @@ def forest_dynamics_kernel(
         Jdot_v_out[3 * b + 2] = (
             work[k, _W_A + 5] + gravity_W[2] + e0 * x1 - e1 * x0 + w0 * vp1 - w1 * vp0
         )
+        if has_floating:
+            _add_tree_shift(nodes_i, work, k, X_WP_out[b, :, 3], 0)
 
 
 @njit
@@ -436,6 +641,9 @@ def forest_points_kernel(
     (v_WP = J_WP v, free DoFs excluded), ``R_WF_out`` (b × 3 × 3).
     """
     _forward_kinematics(nodes_i, nodes_f, q, v, work)
+    has_floating = False
+    for i in range(1, nodes_i.shape[0]):
+        has_floating = has_floating or nodes_i[i, JOINT_TYPE] >= FLOATING
     for b in range(point_bodies.shape[0]):
         k = point_bodies[b]
         _point_pose(work, k, points_B[b], R_BF[b], p_WP_out[b], R_WF_out[b])
@@ -444,13 +652,16 @@ def forest_points_kernel(
         v_WP_out[b, 0] = work[k, _W_V + 3] + w1 * x2 - w2 * x1
         v_WP_out[b, 1] = work[k, _W_V + 4] + w2 * x0 - w0 * x2
         v_WP_out[b, 2] = work[k, _W_V + 5] + w0 * x1 - w1 * x0
+        if has_floating:
+            _add_tree_shift(nodes_i, work, k, p_WP_out[b], 0)
 
 
 @njit
 def free_body_pose_kernel(q, q_start, X_out):
     """[R_WB | p_WB] (3 × 4) of a quaternion free body from its q (w, x, y, z, p) (numba).
 
-    For Drake's ``quaternion_floating`` joint between the world frame and the body frame: the
+    For Drake's ``quaternion_floating`` joint between the world frame and the body frame (a
+    free body or a :data:`FLOATING` base, the same R_WB as the dynamics kernel): the
     quaternion normalized, as Drake's rotation matrix of a non-unit quaternion. Returns 1 (X_out
     not written) for a (numerically) zero or non-finite quaternion, else 0.
     """
@@ -458,17 +669,10 @@ def free_body_pose_kernel(q, q_start, X_out):
     norm2 = w * w + x * x + y * y + z * z
     if not (norm2 > 1e-18 and norm2 < 1e300):
         return 1
-    s = 2.0 / norm2
-    X_out[0, 0] = 1.0 - s * (y * y + z * z)
-    X_out[0, 1] = s * (x * y - w * z)
-    X_out[0, 2] = s * (x * z + w * y)
-    X_out[1, 0] = s * (x * y + w * z)
-    X_out[1, 1] = 1.0 - s * (x * x + z * z)
-    X_out[1, 2] = s * (y * z - w * x)
-    X_out[2, 0] = s * (x * z - w * y)
-    X_out[2, 1] = s * (y * z + w * x)
-    X_out[2, 2] = 1.0 - s * (x * x + y * y)
+    R = _quaternion_rotation(w, x, y, z)
     for i in range(3):
+        for j in range(3):
+            X_out[i, j] = R[3 * i + j]
         X_out[i, 3] = q[q_start + 4 + i]
     return 0
 
@@ -492,6 +696,7 @@ class UnsupportedForestError(ModelError):
 
 FREE_JOINT_TYPES = ("quaternion_floating", "rpy_floating")
 MOVING_JOINT_TYPES = {"revolute": REVOLUTE, "prismatic": PRISMATIC}
+FLOATING_JOINT_TYPES = {"quaternion_floating": FLOATING, "rpy_floating": RPY_FLOATING}
 
 
 @dataclass(frozen=True)
@@ -531,6 +736,19 @@ def _body_name(body) -> str:
     return f"body {body.name()!r}"
 
 
+def _joint_damping(joint, context, include_damping: bool) -> np.ndarray:
+    """The joint's damping vector (one entry per velocity); ≠ 0 needs ``include_damping``."""
+    damping = np.asarray(joint.GetDampingVector(context), dtype=float)
+    if np.any(damping != 0.0) and not include_damping:
+        shown = f"{damping[0]:g}" if damping.size == 1 else str(damping.tolist())
+        raise UnsupportedForestError(
+            _joint_name(joint),
+            f"damping {shown} ≠ 0 (Drake's bias term excludes it); pass include_damping=True "
+            "to add D v to h",
+        )
+    return damping
+
+
 def _inverse(X: np.ndarray) -> np.ndarray:
     """Inverse of a 4×4 rigid transform."""
     inverse = np.eye(4)
@@ -540,7 +758,7 @@ def _inverse(X: np.ndarray) -> np.ndarray:
 
 
 class KinematicForest:
-    """Revolute/prismatic trees welded to the world, extracted from a float MultibodyPlant.
+    """Revolute/prismatic trees on the world or a floating base, from a float MultibodyPlant.
 
     See the module docstring for what is supported, the node frames and the array layout.
     Build with :meth:`from_plant`; call the kernels as
@@ -552,7 +770,10 @@ class KinematicForest:
         nv: the plant's number of velocities.
         free_velocity_starts: v index of each free body's six velocities (the caller's DoFs).
         free_position_starts: q index of each free body's positions.
-        forest_velocities: v indices of the forest DoFs (in node order).
+        forest_velocities: v indices of the forest DoFs (in node order; a floating base's 6).
+        floating_velocity_starts: v index of each floating base's six velocities [ω; v_WBo].
+        floating_position_starts: q index of each floating base's positions (its pose:
+            :func:`free_body_pose_kernel` for a quaternion base).
         nodes_i: int node table (n × NODE_INT_SIZE).
         nodes_f: float node table (n × NODE_FLOAT_SIZE).
         gravity_W: g_W (3) [m/s²].
@@ -580,7 +801,17 @@ class KinematicForest:
         self.gravity_W = gravity_W
         self.free_velocity_starts = free_velocity_starts
         self.free_position_starts = free_position_starts
-        self.forest_velocities = nodes_i[1:, V_INDEX].copy()
+        self.forest_velocities = np.array(
+            [
+                nodes_i[k, V_INDEX] + d
+                for k in range(1, len(nodes_i))
+                for d in range(6 if nodes_i[k, JOINT_TYPE] >= FLOATING else 1)
+            ],
+            dtype=np.int64,
+        )
+        floating = [k for k in range(1, len(nodes_i)) if nodes_i[k, JOINT_TYPE] >= FLOATING]
+        self.floating_velocity_starts = [int(nodes_i[k, V_INDEX]) for k in floating]
+        self.floating_position_starts = [int(nodes_i[k, Q_INDEX]) for k in floating]
         self._body_nodes = body_nodes
         self._X_NB = X_NB  # body index → 4×4 pose of the Drake body frame in its node frame
         self._free_bodies = free_bodies
@@ -656,10 +887,12 @@ class KinematicForest:
             for body in (joint.parent_body(), joint.child_body()):
                 incident.setdefault(int(body.index()), []).append(joint)
 
-        # Free bodies: a floating joint from the world to a body with nothing else attached.
+        # Free bodies: a floating joint from the world to a body with nothing else attached
+        # (the caller's DoFs); with bodies attached the joint is a FLOATING base node.
         free_bodies: dict[int, str] = {}
         free_velocity_starts: list[int] = []
         free_position_starts: list[int] = []
+        floating_joints: set[int] = set()
         for joint in joints:
             if joint.type_name() not in FREE_JOINT_TYPES:
                 continue
@@ -669,15 +902,24 @@ class KinematicForest:
                     _joint_name(joint), "a floating joint must connect a body to the world"
                 )
             others = [j for j in incident[int(child.index())] if j.index() != joint.index()]
-            if others:
+            if not others:
+                free_bodies[int(child.index())] = child.name()
+                free_velocity_starts.append(joint.velocity_start())
+                free_position_starts.append(joint.position_start())
+                continue
+            if joint.frame_on_parent().index() != plant.world_frame().index():
                 raise UnsupportedForestError(
-                    _body_name(child),
-                    f"floating base with attached bodies (via {_joint_name(others[0])}); only "
-                    "free bodies with nothing attached are supported",
+                    _joint_name(joint),
+                    f"floating base with its parent frame {joint.frame_on_parent().name()!r} "
+                    "(only the world frame is supported)",
                 )
-            free_bodies[int(child.index())] = child.name()
-            free_velocity_starts.append(joint.velocity_start())
-            free_position_starts.append(joint.position_start())
+            if joint.frame_on_child().index() != child.body_frame().index():
+                raise UnsupportedForestError(
+                    _joint_name(joint),
+                    f"floating base with its child frame {joint.frame_on_child().name()!r} "
+                    f"(only the body frame of {child.name()!r} is supported)",
+                )
+            floating_joints.add(int(joint.index()))
         for joint in joints:
             kind = joint.type_name()
             if kind not in FREE_JOINT_TYPES and kind not in MOVING_JOINT_TYPES and kind != "weld":
@@ -700,7 +942,8 @@ class KinematicForest:
             body_index = queue.pop(0)
             for joint in incident.get(body_index, []):
                 kind = joint.type_name()
-                if kind in FREE_JOINT_TYPES or int(joint.index()) in used_joints:
+                floating = int(joint.index()) in floating_joints
+                if int(joint.index()) in used_joints or (kind in FREE_JOINT_TYPES and not floating):
                     continue
                 used_joints.add(int(joint.index()))
                 parent, child = int(joint.parent_body().index()), int(joint.child_body().index())
@@ -709,6 +952,31 @@ class KinematicForest:
                     raise UnsupportedForestError(
                         _joint_name(joint), "closes a kinematic loop (not supported)"
                     )
+                if floating:  # world → body frame (checked above): the node frame is B
+                    row_f = np.zeros(NODE_FLOAT_SIZE)
+                    row_f[_R_PF : _R_PF + 9] = np.eye(3).ravel()  # unused (F = W)
+                    damping = _joint_damping(joint, context, include_damping)
+                    if np.any(damping[:3] != damping[0]) or np.any(damping[3:] != damping[3]):
+                        raise UnsupportedForestError(
+                            _joint_name(joint),
+                            f"damping {damping.tolist()}: only one angular and one "
+                            "translational coefficient are supported",
+                        )
+                    row_f[_DAMPING] = damping[0]
+                    row_f[_DAMPING_T] = damping[3]
+                    body_nodes[outboard] = len(nodes_i_rows)
+                    nodes_i_rows.append(
+                        [
+                            0,
+                            FLOATING_JOINT_TYPES[kind],
+                            joint.position_start(),
+                            joint.velocity_start(),
+                        ]
+                    )
+                    nodes_f_rows.append(row_f)
+                    X_NB[outboard] = np.eye(4)
+                    queue.append(outboard)
+                    continue
                 X_PF = pose(joint.frame_on_parent())
                 X_CM = pose(joint.frame_on_child())
                 if kind == "weld":
@@ -731,15 +999,7 @@ class KinematicForest:
                 row_f = np.zeros(NODE_FLOAT_SIZE)
                 row_f[_R_PF : _R_PF + 9] = X_PnFz[:3, :3].ravel()
                 row_f[_P_PF : _P_PF + 3] = X_PnFz[:3, 3]
-                damping = float(np.asarray(joint.GetDampingVector(context))[0])
-                if damping != 0.0:
-                    if not include_damping:
-                        raise UnsupportedForestError(
-                            _joint_name(joint),
-                            f"damping {damping:g} ≠ 0 (Drake's bias term excludes it); pass "
-                            "include_damping=True to add D v to h",
-                        )
-                    row_f[_DAMPING] = damping
+                row_f[_DAMPING] = _joint_damping(joint, context, include_damping)[0]
                 body_nodes[outboard] = len(nodes_i_rows)
                 nodes_i_rows.append(
                     [

@@ -1168,6 +1168,12 @@ def _make_impl(T, scheme: str):
                 self._forest_pose_q = _world_quaternion_joint_q(plant, self._pose_body)
                 if self._forest_pose_q < 0:
                     return
+            # Floating bases whose quaternion no pose computation checks (a zero one: NaN M, h).
+            self._forest_unchecked_q = [
+                start
+                for start in getattr(forest, "floating_position_starts", [])
+                if start != self._forest_pose_q
+            ]
             frames = [frame for frame, _ in self._frames_offsets]
             offsets = [offset for _, offset in self._frames_offsets]
             self._forest_points = forest.points(frames, offsets)
@@ -1199,6 +1205,8 @@ def _make_impl(T, scheme: str):
                 M, h, J, Jdot_v, X_WP,
             )  # fmt: skip
             X_WO = X_pose = None
+            for start in self._forest_unchecked_q:
+                self._forest_pose(q, start, "floating base")
             if self._forest_object_q >= 0:
                 X_WO = self._forest_pose(q, self._forest_object_q, "object")
             if self._forest_pose_q >= 0:

@@ -54,3 +54,22 @@ def hand_pidc_inputs(hand, squeeze: float = 60.0) -> dict:
         contact_force_desired=[squeeze] * 4,
         object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
     )
+
+
+def anymal_feet_pidc_config(**options):
+    """PidcConfig of ANYmal's four point feet (normals up), floating-base pose task, posture."""
+    from systems.pidc import Contact, PidcConfig
+
+    base = dict(
+        contacts=tuple(
+            Contact(f"{leg}_FOOT", "point", (0.0, 0.0, 1.0)) for leg in ("LF", "RF", "LH", "RH")
+        ),
+        motion="object",
+        task_frame="base",
+        kp=(1000.0, 1000.0, 1000.0, 300.0, 300.0, 300.0),
+        kd=(350.0, 350.0, 350.0, 40.0, 40.0, 40.0),
+        posture_kp=50.0,
+        posture_kd=5.0,
+    )
+    base.update(options)
+    return PidcConfig(**base)

@@ -4,7 +4,7 @@ import logging
 
 import numpy as np
 import pytest
-from conftest import hand_pidc_inputs
+from conftest import anymal_feet_pidc_config, hand_pidc_inputs
 from pydrake.multibody.tree import JacobianWrtVariable
 
 import models
@@ -593,18 +593,12 @@ def test_fast_tick_equals_generic_tick_floating_base():
     """ANYmal (absolute point feet with normals, floating-base pose task): fast = generic tick."""
     anymal = models.load("anymal")
     rng = np.random.default_rng(12)
-    feet = tuple(
-        Contact(f"{leg}_FOOT", "point", (0.0, 0.0, 1.0)) for leg in ("LF", "RF", "LH", "RH")
-    )
-    config = PidcConfig(
-        contacts=feet,
+    config = anymal_feet_pidc_config(
         constraint="absolute",
         force_direction="normal",
-        motion="object",
-        task_frame="base",
         law="impedance",
-        kp=(1000.0, 1000.0, 1000.0, 300.0, 300.0, 300.0),
-        kd=(350.0, 350.0, 350.0, 40.0, 40.0, 40.0),
+        posture_kp=0.0,
+        posture_kd=0.0,
     )
     controller = ProjectedInverseDynamicsController(anymal, config)
     context = controller.CreateDefaultContext()

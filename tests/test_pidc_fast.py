@@ -7,7 +7,7 @@ fast tick against the generic tick for the motion modes and the bad-input errors
 
 import numpy as np
 import pytest
-from conftest import hand_pidc_inputs
+from conftest import anymal_feet_pidc_config, hand_pidc_inputs
 from scipy.linalg import lapack
 
 import models
@@ -195,40 +195,30 @@ def test_fast_tick_equals_generic_tick_lwr(motion):
     _compare(controller, context)
 
 
+def _anymal_inputs(anymal, rng, active, quaternion_scale=1.0):
+    """Seeded random ANYmal controller inputs: legs ± 0.05 rad, v ~ 0.2 N(0, 1), torso refs."""
+    q = anymal.default_q.copy()
+    q[:4] *= quaternion_scale
+    q[7:] += 0.05 * rng.normal(size=q.size - 7)
+    return dict(
+        state=np.r_[q, 0.2 * rng.normal(size=anymal.plant.num_velocities())],
+        position_desired=q[4:7] + 0.01 * rng.normal(size=3),
+        velocity_desired=0.1 * rng.normal(size=3),
+        acceleration_desired=0.1 * rng.normal(size=3),
+        orientation_desired=[0.9, 0.1, 0.0, 0.0],
+        contact_force_desired=[50.0, 60.0, 70.0, 80.0],
+        contact_active=active,
+    )
+
+
 def test_fast_tick_equals_generic_tick_anymal_subset():
     """ANYmal with one foot lifted (an active subset of the point feet): fast = generic tick."""
     anymal = models.load("anymal")
     rng = np.random.default_rng(4)
-    feet = tuple(
-        Contact(f"{leg}_FOOT", "point", (0.0, 0.0, 1.0)) for leg in ("LF", "RF", "LH", "RH")
-    )
-    config = PidcConfig(
-        contacts=feet,
-        motion="object",
-        task_frame="base",
-        kp=(1000.0, 1000.0, 1000.0, 300.0, 300.0, 300.0),
-        kd=(350.0, 350.0, 350.0, 40.0, 40.0, 40.0),
-        posture_kp=50.0,
-        posture_kd=5.0,
-    )
+    config = anymal_feet_pidc_config()
     controller = ProjectedInverseDynamicsController(anymal, config)
     context = controller.CreateDefaultContext()
-    q = anymal.default_q.copy()
-    q[7:] += 0.05 * rng.normal(size=q.size - 7)
-    nv = anymal.plant.num_velocities()
-    _fix(
-        controller,
-        context,
-        dict(
-            state=np.r_[q, 0.2 * rng.normal(size=nv)],
-            position_desired=q[4:7] + 0.01 * rng.normal(size=3),
-            velocity_desired=0.1 * rng.normal(size=3),
-            acceleration_desired=0.1 * rng.normal(size=3),
-            orientation_desired=[0.9, 0.1, 0.0, 0.0],
-            contact_force_desired=[50.0, 60.0, 70.0, 80.0],
-            contact_active=[1.0, 1.0, 0.0, 1.0],
-        ),
-    )
+    _fix(controller, context, _anymal_inputs(anymal, rng, [1.0, 1.0, 0.0, 1.0]))
     _compare(controller, context)
 
 
@@ -276,12 +266,23 @@ def test_fast_tick_bad_input_raises_as_generic(hand, bad):
     assert _error_of(controller._fast_tick, context) == generic
 
 
+def _assert_same_fast_ticks(controllers, contexts, inputs):
+    """Both controllers' fast ticks on ``inputs``: τ, λ equal to 1e-10 relative, J_c to 1e-12."""
+    ticks = []
+    for controller, context in zip(controllers, contexts):
+        _fix(controller, context, inputs)
+        ticks.append(controller._fast_tick(context))
+    scale = np.abs(ticks[1].tau).max()
+    np.testing.assert_allclose(ticks[0].tau, ticks[1].tau, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(ticks[0].lam, ticks[1].lam, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(ticks[0].J_c, ticks[1].J_c, atol=1e-12)
+
+
 @pytest.mark.parametrize("active", [[1.0] * 4, [1.0, 0.0, 1.0, 1.0]])
 def test_forest_tick_equals_drake_call_tick(hand, active):
     """The hand's tick on the kinematic forest = the tick on Drake's calls (1e-10 relative).
 
-    Seeded random states (a non-unit object quaternion included), all contacts and a subset;
-    the forest is used for the hand and not for ANYmal (a floating base with legs).
+    Seeded random states (a non-unit object quaternion included), all contacts and a subset.
     """
     rng = np.random.default_rng(11)
     posture = dict(posture_kp=5.0, posture_kd=10.0)
@@ -303,20 +304,7 @@ def test_forest_tick_equals_drake_call_tick(hand, active):
             contact_active=active,
             object_model=[9.2, 0.2, 0.2, 0.3, 0.0, 0.0, 0.0],
         )
-        ticks = []
-        for controller, context in zip((with_forest, drake_calls), contexts):
-            _fix(controller, context, inputs)
-            ticks.append(controller._fast_tick(context))
-        scale = np.abs(ticks[1].tau).max()
-        np.testing.assert_allclose(ticks[0].tau, ticks[1].tau, rtol=0, atol=1e-10 * scale)
-        np.testing.assert_allclose(ticks[0].lam, ticks[1].lam, rtol=0, atol=1e-10 * scale)
-        np.testing.assert_allclose(ticks[0].J_c, ticks[1].J_c, atol=1e-12)
-    anymal = models.load("anymal")
-    feet = tuple(
-        Contact(f"{leg}_FOOT", "point", (0.0, 0.0, 1.0)) for leg in ("LF", "RF", "LH", "RH")
-    )
-    config = PidcConfig(contacts=feet, motion="object", task_frame="base")
-    assert ProjectedInverseDynamicsController(anymal, config)._forest is None
+        _assert_same_fast_ticks((with_forest, drake_calls), contexts, inputs)
 
 
 def test_forest_tick_zero_object_quaternion_raises(hand):
@@ -379,3 +367,44 @@ def test_pidc_torque_kernel_matches_lapack_basis_and_status_codes():
     uncoupled = J_c.copy()
     uncoupled[:, PASSIVE] = 0.0  # the contacts do not reach the passive coordinates
     assert pidc_torque_kernel(uncoupled, PASSIVE, tau_u, tau_c, out) == FUSED_COUPLING
+
+
+@pytest.mark.parametrize("case", ["random_states", "zero_quaternion"])
+def test_forest_tick_equals_drake_call_tick_anymal(case):
+    """ANYmal (a floating base with legs in the forest): forest tick = Drake-call tick (1e-10).
+
+    Seeded random states with non-unit base quaternions and a lifted foot; a zero base
+    quaternion is a ContactError naming the port, not NaN torques.
+    """
+    anymal = models.load("anymal")
+    config = anymal_feet_pidc_config()
+    with_forest = ProjectedInverseDynamicsController(anymal, config)
+    assert with_forest._forest is not None
+    rng = np.random.default_rng(13)
+    nv = anymal.plant.num_velocities()
+    if case == "zero_quaternion":
+        context = with_forest.CreateDefaultContext()
+        q = anymal.default_q.copy()
+        q[:4] = 0.0
+        _fix(
+            with_forest,
+            context,
+            dict(
+                state=np.r_[q, np.zeros(nv)],
+                position_desired=[0.0, 0.0, 0.5],
+                velocity_desired=np.zeros(3),
+                acceleration_desired=np.zeros(3),
+                orientation_desired=[1.0, 0.0, 0.0, 0.0],
+                contact_force_desired=[50.0] * 4,
+            ),
+        )
+        with pytest.raises(ContactError, match="'state'.*quaternion"):
+            with_forest.get_torque_output_port().Eval(context)
+        return
+    drake_calls = ProjectedInverseDynamicsController(anymal, config)
+    drake_calls._forest = None
+    contexts = [c.CreateDefaultContext() for c in (with_forest, drake_calls)]
+    for k in range(10):
+        active = [1.0, 1.0, 1.0 if k % 2 else 0.0, 1.0]
+        inputs = _anymal_inputs(anymal, rng, active, quaternion_scale=1.0 + 0.2 * rng.random())
+        _assert_same_fast_ticks((with_forest, drake_calls), contexts, inputs)
