@@ -239,6 +239,39 @@ def rigid_grasp_estimate_kernel(q_OC, c_OC, p_WC, v_WC, R_out, p_out, twist_out,
     return 0
 
 
+@njit
+def _estimator_output_kernel(
+    nodes_i, nodes_f, gravity_W, work, x, nq, bodies, p_BP, R_BF, p_WC, v_WC, R_WF,
+    q_OC, c_OC, R_WO, p_WO, twist, quat, q_start, v_start, replace, out, est_pose, true_pose,
+):  # fmt: skip
+    """One estimator tick (forest points + :func:`rigid_grasp_estimate_kernel`) into outputs.
+
+    ``out`` = x with (``replace``) the object's q (quaternion, position) and v ([ω; v]) from the
+    estimate; ``est_pose`` / ``true_pose`` = [p; quaternion] of the estimate / of x. Returns
+    the estimate kernel's status (1: collinear fingertip points, outputs not written).
+    """
+    forest_points_kernel(
+        nodes_i, nodes_f, gravity_W, work, x[:nq], x[nq:], bodies, p_BP, R_BF, p_WC, v_WC, R_WF
+    )
+    if rigid_grasp_estimate_kernel(q_OC, c_OC, p_WC, v_WC, R_WO, p_WO, twist, quat):
+        return 1
+    out[:] = x
+    for i in range(3):
+        true_pose[i] = x[q_start + 4 + i]
+        est_pose[i] = p_WO[i]
+    for i in range(4):
+        true_pose[3 + i] = x[q_start + i]
+        est_pose[3 + i] = quat[i]
+    if replace:
+        for i in range(4):
+            out[q_start + i] = quat[i]
+        for i in range(3):
+            out[q_start + 4 + i] = p_WO[i]
+            out[v_start + i] = twist[3 + i]  # Drake's free-body velocities: [ω_WO; v_WO]
+            out[v_start + 3 + i] = twist[i]
+    return 0
+
+
 class ObjectStateEstimator(LeafSystem):
     """Replaces the object's free-body state by its rigid-grasp estimate (module docstring).
 
@@ -426,6 +459,25 @@ class ObjectStateEstimator(LeafSystem):
         return estimate_object_twist(G_a, np.concatenate(V))
 
     def _calc(self, context, value):
+        if self._forest is not None:  # one compiled call (tested equal to the path below)
+            x = EvalFiniteVector(self, self._input, context)
+            n = x.size
+            out, est_pose, true_pose = np.empty(n), np.empty(7), np.empty(7)
+            points = self._forest_points
+            status = _estimator_output_kernel(
+                *self._forest.arrays, np.ascontiguousarray(x, dtype=float), self._nq,
+                points.bodies, points.p_BP, points.R_BF, self._p_WC, self._v_WC, self._R_WF,
+                self._q_OC, self._c_OC, self._R_WO, self._p_WO, self._twist, self._quat,
+                self._q_start, self._v_start, self._source == "estimated", out, est_pose,
+                true_pose,
+            )  # fmt: skip
+            if status:
+                raise ContactError(
+                    f"system {self.get_name()!r}: the fingertip points are collinear (object "
+                    "pose not observable)"
+                )
+            value.set_value((out, est_pose, true_pose))
+            return
         x = EvalFiniteVector(self, self._input, context).copy()
         p_WO, R_WO, twist = self.estimate(x)
         quat = self._quat.copy()  # of R_WO (the estimate's)

@@ -537,6 +537,47 @@ def _point_rows_kernel(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, cen
 
 
 @njit
+def _point_diagnostics_kernel(lam, normals, mu, J_c, v, indices, forces, margin, speed):
+    """Per active point contact: predicted force, friction margin, constraint speed (float).
+
+    The diagnostics of :meth:`_calc_diagnostics` for point contacts in one compiled loop:
+    forces[i] = λ_k (world) [N]; the margin of :func:`systems.contact.friction_cone_margins`,
+    μ f_n − ‖f_t‖ with f_n = −n·F (n the unit outward normal); speed[i] = ‖(J_c q̇)_k‖ [m/s].
+    ``lam`` may be empty (no prediction: forces and margins stay 0). Returns (violation:
+    some contact outside its cone or not pushing, status: 1 for a zero/non-finite normal or a
+    non-finite force, else 0).
+    """
+    violation = False
+    nv = v.size
+    for k in range(indices.size):
+        i = indices[k]
+        s = 0.0
+        for r in range(3):
+            rate = 0.0
+            for j in range(nv):
+                rate += J_c[3 * k + r, j] * v[j]
+            s += rate * rate
+        speed[i] = math.sqrt(s)
+        if lam.size == 0:
+            continue
+        n0, n1, n2 = normals[k, 0], normals[k, 1], normals[k, 2]
+        length = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if not (length >= 1e-12 and math.isfinite(length)):
+            return violation, 1
+        n0, n1, n2 = n0 / length, n1 / length, n2 / length
+        f0, f1, f2 = lam[3 * k], lam[3 * k + 1], lam[3 * k + 2]
+        if not math.isfinite(f0 + f1 + f2):
+            return violation, 1
+        forces[i, 0], forces[i, 1], forces[i, 2] = f0, f1, f2
+        fn = f0 * n0 + f1 * n1 + f2 * n2
+        t0, t1, t2 = f0 - fn * n0, f1 - fn * n1, f2 - fn * n2
+        margin[i] = mu * (-fn) - math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+        if not (margin[i] >= 0.0 and -fn > 0.0):
+            violation = True
+    return violation, 0
+
+
+@njit
 def _secondary_kernel(q, v, M, h, params, posture_q, vi, qi):
     """τ₀ = h + M a_post − δ q̇ (float; ``params`` = [δ, nullspace_bias, posture kp, kd]).
 
@@ -1045,6 +1086,7 @@ def _make_impl(T, scheme: str):
                 and config.force_distribution == "heuristic"
             )
             self._all_active = np.ones(B, dtype=bool)
+            self._no_lambda = np.zeros(0)  # the diagnostics kernel's "no prediction"
             self._passive = np.flatnonzero(~self._actuated).astype(np.int64)
             self._all_points = all(kind == "point" for kind in self._kinds)
             self._point_slices = [slice(3 * k, 3 * k + 3) for k in range(B)]
@@ -1440,7 +1482,11 @@ def _make_impl(T, scheme: str):
             normals = None
             if not centroid:
                 normals = self._active_normals(active, all_active, p_WC, p_WO)
-                F_c = pushing_contact_forces(normals, f if all_active else f[active]).reshape(-1)
+                if self._unit_normals is not None:  # given unit normals, f checked above
+                    F_c = (-(f if all_active else f[active])[:, None] * normals).reshape(-1)
+                else:
+                    F_c = pushing_contact_forces(normals, f if all_active else f[active])
+                    F_c = F_c.reshape(-1)
             return J_c, Jdot_c_v, F_c, p_WC, p_WO, normals
 
         def _active_normals(self, active, all_active, p_WC, p_WO):
@@ -1607,13 +1653,25 @@ def _make_impl(T, scheme: str):
             active, kinds, slices = tick.active, tick.kinds, tick.slices
             indices = np.flatnonzero(active)
             J_c = tick.J_c
-            rate = values_of(J_c @ tick.v) if J_c.shape[0] else np.zeros(0)
             points = len(kinds) == indices.size and all(kind == "point" for kind in kinds)
+            fast = points and is_float_array(J_c) and np.isscalar(self._config.mu)
+            rate = values_of(J_c @ tick.v) if J_c.shape[0] and not fast else np.zeros(0)
             normals = tick.normals
             if normals is None and indices.size:
                 all_active = indices.size == self.num_contacts
                 normals = self._active_normals(active, all_active, tick.p_WC, tick.p_WO)
-            if tick.lam is not None and indices.size:
+            if fast and indices.size:  # the loops below in one compiled kernel (tested equal)
+                lam_v = self._no_lambda if tick.lam is None else tick.lam
+                outside, status = _point_diagnostics_kernel(
+                    lam_v, normals, float(self._config.mu), J_c, tick.v, indices, forces,
+                    margin, speed,
+                )  # fmt: skip
+                if status:
+                    raise ContactError(
+                        f"system {self.get_name()!r}: zero normal or non-finite predicted force"
+                    )
+                violation = 1.0 if outside else 0.0
+            elif tick.lam is not None and indices.size:
                 lam_v = values_of(tick.lam)
                 if points:
                     forces[indices] = lam_v.reshape(-1, 3)
@@ -1624,7 +1682,9 @@ def _make_impl(T, scheme: str):
                 report = friction_cone_margins(forces[indices], normals, self._config.mu)
                 margin[indices] = report.margin
                 violation = 0.0 if report.all_inside else 1.0
-            if points and indices.size:
+            if fast:
+                pass  # speeds from the kernel
+            elif points and indices.size:
                 speed[indices] = np.sqrt(np.square(rate.reshape(-1, 3)).sum(axis=1))
             else:
                 for k, i in enumerate(indices):

@@ -319,7 +319,10 @@ def test_forest_tick_zero_object_quaternion_raises(hand):
 
 
 def test_estimator_forest_equals_drake_points(hand):
-    """The estimator's forest points/velocities = Drake's body poses/velocities (1e-12)."""
+    """The estimator's forest points/velocities = Drake's body poses/velocities (1e-12).
+
+    Also its output ports (the fused compiled tick) = the Drake-call path, for both sources.
+    """
     from systems.estimators import ObjectStateEstimator
 
     rng = np.random.default_rng(12)
@@ -336,6 +339,23 @@ def test_estimator_forest_equals_drake_points(hand):
         estimator._forest = saved
         for a, b in zip(forest, drake):
             np.testing.assert_allclose(a, b, atol=1e-12)
+    # The output ports: the fused compiled tick = the Drake-call path, both sources.
+    names = ("state", "object_pose_estimated", "object_pose_true")
+    for source in ("estimated", "true"):
+        fused = ObjectStateEstimator(hand, TIPS, "object", offsets=offsets, source=source)
+        drake = ObjectStateEstimator(hand, TIPS, "object", offsets=offsets, source=source)
+        drake._forest = None
+        for _ in range(5):
+            q = hand.default_q.copy()
+            q[:28] += 0.05 * rng.normal(size=28)
+            x = np.r_[q, rng.normal(size=34)]
+            values = []
+            for estimator in (fused, drake):
+                context = estimator.CreateDefaultContext()
+                estimator.get_plant_state_input_port().FixValue(context, x)
+                values.append([estimator.GetOutputPort(n).Eval(context).copy() for n in names])
+            for a, b in zip(*values):
+                np.testing.assert_allclose(a, b, atol=1e-12)
 
 
 def test_pidc_torque_kernel_matches_lapack_basis_and_status_codes():
@@ -408,3 +428,39 @@ def test_forest_tick_equals_drake_call_tick_anymal(case):
         active = [1.0, 1.0, 1.0 if k % 2 else 0.0, 1.0]
         inputs = _anymal_inputs(anymal, rng, active, quaternion_scale=1.0 + 0.2 * rng.random())
         _assert_same_fast_ticks((with_forest, drake_calls), contexts, inputs)
+
+
+def test_point_diagnostics_kernel_equals_friction_cone_margins(hand):
+    """Diagnostics of point contacts (compiled) = friction_cone_margins and ‖J_c q̇‖ (1e-12).
+
+    Seeded random hand states (some with a lifted contact, some pulling: margins < 0).
+    """
+    from systems.contact import friction_cone_margins
+
+    rng = np.random.default_rng(17)
+    controller = _hand_controller(hand, mu=0.4)
+    context = controller.CreateDefaultContext()
+    for k in range(8):
+        q = hand.default_q.copy()
+        q[:28] += 0.03 * rng.normal(size=28)
+        active = [1.0, 1.0, 0.0 if k % 3 == 0 else 1.0, 1.0]
+        inputs = dict(
+            hand_pidc_inputs(hand, float(rng.uniform(0.0, 80.0))),
+            state=np.r_[q, 0.3 * rng.normal(size=34)],
+            contact_active=active,
+        )
+        _fix(controller, context, inputs)
+        tick = controller._result.Eval(context)
+        index = np.flatnonzero(tick.active)
+        normals = controller._active_normals(tick.active, index.size == 4, tick.p_WC, tick.p_WO)
+        report = friction_cone_margins(tick.lam.reshape(-1, 3), normals, 0.4)
+        margin = controller.GetOutputPort("friction_margin").Eval(context)
+        np.testing.assert_allclose(margin[index], report.margin, atol=1e-12 * 1e3)
+        assert margin[np.setdiff1d(np.arange(4), index)].tolist() == [0.0] * (4 - index.size)
+        violation = controller.GetOutputPort("friction_violation").Eval(context)[0]
+        assert violation == (0.0 if report.all_inside else 1.0)
+        forces = controller.GetOutputPort("contact_force").Eval(context).reshape(4, 3)
+        np.testing.assert_allclose(forces[index], tick.lam.reshape(-1, 3), atol=0)
+        speed = controller.GetOutputPort("constraint_velocity").Eval(context)
+        rate = (tick.J_c @ tick.v).reshape(-1, 3)
+        np.testing.assert_allclose(speed[index], np.linalg.norm(rate, axis=1), atol=1e-12)
