@@ -12,12 +12,11 @@ factor of the hand scenarios.
 - :func:`bench_pidc`: all of them plus the ANYmal closed loop
   (:func:`analysis.bench_anymal.bench_anymal_realtime`, target ≥ 3×) and a target summary.
 
-Bounds (this 2-core VM): one SAP plant step costs ≈ 0.45–0.55 ms for the hand (34 DoF, four
-fingertip contacts) and ≈ 0.25–0.3 ms for ANYmal whatever the step size, so at the scenarios'
-2.5 ms step (controller once per step, 400 Hz) the plant alone bounds the factors at ≈ 5×
-(hand) and ≈ 8–10× (ANYmal); the remaining wall time is the Python controller tick (with the
-hand's ObjectStateEstimator), once per step. At the former 1 ms step the hand could not exceed
-≈ 2× whatever the controller costs.
+Bounds (this 2-core VM): one SAP plant step costs ≈ 0.45–0.7 ms for the hand (34 DoF, the
+plates' 12 feet) and ≈ 0.25–0.5 ms for ANYmal whatever the step size (idle vs slow VM
+periods), so at the hand's 5 ms step (controller once per step, 200 Hz) the plant alone bounds
+its factor at ≈ 7–11×, at ANYmal's 2.5 ms (400 Hz) at ≈ 5–10×; the rest of the wall time is
+the controller tick (with the hand's ObjectStateEstimator) and the diagnostics, once per step.
 """
 
 import os
@@ -110,7 +109,8 @@ def bench_hand_realtime(
     """Real-time factor (simulated / wall time) of a hand scenario without the rerun recording.
 
     Runs the scenario's YAML configuration (plant step, control period, logger sampling) with
-    ``overrides`` applied, and reports those settings with the factor.
+    ``overrides`` applied, after a 0.2 s warm-up run, and reports those settings with the
+    factor.
     """
     from diagrams.registry import get_scenario, load_scenario
     from diagrams.simulate import SimulateBuilt
@@ -118,6 +118,9 @@ def bench_hand_realtime(
     scenario = load_scenario(scenario_name, list(overrides) + ["logger.rerun=false"])
     scenario.duration = float(duration)
     built = get_scenario(scenario_name).build(scenario)
+    # Warm-up (as the ANYmal benchmark): loads the numba kernels' cache (≈ 0.1 s each on the
+    # first call of a process), imports and allocations; then the timed run from the start.
+    SimulateBuilt(built, min(0.2, scenario.duration))
     _, wall = SimulateBuilt(built, scenario.duration)
     return {
         "scenario": scenario_name,

@@ -286,12 +286,16 @@ def _solver_and_options(solver: str, tolerance: float):
         instance = OsqpSolver()
         for key in ("eps_abs", "eps_rel"):
             options.SetOption(OsqpSolver.id(), key, tolerance)
-        options.SetOption(OsqpSolver.id(), "polishing", 1)  # active-set refinement: exact vertices
+        # No polishing: OSQP 1.x prints "Polishing not needed" on every solve whatever its
+        # verbose setting; eps 1e-8 meets the 1e-6 feasibility check without it.
+        options.SetOption(OsqpSolver.id(), "polishing", 0)
         options.SetOption(OsqpSolver.id(), "max_iter", 20000)
+        options.SetOption(OsqpSolver.id(), "verbose", 0)
     else:
         instance = ClarabelSolver()
         for key in ("tol_feas", "tol_gap_abs", "tol_gap_rel"):
             options.SetOption(ClarabelSolver.id(), key, tolerance)
+        options.SetOption(ClarabelSolver.id(), "verbose", 0)
     if not instance.available():
         raise ContactForceQPError(solver, "unavailable", "this Drake build has no such solver")
     return instance, options
