@@ -52,15 +52,15 @@ Diagram (hand)::
                                          ObjectForceSource ──spatial_forces──┘
 
 Rates of the hand scenarios (the thesis gives none; the real arms ran through the KUKA FRI):
-the SAP plant steps at ``time_step`` = 2.5 ms and the controller is evaluated once per plant
-step (``controller.period: 0``: the torque from x(t_k) is held over the step), i.e. 400 Hz, as
-for ANYmal; the signals are logged every 10 ms (a multiple of the step, so the loggers do not
-evaluate the controller between steps). The short experiments (tests) pass at 1, 2, 2.5 and
-4 ms; 2.5 ms against the former 1 ms (sphere fingertips, posture 400 / 40): circle RMS
-error 6.53 vs 6.45 mm, final mass-change error 0.30 vs 0.07 mm, gravity-assist drift 1.54 vs
-1.56 mm/s. At 5 ms (or a 5 ms hold on a 2.5 ms plant) the cylinder of the mass-change
-experiment slips out after the first model update, so 2.5 ms keeps a factor-2 margin
-(``--set time_step=0.001`` is the former setting).
+the SAP plant steps at ``time_step`` = 5 ms and the controller is evaluated once per plant
+step (``controller.period: 0``: the torque from x(t_k) is held over the step), i.e. 200 Hz; the
+signals are logged every 10 ms (a multiple of the step, so the loggers do not evaluate the
+controller between steps); the object reference is tabulated at the controller ticks
+(:func:`systems.trajectories.MakeTabulatedReference`). With the plate fingertips every claim
+holds at 5 ms; full runs 2.5 → 5 ms: box circle RMS 2.5 → 2.65 mm, mass-change final error
+0.25 → 0.46 mm (posture K = 5), gravity-assist drift 0.04 → 0.07 mm/s. (With the single
+sphere fingertips the cylinder slipped out at 5 ms after the first model update; they were
+run at 2.5 ms.) ``--set time_step=0.0025`` or ``0.001`` runs the finer steps.
 ``controller.period > 0`` adds a zero-order hold at that period instead (its state starts at
 the torque of the initial state). Only the fingertips, the object and the table are collision
 geometry candidates (:func:`models.lwr_hand.filter_arm_link_collisions`), and the plant's
