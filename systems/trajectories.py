@@ -793,7 +793,8 @@ def MakeTabulatedReference(source, times, *, name: str = "tabulated_reference"):
     ``TrajectorySource`` systems, so a simulation evaluates no Python per step. With the knots
     at the controller's sample times (multiples of its period) the controller sees the exact
     reference; between knots the interpolation error is O(h⁴ p⁽⁴⁾) in p and O(h p⁽³⁾) in p̈.
-    Outside [times[0], times[-1]] the polynomials extrapolate: cover the whole run.
+    Outside [times[0], times[-1]] Drake holds each output at its end-knot value (also the
+    velocity and acceleration, so they no longer match the position): cover the whole run.
 
     Raises:
         ConfigError: fewer than 2 times, times not increasing or not finite, or a source
