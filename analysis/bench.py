@@ -126,13 +126,21 @@ def _bench_dynghc(repeats: int) -> dict:
     return results
 
 
+def _bench_forest(repeats: int) -> dict:
+    from analysis import bench_forest
+
+    results = bench_forest.bench_forest(repeats=repeats)
+    _print_nested("forest", results)
+    return results
+
+
 def _bench_learn(repeats: int) -> dict:
     from analysis.bench_learn import run_bench_learn
 
     return run_bench_learn()
 
 
-BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "learn")
+BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn")
 
 
 def run_bench(what: str = "all", repeats: int = 5000) -> dict:
@@ -163,7 +171,12 @@ def run_bench(what: str = "all", repeats: int = 5000) -> dict:
             f"{plain['realtime_factor']:.2f}x without recording, "
             f"{recorded['realtime_factor']:.2f}x with the rerun recording"
         )
-    extra = {"dynghc": _bench_dynghc, "pidc": _bench_pidc, "learn": _bench_learn}
+    extra = {
+        "dynghc": _bench_dynghc,
+        "pidc": _bench_pidc,
+        "forest": _bench_forest,
+        "learn": _bench_learn,
+    }
     for name, function in extra.items():
         if what in ("all", name):
             try:

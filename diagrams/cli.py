@@ -153,7 +153,10 @@ def make_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks")
     bench.add_argument(
-        "what", nargs="?", default="all", help="all | controller | demo | dynghc | pidc | learn"
+        "what",
+        nargs="?",
+        default="all",
+        help="all | controller | demo | dynghc | pidc | forest | learn",
     )
     bench.add_argument("--repeats", type=int, default=5000, help="controller ticks to time")
     bench.set_defaults(func=_cmd_bench)

@@ -573,3 +573,14 @@ def test_points_kernel_matches_drake_velocities():
         plant.SetVelocities(context, v)
         p_WP, v_WP, R_WF = forest.kinematics(q, v, forest.points(frames, offsets))
         _check_points_vs_drake(plant, context, frames, offsets, v, p_WP, v_WP, R_WF)
+
+
+def test_bench_forest_reports_both_models():
+    """`primo bench forest` runs (a few calls): both models, positive times and speed-ups."""
+    from analysis.bench_forest import bench_forest
+
+    result = bench_forest(repeats=50)
+    for name in ("lwr_hand", "anymal"):
+        assert result[name]["points"] == 4
+        assert result[name]["forest_kernel_median_us"] > 0
+        assert result[name]["drake_calls_median_us"] > 0
