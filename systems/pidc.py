@@ -1212,9 +1212,7 @@ def _make_impl(T, scheme: str):
                     return
             # Floating bases whose quaternion no pose computation checks (a zero one: NaN M, h).
             self._forest_unchecked_q = [
-                start
-                for start in getattr(forest, "floating_position_starts", [])
-                if start != self._forest_pose_q
+                start for start in forest.floating_position_starts if start != self._forest_pose_q
             ]
             frames = [frame for frame, _ in self._frames_offsets]
             offsets = [offset for _, offset in self._frames_offsets]
