@@ -46,6 +46,7 @@ from systems.errors import UnknownNameError
 from systems.kinematic_forest import (
     KinematicForest,
     UnsupportedForestError,
+    _quaternion_rotation,
     forest_points_kernel,
 )
 from systems.object_dynamics import estimate_object_twist
@@ -188,15 +189,10 @@ def rigid_grasp_estimate_kernel(q_OC, c_OC, p_WC, v_WC, R_out, p_out, twist_out,
         norm = -norm
     qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
     quat_out[0], quat_out[1], quat_out[2], quat_out[3] = qw, qx, qy, qz
-    R[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
-    R[0, 1] = 2.0 * (qx * qy - qw * qz)
-    R[0, 2] = 2.0 * (qx * qz + qw * qy)
-    R[1, 0] = 2.0 * (qx * qy + qw * qz)
-    R[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
-    R[1, 2] = 2.0 * (qy * qz - qw * qx)
-    R[2, 0] = 2.0 * (qx * qz - qw * qy)
-    R[2, 1] = 2.0 * (qy * qz + qw * qx)
-    R[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+    entries = _quaternion_rotation(qw, qx, qy, qz)
+    for a in range(3):
+        for b in range(3):
+            R[a, b] = entries[3 * a + b]
     for a in range(3):
         p[a] = c_W[a] - R[a, 0] * c_OC[0] - R[a, 1] * c_OC[1] - R[a, 2] * c_OC[2]
     # Normal equations of A x = V, A's row block i = [I, −S(r_i)]: AᵀA = [[n I, −ΣS], [ΣS, ΣSᵀS]]
