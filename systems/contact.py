@@ -1370,6 +1370,19 @@ def _unit_rows(n: np.ndarray, name: str) -> np.ndarray:
     return n / length[:, None]
 
 
+@njit
+def cone_margin(f0, f1, f2, n0, n1, n2, mu):
+    """(f_n, ‖f_t‖, μ f_n − ‖f_t‖) of a force F on a surface with unit outward normal n [N].
+
+    f_n = −n·F (> 0: pushing into the surface), f_t = F + f_n n; the one formula of
+    :func:`friction_cone_margins` and the controller's compiled diagnostics (numba).
+    """
+    fn_signed = f0 * n0 + f1 * n1 + f2 * n2
+    t0, t1, t2 = f0 - fn_signed * n0, f1 - fn_signed * n1, f2 - fn_signed * n2
+    tangential = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    return -fn_signed, tangential, mu * -fn_signed - tangential
+
+
 @dataclass(frozen=True)
 class FrictionReport:
     """Friction-cone check of desired contact forces.
@@ -1410,11 +1423,11 @@ def friction_cone_margins(forces_W: np.ndarray, normals_W: np.ndarray, mu) -> Fr
         mu = np.broadcast_to(mu, (F.shape[0],))
     if mu.size and mu.min() < 0:
         raise ContactError(f"friction_cone_margins: negative friction coefficient {mu}")
-    fn_signed = (F * n).sum(axis=1)
-    t = F - fn_signed[:, None] * n
-    tangential = np.sqrt((t * t).sum(axis=1))
-    normal = -fn_signed
-    margin = mu * normal - tangential
+    normal, tangential, margin = np.empty(F.shape[0]), np.empty(F.shape[0]), np.empty(F.shape[0])
+    for i in range(F.shape[0]):
+        normal[i], tangential[i], margin[i] = cone_margin(
+            F[i, 0], F[i, 1], F[i, 2], n[i, 0], n[i, 1], n[i, 2], float(mu[i])
+        )
     inside = (margin >= 0) & (normal > 0)
     return FrictionReport(normal, tangential, margin, inside, bool(inside.all()))
 
@@ -1422,6 +1435,7 @@ def friction_cone_margins(forces_W: np.ndarray, normals_W: np.ndarray, mu) -> Fr
 __all__ = [
     "ContactError",
     "ContactKinematics",
+    "cone_margin",
     "ContactNullspace",
     "ContactPoint",
     "ContactSet",

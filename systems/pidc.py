@@ -126,6 +126,7 @@ from systems.contact import (
     PidcProjection,
     actuated_mask,
     centroid_contact_forces,
+    cone_margin,
     drake_to_thesis_rows,
     friction_cone_margins,
     njit,
@@ -569,10 +570,8 @@ def _point_diagnostics_kernel(lam, normals, mu, J_c, v, indices, forces, margin,
         if not math.isfinite(f0 + f1 + f2):
             return violation, 1
         forces[i, 0], forces[i, 1], forces[i, 2] = f0, f1, f2
-        fn = f0 * n0 + f1 * n1 + f2 * n2
-        t0, t1, t2 = f0 - fn * n0, f1 - fn * n1, f2 - fn * n2
-        margin[i] = mu * (-fn) - math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-        if not (margin[i] >= 0.0 and -fn > 0.0):
+        normal, _, margin[i] = cone_margin(f0, f1, f2, n0, n1, n2, mu)
+        if not (margin[i] >= 0.0 and normal > 0.0):
             violation = True
     return violation, 0
 
