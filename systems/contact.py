@@ -699,10 +699,10 @@ class PidcProjection:
         return np.column_stack([self.torque(zero, e) for e in eye])
 
 
-_PASSIVE_CACHE: dict[bytes, np.ndarray | slice] = {}
+_PASSIVE_CACHE: dict[object, np.ndarray | slice] = {}  # mask bytes / (b"array", bytes)
 
 
-def _passive_array(actuated: np.ndarray) -> np.ndarray:
+def passive_array(actuated: np.ndarray) -> np.ndarray:
     """Indices of the passive coordinates as an int64 array (memoized; numba kernels)."""
     mask = np.asarray(actuated, dtype=bool)
     key = (b"array", mask.tobytes())
@@ -785,7 +785,7 @@ def pidc_torque(J_c: np.ndarray, actuated: np.ndarray, tau_u: np.ndarray, tau_c:
         out = np.empty(D)
         status = pidc_torque_kernel(
             np.ascontiguousarray(J_c, dtype=float),
-            _passive_array(actuated),
+            passive_array(actuated),
             np.ascontiguousarray(tau_u, dtype=float),
             np.ascontiguousarray(tau_c, dtype=float),
             out,
@@ -1460,6 +1460,7 @@ __all__ = [
     "grasp_matrix_rate",
     "grasp_nullspace_projector",
     "partial_grasp_matrix",
+    "passive_array",
     "passive_index",
     "pidc_torque",
     "pidc_torque_from_basis",

@@ -130,6 +130,7 @@ from systems.contact import (
     drake_to_thesis_rows,
     friction_cone_margins,
     njit,
+    passive_array,
     pidc_torque,
     pushing_contact_forces,
     rotated_pidc_kernel,
@@ -1086,7 +1087,7 @@ def _make_impl(T, scheme: str):
             )
             self._all_active = np.ones(B, dtype=bool)
             self._no_lambda = np.zeros(0)  # the diagnostics kernel's "no prediction"
-            self._passive = np.flatnonzero(~self._actuated).astype(np.int64)
+            self._passive = passive_array(self._actuated)
             self._all_points = all(kind == "point" for kind in self._kinds)
             self._point_slices = [slice(3 * k, 3 * k + 3) for k in range(B)]
             self._point_kinds = ["point"] * B
