@@ -416,25 +416,49 @@ def test_structural_zero_singular_values_exist(anymal):
     assert s[0] > 0.5 and np.sum(s > 1e-9) == 12 and np.sum((s > 0) & (s < 1e-12)) >= 1
 
 
-def test_pidc_where_default_pinv_fails(anymal):
-    """Two point feet: numpy's default pinv gives eq. 5.7 wrong by > 100 %, the QR kernel does not.
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_pidc_where_default_pinv_fails(anymal, seed):
+    """Eq. 5.7 from a κ ≈ 5e4 J_c: numpy's default pinv is wrong by > 1e6, the QR kernel holds.
 
-    (numpy's cutoff keeps a structurally zero singular value of N_c S.)
+    Two point feet always admit an internal squeeze F₁ = −F₂ along the line between them: a
+    contact force with zero net wrench on the base, so one actuated torque direction lies in
+    range(J_cᵀ) and N_c S has rank 11, not 12 (and (I − S)(I − N_c) rank 5, not 6) — a
+    structurally zero singular value. Formed in floating point, that singular value is the
+    rounding error of N_c = I − J_c⁺J_c, about ε·κ(J_c). For the plain feet rows (κ ≈ 5)
+    it is 2e-16 … 1.7e-15 (measured over seeds and OpenBLAS kernels), on both sides of
+    numpy's cutoff 1e-15·σ_max = 1e-15 (σ_max = 1 for a projector): whether the literal
+    formula inverts it is a coin toss that depends on the CPU, not a property to assert.
+    Here the second foot's rows are replaced by (foot 1 + 1e-4·foot 2): the same constraint
+    (same row space, so the same N_c and the same eq. 5.7 τ in exact arithmetic), with
+    κ(J_c) ≈ 5e4. The computed singular value is then ≈ ε·κ ≈ 1e-11 (measured 2e-12 … 6e-12
+    under the Prescott, Haswell, Zen and SkylakeX kernels), three decades above the cutoff,
+    so the naive formula divides by it on every CPU. primo's kernel never forms N_c nor
+    decides a rank of N_c S (QR basis of range(J_cᵀ), eq. 5.7 on it): its error is
+    backward-stable, measured 1e-12 … 5e-12 ≈ 0.1–0.5 ε·κ; asserted ≤ 10 ε·κ relative.
     """
     model, terms = anymal
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(seed)
     terms.set_state(random_state(model, rng))
     J = feet_contacts(model, FEET[:2]).evaluate(terms).J_c
+    J_mixed = np.r_[J[:3], J[:3] + 1e-4 * J[3:]]  # same row space, ill-conditioned rows
+    kappa = np.linalg.cond(J_mixed)
+    assert 1e4 < kappa < 1e6
     tau_u, tau_c = rng.normal(size=18), rng.normal(size=18)
     actuated = actuated_mask(model.plant)
+    expected = reference_pidc(J, actuated, tau_u, tau_c)  # from the well-conditioned rows
+
     S, eye = np.diag(actuated.astype(float)), np.eye(18)
-    N = eye - np.linalg.pinv(J) @ J
+    N = eye - np.linalg.pinv(J_mixed) @ J_mixed
+    numpy_cutoff = 1e-15 * np.linalg.norm(N @ S, 2)  # numpy's default rcond
+    structural_zero = np.linalg.svd(N @ S, compute_uv=False)[11]
+    assert structural_zero > 100 * numpy_cutoff  # the cause, with two decades to spare
     naive = np.linalg.pinv(N @ S) @ N @ tau_u
     naive += (eye - np.linalg.pinv((eye - S) @ (eye - N))) @ (eye - N) @ tau_c
-    expected = reference_pidc(J, actuated, tau_u, tau_c)
-    assert np.linalg.norm(naive - expected) > np.linalg.norm(expected)
-    tau = pidc_torque(J, actuated, tau_u, tau_c)
-    np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * np.linalg.norm(expected))
+    assert np.linalg.norm(naive - expected) > 1e6 * np.linalg.norm(expected)
+
+    tau = pidc_torque(J_mixed, actuated, tau_u, tau_c)
+    tolerance = 10 * np.finfo(float).eps * kappa * np.linalg.norm(expected)
+    assert np.linalg.norm(tau - expected) <= tolerance
 
 
 # ------------------------------------------------------------------------------ decoupling
