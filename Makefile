@@ -1,24 +1,45 @@
 # primo — two entry points: `make demo` and `make test`.
-# Both create .venv with Python 3.12 if it is missing and install the project into it.
+# Both create .venv with Python 3.12 if it is missing and install into it the exact dependency
+# set the suite was run with (requirements.lock, hash-checked), then primo itself (editable).
+# setuptools' "Editable installation" notice is filtered: it warns that folders named like the
+# packages shadow them, and in this layout the folders are the packages.
 
 VENV := .venv
 PY := $(VENV)/bin/python
+PIP := PIP_DISABLE_PIP_VERSION_CHECK=1 $(PY) -m pip
 # python3.12 on PATH, else a pyenv-installed 3.12 (pyenv's shim refuses when 3.12 is not global).
 PYTHON312 ?= $(shell for p in python3.12 $(HOME)/.pyenv/versions/3.12*/bin/python3.12 /usr/local/bin/python3.12 /usr/bin/python3.12; do \
 	$$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && echo $$p && break; done)
 OUT ?= out/demo
 
-.PHONY: demo test test-slow bench lint clean
+# `make lock` resolves pyproject.toml's ranges (extras dev, dask) plus pip and the build backend
+# as the package index stood on LOCK_DATE (uv's --exclude-newer), so the same command gives the
+# same file on any day. To upgrade: `make lock LOCK_DATE=YYYY-MM-DD`, `make test`, and commit the
+# new date here together with requirements.lock (README, "Dependencies").
+LOCK_DATE ?= 2026-12-20
+UV_VERSION := 0.13.8
+LOCK_EXTRA := pip\nsetuptools>=77  \# the build backend: primo installs with --no-build-isolation\n
 
-$(VENV)/.installed: pyproject.toml
+# The numerics-heavy modules, run under every OpenBLAS kernel this CPU can execute (test-cpus).
+NUMERICS_TESTS := tests/test_contact.py tests/test_contact_qp.py tests/test_projectors.py \
+	tests/test_dynghc.py tests/test_pidc.py tests/test_pidc_fast.py tests/test_linalg.py \
+	tests/test_kinematic_forest.py tests/test_linearization.py tests/test_objectives.py
+
+.PHONY: demo test test-slow test-cpus bench lint lock clean
+
+$(VENV)/.installed: pyproject.toml requirements.lock
 	@test -n "$(PYTHON312)" || (echo "error: python3.12 not found (drake 1.58 needs Python >= 3.12)" >&2; exit 1)
-	test -x $(PY) || $(PYTHON312) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,dask]'
-	touch $@
+	@test -x $(PY) || { echo "primo: creating $(VENV) with $(PYTHON312)"; $(PYTHON312) -m venv $(VENV); }
+	@echo "primo: installing the locked dependencies (requirements.lock)"
+	@$(PIP) install --quiet --require-hashes --no-deps -r requirements.lock
+	@echo "primo: installing primo into $(VENV) (editable)"
+	@PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
+		$(PIP) install --quiet --no-deps --no-build-isolation -e .
+	@touch $@
 
 demo: $(VENV)/.installed
-	$(VENV)/bin/primo simulate lwr_joint_motion --out $(OUT)
+	@echo "primo: running the demo (primo simulate lwr_joint_motion --out $(OUT))"
+	@$(VENV)/bin/primo simulate lwr_joint_motion --out $(OUT)
 
 test: $(VENV)/.installed
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
@@ -26,11 +47,29 @@ test: $(VENV)/.installed
 test-slow: $(VENV)/.installed
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -m slow
 
+# A developer tool, not CI: the numerics-heavy modules once per OpenBLAS kernel this CPU supports
+# (Prescott always; Haswell and Zen need AVX2; SkylakeX needs AVX-512).
+test-cpus: $(VENV)/.installed
+	@set -e; flags=$$(grep -m1 '^flags' /proc/cpuinfo); kernels=Prescott; \
+	case " $$flags " in *" avx2 "*) kernels="$$kernels Haswell Zen";; esac; \
+	case " $$flags " in *" avx512f "*) kernels="$$kernels SkylakeX";; esac; \
+	for kernel in $$kernels; do \
+		echo "primo: OPENBLAS_CORETYPE=$$kernel"; \
+		OPENBLAS_CORETYPE=$$kernel OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider $(NUMERICS_TESTS); \
+	done
+
 bench: $(VENV)/.installed
 	$(VENV)/bin/primo bench
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check systems diagrams models analysis tests
+
+lock: $(VENV)/.installed
+	@$(PIP) install --quiet uv==$(UV_VERSION)
+	@printf '$(LOCK_EXTRA)' | $(VENV)/bin/uv pip compile - pyproject.toml --quiet \
+		--extra dev --extra dask --universal --python-version 3.12 --generate-hashes \
+		--exclude-newer $(LOCK_DATE) --custom-compile-command "make lock" -o requirements.lock
+	@echo "primo: requirements.lock resolved as of $(LOCK_DATE)"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
