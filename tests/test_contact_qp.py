@@ -145,7 +145,10 @@ def test_force_map_of_the_hand_moves_only_internal_forces(hand_hold):
     np.testing.assert_allclose(G_a @ A, 0.0, atol=1e-9)
     np.testing.assert_allclose(G_a @ b, [0, 0, weight, 0, 0, 0], atol=1e-9 * weight)
     np.testing.assert_allclose(A @ A, A, atol=1e-9)  # an (oblique) projector
-    assert np.linalg.matrix_rank(A) == 12 - 6  # 12 force rows − 6 passive object joints
+    # 12 force rows − 6 passive object joints. The rank is decided with a cutoff from the problem:
+    # A's kept singular values are ≥ 1 (a projector), its structural zeros are rounding (≈ 1e-15,
+    # too close to numpy's default cutoff 12 ε σ_max ≈ 4e-15 to decide on every CPU).
+    assert np.linalg.matrix_rank(A, tol=1e-9 * np.linalg.norm(A, 2)) == 12 - 6
 
 
 def test_force_map_is_identity_for_a_fully_actuated_arm():

@@ -96,7 +96,9 @@ def test_weighted_pinv_rank_deficient_is_L_pinv_JL(rng):
     L = np.linalg.cholesky(W)
     result = P.weighted_pinv(J, W)
     assert np.all(np.isfinite(result))
-    assert _rel(result, L @ np.linalg.pinv(J @ L)) < 1e-8
+    # rank 3 by construction: the reference cuts at 1e-10 σ₁ (σ₄ is rounding, ≈ 4e-17 σ₁, about
+    # a decade below numpy's default cutoff — a CPU-dependent decision without it)
+    assert _rel(result, L @ np.linalg.pinv(J @ L, rcond=1e-10)) < 1e-8
 
 
 def test_range_and_nullspace_projectors_eqs_2_17_to_2_26(rng):
@@ -170,7 +172,9 @@ def test_svd_basis_eqs_4_5_to_4_8(rng):
     U_r = b.U[:, : b.rank]
     assert _rel(b.V @ np.diag(b.s) @ U_r.T, J.T) < EXACT
     assert np.all(np.diff(b.s) <= 0)
-    assert _rel(b.V @ np.diag(1 / b.s) @ U_r.T, np.linalg.pinv(J)) < 1e-9
+    # rank 3 by construction: σ₄ is rounding (≈ 1e-16 σ₁, a decade from numpy's default cutoff
+    # 1e-15 σ₁), so the reference pinv gets a cutoff between it and σ₃ (≈ 0.1 σ₁)
+    assert _rel(b.V @ np.diag(1 / b.s) @ U_r.T, np.linalg.pinv(J, rcond=1e-10)) < 1e-9
     assert _rel(b.V @ b.V.T, P.range_projector(J)) < 1e-9
 
 
