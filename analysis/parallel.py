@@ -293,7 +293,7 @@ def local_cluster(n_workers: int = 2):
         n_workers=n_workers,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        dashboard_address=":0",  # a free port: None still binds the HTTP server to 8787
         env={_BLAS_ENV: "1"},
     )
     try:
