@@ -1090,6 +1090,11 @@ def _curves(history: list[list[Rollout]]) -> dict:
     return curves
 
 
+def default_out_dir(experiment_spec) -> Path:
+    """The default output folder of a learning run: ``out/learn/<experiment name>``."""
+    return Path("out") / "learn" / resolve_experiment(experiment_spec).name
+
+
 def run_learning(
     experiment_spec,
     *,
@@ -1140,7 +1145,7 @@ def run_learning(
             raise ConfigError(f"{key} must be ≥ 1, got {value}", key=key, value=value)
     if progress is None:
         progress = sys.stderr.isatty()
-    out = Path(out_dir) if out_dir is not None else Path("out") / "learn" / experiment.name
+    out = Path(out_dir) if out_dir is not None else default_out_dir(experiment)
     counters = {"simulated_goals": 0, "replayed": 0}
     with make_evaluator(
         workers=workers, scheduler=scheduler, connect_timeout=connect_timeout

@@ -2,7 +2,48 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+
+
+class Metrics(dict):
+    """The metrics of one run, plus why each metric it could not compute is missing.
+
+    A plain ``dict`` of the numbers; :attr:`missing` maps a metric's key to the reason it is
+    ``None`` (typically: the run ended before the window the metric needs). The runners write
+    it to ``metrics.json`` under ``"missing"``.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.missing: dict[str, str] = {}
+
+    def mark_missing(self, key: str, reason: str) -> None:
+        """Sets ``key`` to None and records ``reason``."""
+        self[key] = None
+        self.missing[key] = reason
+
+    def window(self, key: str, values, reduce: Callable, needs: str) -> None:
+        """``self[key] = reduce(values)`` over the last axis, or missing when that axis is empty.
+
+        Args:
+            key: the metric's name.
+            values: the samples in the metric's window (time along the last axis).
+            reduce: e.g. ``np.max``, ``np.mean`` or :func:`rms`; called with ``axis=-1``.
+            needs: what the window needs, for the reason ("samples after t = 1 s", ...).
+        """
+        values = np.asarray(values, dtype=float)
+        if values.size == 0 or values.shape[-1] == 0:
+            self.mark_missing(key, f"needs {needs}")
+            return
+        result = reduce(values, axis=-1)
+        self[key] = result.tolist() if np.ndim(result) else float(result)
+
+
+def rms(values, axis=-1):
+    """Root mean square along ``axis``."""
+    return np.sqrt(np.mean(np.square(values), axis=axis))
 
 
 def log_arrays(built, name: str, root_context) -> tuple[np.ndarray, np.ndarray]:
@@ -35,13 +76,25 @@ def joint_motion_metrics(built, scenario, root_context) -> dict:
         window = (t >= end - 0.5) & (t <= end)
         if np.any(window) and end - 0.5 >= k * segment:
             settled.append(float(np.max(np.abs(q[:, window] - target[:, None]))))
-    return {
-        "duration": float(t[-1]),
-        "tracking_error_max": float(tracking.max()),
-        "tracking_error_rms": float(np.sqrt(np.mean(tracking**2))),
-        "settled_error_per_target": settled,
-        "settled_error_max": float(max(settled)) if settled else float("nan"),
-        "final_error": float(np.max(np.abs(q[:, -1] - targets[-1]))),
-        "torque_peak": np.max(np.abs(u), axis=1).tolist(),
-        "torque_rms": np.sqrt(np.mean(u**2, axis=1)).tolist(),
-    }
+    metrics = Metrics(
+        {
+            "duration": float(t[-1]),
+            "tracking_error_max": float(tracking.max()),
+            "tracking_error_rms": float(np.sqrt(np.mean(tracking**2))),
+            "settled_error_per_target": settled,
+        }
+    )
+    metrics.window(
+        "settled_error_max",
+        settled,
+        np.max,
+        f"a segment of ≥ 0.5 s (motion.segment_duration = {segment:g} s, run {t[-1]:g} s)",
+    )
+    metrics.update(
+        {
+            "final_error": float(np.max(np.abs(q[:, -1] - targets[-1]))),
+            "torque_peak": np.max(np.abs(u), axis=1).tolist(),
+            "torque_rms": np.sqrt(np.mean(u**2, axis=1)).tolist(),
+        }
+    )
+    return metrics

@@ -45,6 +45,7 @@ through a zero-order hold at that period (a multiple of ``time_step``).
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -56,6 +57,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ze
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
+from diagrams.validation import DISCRETE_CONTACT_STEP
 from systems.errors import ConfigError
 from systems.ports import Connect
 
@@ -114,6 +116,9 @@ class AnymalMetricsConfig:
 @dataclass
 class AnymalScenario:
     """Scenario schema of ``anymal_circle`` and ``anymal_ramp``."""
+
+    # diagrams.validation: the plant must be discrete (time_step = 0 would hang in stiff contact).
+    FIELD_RULES: ClassVar[dict] = {"time_step": DISCRETE_CONTACT_STEP}
 
     model: str = "anymal"  # "anymal" (flat ground) or "anymal_ramp" (two 45° surfaces)
     duration: float = 24.0  # [s]
@@ -727,7 +732,7 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
     m ẍ + D ẋ + K x = 0 with the commanded K, D (:func:`fit_spring_damper_mass`);
     ``final_deviation`` [m] (3).
     """
-    from analysis.metrics import log_arrays
+    from analysis.metrics import Metrics, log_arrays, rms
 
     m = scenario.metrics
     p0 = built.info["p0"]
@@ -742,51 +747,57 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
     f_n = np.einsum("ij,ijk->ik", normals, forces)
     f_t = np.linalg.norm(forces - f_n[:, None, :] * normals[:, :, None], axis=1)
     window = t >= m.contact_check_start
-    min_normal = f_n[:, window].min(axis=1) if window.any() else np.full(len(LEGS), np.nan)
+    needs = f"samples after metrics.contact_check_start = {m.contact_check_start:g} s"
     ratio = np.where(f_n > 1e-9, f_t / np.maximum(f_n, 1e-9), np.inf)
-    max_ratio = ratio[:, window].max(axis=1)
     t_s, speeds = log_arrays(built, "slip_speeds", root_context)
     checked = t_s >= m.contact_check_start
-    # Sliding distance ∫ slip speed dt (trapezoid on the logged samples) [m].
-    slip = (
-        np.trapezoid(speeds[:, checked], t_s[checked], axis=1)
-        if checked.sum() > 1
-        else np.zeros(len(LEGS))
-    )
-    max_slip_speed = speeds[:, checked].max(axis=1) if checked.any() else np.zeros(len(LEGS))
     fell = bool(np.any(p[2] < p0[2] - m.fall_height))
-    all_in_contact = bool(np.all(min_normal > 0.0))
-    slipped = bool(np.any(slip > m.slip_tolerance))
-    metrics = {
-        "duration": float(t[-1]),
-        "min_normal_force": min_normal.tolist(),
-        "all_feet_in_contact": all_in_contact,
-        "max_friction_ratio": max_ratio.tolist(),
-        "max_foot_slip": slip.tolist(),
-        "max_slip_speed": max_slip_speed.tolist(),
-        "feet_slipped": slipped,
-        "fell": fell,
-        "kept_contact": all_in_contact and not slipped and not fell,
-    }
+    metrics = Metrics(duration=float(t[-1]))
+    metrics.window("min_normal_force", f_n[:, window], np.min, needs)
+    metrics.window("max_friction_ratio", ratio[:, window], np.max, needs)
+    if checked.sum() > 1:
+        # Sliding distance ∫ slip speed dt (trapezoid on the logged samples) [m].
+        metrics["max_foot_slip"] = np.trapezoid(speeds[:, checked], t_s[checked], axis=1).tolist()
+    else:
+        metrics.mark_missing("max_foot_slip", f"needs two {needs}")
+    metrics.window("max_slip_speed", speeds[:, checked], np.max, needs)
+    if metrics["min_normal_force"] is None or metrics["max_foot_slip"] is None:
+        for key in ("all_feet_in_contact", "feet_slipped"):
+            metrics.mark_missing(key, f"needs two {needs}")
+        metrics.mark_missing("kept_contact", f"needs two {needs}")
+    else:
+        all_in_contact = bool(np.all(np.asarray(metrics["min_normal_force"]) > 0.0))
+        slipped = bool(np.any(np.asarray(metrics["max_foot_slip"]) > m.slip_tolerance))
+        metrics["all_feet_in_contact"] = all_in_contact
+        metrics["feet_slipped"] = slipped
+        metrics["kept_contact"] = all_in_contact and not slipped and not fell
+    metrics["fell"] = fell
     push_start, push_end = built.info["push_window"]
     pushed = push_end > push_start
     if scenario.reference.kind == "circle":
         error = np.linalg.norm((p_des - p)[:2], axis=0)
         tracking = (t >= scenario.reference.ramp_time) & (t < (push_start if pushed else np.inf))
-        metrics["tracking_error_max"] = float(error[tracking].max()) if tracking.any() else None
-        metrics["tracking_error_rms"] = (
-            float(np.sqrt(np.mean(error[tracking] ** 2))) if tracking.any() else None
+        needs = f"samples after reference.ramp_time = {scenario.reference.ramp_time:g} s" + (
+            f" and before the push at {push_start:g} s" if pushed else ""
         )
-        metrics["torso_height_error_max"] = (
-            float(np.abs(p_des[2] - p[2])[tracking].max()) if tracking.any() else None
-        )
+        metrics.window("tracking_error_max", error[tracking], np.max, needs)
+        metrics.window("tracking_error_rms", error[tracking], rms, needs)
+        metrics.window("torso_height_error_max", np.abs(p_des[2] - p[2])[tracking], np.max, needs)
         if pushed:
             after = t >= push_start
+            needs = f"samples after the push onset at {push_start:g} s"
+            metrics.window("push_peak_error", error[after], np.max, needs)
             recovered = first_time_staying_below(t[after], error[after], m.recovery_tolerance)
-            metrics["push_peak_error"] = float(error[after].max()) if after.any() else None
-            metrics["recovery_time"] = recovered - push_start  # inf: never recovered
-            rest = t >= recovered
-            metrics["error_after_recovery_max"] = float(error[rest].max()) if rest.any() else None
+            if np.isfinite(recovered):
+                metrics["recovery_time"] = recovered - push_start
+                metrics.window("error_after_recovery_max", error[t >= recovered], np.max, needs)
+            else:
+                reason = (
+                    f"the error did not stay below metrics.recovery_tolerance = "
+                    f"{m.recovery_tolerance:g} m before the run ended"
+                )
+                metrics.mark_missing("recovery_time", reason)
+                metrics.mark_missing("error_after_recovery_max", reason)
     else:
         deviation = p - p_des
         metrics["final_deviation"] = deviation[:, -1].tolist()
@@ -799,17 +810,21 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
                 expected = np.where(
                     (kp[:3] > 0) & (scenario.controller.law == "impedance"), force / kp[:3], np.nan
                 )
-            steady = (t >= push_end - 0.2 * (push_end - push_start)) & (t < push_end)
-            deflection = deviation[:, steady].mean(axis=1)
-            metrics["deflection"] = deflection.tolist()
+            steady_start = push_end - 0.2 * (push_end - push_start)
+            steady = (t >= steady_start) & (t < push_end)
+            needs = f"samples in the last 20 % of the push, [{steady_start:g}, {push_end:g}) s"
+            metrics.window("deflection", deviation[:, steady], np.mean, needs)
             metrics["expected_deflection"] = expected.tolist()
             axis = int(np.argmax(np.abs(force)))  # the push axis
             metrics["push_axis"] = "xyz"[axis]
-            metrics["deflection_ratio"] = (
-                float(deflection[axis] / expected[axis])
-                if np.isfinite(expected[axis]) and expected[axis] != 0
-                else None
-            )
+            if metrics["deflection"] is None:
+                metrics.mark_missing("deflection_ratio", needs)
+            elif np.isfinite(expected[axis]) and expected[axis] != 0:
+                metrics["deflection_ratio"] = float(metrics["deflection"][axis] / expected[axis])
+            else:
+                metrics.mark_missing(
+                    "deflection_ratio", "no expected deflection F/K (K = 0 or the PD law)"
+                )
             released = t >= push_end
             nq = built.plant.num_positions()
             velocity = x[nq + 3 + axis]  # v_WB along the push axis (v = [ω_WB, v_WB, legs])
@@ -823,12 +838,16 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
                 )
                 metrics["spring_damper_mass"] = mass
                 metrics["spring_damper_fit_error"] = fit
+            else:
+                why = "needs > 10 samples after the push ends" + (
+                    "" if kp[axis] > 0 else " and K > 0 along the push axis"
+                )
+                metrics.mark_missing("spring_damper_mass", why)
+                metrics.mark_missing("spring_damper_fit_error", why)
             direction = np.sign(force[axis]) if force[axis] != 0 else 1.0
-            metrics["overshoot"] = (
-                float(max(0.0, -(direction * deviation[axis, released]).min()))
-                if released.any()
-                else None
-            )
+            against = -(direction * deviation[axis, released])  # excursion past p0 [m]
+            needs = f"samples after the push ends at {push_end:g} s"
+            metrics.window("overshoot", np.maximum(against, 0.0), np.max, needs)
     return metrics
 
 

@@ -6,6 +6,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# Error-controlled integrators of continuous plants stop with SimulationError below this step
+# instead of creeping forward for hours on a loop too stiff for them (planar3 with λ_JM = 1e9:
+# RK3 steps of ≈ 2.5e-9 s, 4e8 steps per simulated second). The shipped continuous scenarios'
+# smallest adapted steps are 6.6e-5 s (coman_switching) and 1e-4 s (planar2_shaping).
+MINIMUM_STEP_SIZE = 1e-6  # [s]
+
 
 @dataclass
 class BuiltDiagram:
@@ -19,6 +25,9 @@ class BuiltDiagram:
         initial_q: initial generalized positions for simulation (``None`` for linearization).
         equilibrium: the plant state [q; v] to linearize about (linearization builds only).
         info: scenario facts the metrics need (targets, segment timing, ...).
+        integrator: ``(name, step [s])`` for Drake's ``ResetIntegratorFromFlags`` when the
+            scenario asks for a particular integrator of its continuous plant (``None``:
+            Drake's default, error-controlled RK3).
     """
 
     diagram: object
@@ -28,6 +37,23 @@ class BuiltDiagram:
     initial_q: np.ndarray | None = None
     equilibrium: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    integrator: tuple[str, float] | None = None
+
+    def configure_integrator(self, simulator) -> None:
+        """Applies :attr:`integrator` to ``simulator`` and the minimum-step guard.
+
+        An error-controlled integrator of a continuous diagram throws (a RuntimeError the
+        runners turn into :class:`systems.errors.SimulationError`) instead of taking steps
+        below :data:`MINIMUM_STEP_SIZE`.
+        """
+        if self.integrator is not None:
+            from pydrake.systems.analysis import ResetIntegratorFromFlags
+
+            ResetIntegratorFromFlags(simulator, *self.integrator)
+        integrator = simulator.get_mutable_integrator()
+        if simulator.get_context().num_continuous_states() and not integrator.get_fixed_step_mode():
+            integrator.set_requested_minimum_step_size(MINIMUM_STEP_SIZE)
+            integrator.set_throw_on_minimum_step_size_violation(True)
 
     def set_initial_state(self, diagram_context) -> None:
         """Writes the initial (or equilibrium) plant state into a diagram context."""

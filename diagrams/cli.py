@@ -47,6 +47,7 @@ def _cmd_simulate(args) -> int:
         duration=args.duration,
         out=args.out,
         progress=not args.no_progress,
+        allow_unstable=args.allow_unstable,
     )
     return 0
 
@@ -59,6 +60,7 @@ def _cmd_linearize(args) -> int:
         overrides=args.set,
         out=args.out,
         equilibrium_tolerance=args.equilibrium_tolerance,
+        allow_unstable=args.allow_unstable,
     )
     return 0
 
@@ -98,6 +100,12 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+_ALLOW_UNSTABLE = (
+    "accept negative gains and initial positions outside the joint limits (a study of "
+    "unstable loops); refused otherwise"
+)
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``primo`` command."""
     parser = argparse.ArgumentParser(
@@ -118,6 +126,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     simulate.add_argument("--out", default=None, help="output folder (default out/SCENARIO)")
     simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
+    simulate.add_argument("--allow-unstable", action="store_true", help=_ALLOW_UNSTABLE)
     simulate.set_defaults(func=_cmd_simulate)
 
     linearize = sub.add_parser("linearize", help="linearize a scenario at its equilibrium")
@@ -130,6 +139,7 @@ def make_parser() -> argparse.ArgumentParser:
         default=1e-6,
         help="largest max |ẋ| accepted at the linearization state (default 1e-6)",
     )
+    linearize.add_argument("--allow-unstable", action="store_true", help=_ALLOW_UNSTABLE)
     linearize.set_defaults(func=_cmd_linearize)
 
     learn = sub.add_parser("learn", help="learn soft priorities with CMA-ES (thesis ch. 3)")
@@ -163,11 +173,72 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(error: BaseException) -> str:
+    """The error's message on one line (Drake's messages can span several)."""
+    return " ".join(str(error).split())
+
+
+def _settings(args, error: PrimoError) -> str:
+    """For an error during a run (not a rejected setting): the settings that were in effect.
+
+    A ConfigError already names its key; a simulation that diverged or stopped does not know
+    which override drove it there, so the line repeats them.
+    """
+    from systems.errors import ConfigError, UnknownNameError
+
+    if isinstance(error, (ConfigError, UnknownNameError)):
+        return ""
+    given = [f"--set {item}" for item in getattr(args, "set", None) or []]
+    if getattr(args, "duration", None) is not None:
+        given.append(f"--duration {args.duration:g}")
+    return f" (with {' '.join(given)})" if given else ""
+
+
+def _interrupted(args) -> str:
+    """The one line printed on Ctrl-C: what is kept and how to continue."""
+    if getattr(args, "command", None) == "learn":
+        from analysis.learning import default_out_dir
+
+        out = args.out or str(default_out_dir(args.experiment))
+        results = os.path.join(out, "results.jsonl")
+        done = 0
+        if os.path.exists(results):
+            with open(results) as handle:
+                done = sum(1 for line in handle if line.strip())
+        return (
+            f"primo: interrupted; {done} finished roll-outs are kept in {results}; continue "
+            f"with: primo learn {args.experiment} --resume --out {out}"
+        )
+    return "primo: interrupted"
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``primo`` console script."""
+    """Entry point of the ``primo`` console script.
+
+    Exit codes: 0 success, 2 a PrimoError (bad input, a failed simulation: one line naming the
+    cause), 130 Ctrl-C, 1 an unexpected exception (a bug: one line, ``PRIMO_TRACEBACK=1``
+    shows the traceback).
+    """
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
     except PrimoError as error:
-        print(f"primo: error: {error}", file=sys.stderr)
+        print(f"primo: error: {_one_line(error)}{_settings(args, error)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(_interrupted(args), file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `primo list | head`: the reader is gone; say nothing more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except Exception as error:  # a bug, not bad input: one line unless asked for more
+        if os.environ.get("PRIMO_TRACEBACK"):
+            raise
+        print(
+            f"primo: internal error (please report it): {type(error).__name__}: "
+            f"{str(error).splitlines()[0] if str(error) else ''} "
+            "(PRIMO_TRACEBACK=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1

@@ -78,6 +78,7 @@ state, constant references at the hold pose; see :func:`MakeHandDiagram`.
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -95,6 +96,7 @@ from pydrake.trajectories import PiecewisePolynomial
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
+from diagrams.validation import DISCRETE_CONTACT_STEP
 from models.lwr_hand import FINGERTIP_CONTACT_OFFSET
 from systems.errors import ConfigError, UnknownNameError
 from systems.pidc import (
@@ -213,6 +215,9 @@ class PushConfig:
 @dataclass
 class ContactScenario:
     """Scenario schema of the ch. 5 PIDC experiments."""
+
+    # diagrams.validation: the plant must be discrete (time_step = 0 would hang in stiff contact).
+    FIELD_RULES: ClassVar[dict] = {"time_step": DISCRETE_CONTACT_STEP}
 
     kind: str = "hand"  # "wiping" or "hand"
     obj: str = "box"  # hand object: "box" or "cylinder"
@@ -1105,45 +1110,53 @@ def _log(built, name, root_context):
 
 
 def wiping_signals(built, root_context, skip: float) -> dict:
-    """Contact force, tracking error and mean |τ| of one wiping run (after ``skip`` s)."""
+    """Contact force, tracking error and mean |τ| of one wiping run (after ``skip`` s).
+
+    Returns a :class:`analysis.metrics.Metrics`: each number is None, with the reason, when the
+    run ended before ``skip``.
+    """
+    from analysis.metrics import Metrics, rms
+
     t, force = _log(built, "contact_force_sim", root_context)
     _, error = _log(built, "task_error", root_context)
     _, u = _log(built, "torque", root_context)
     keep = t >= skip
+    needs = f"samples after wiping.skip = {skip:g} s"
     fz = force[2, keep]
     window = max(1, int(round(0.05 / max(t[1] - t[0], 1e-9)))) if t.size > 1 else 1
     smooth = np.convolve(fz, np.ones(window) / window, mode="valid") if fz.size >= window else fz
     tracking = np.linalg.norm(error[:2, keep], axis=0)
-    return {
-        "contact_force_mean": float(fz.mean()),  # [N]
-        "contact_force_std": float(fz.std()),  # [N], per sample (signal_period)
-        "contact_force_std_50ms": float(smooth.std()),  # [N], of the 50 ms moving average
-        "tracking_error_rms": float(np.sqrt(np.mean(tracking**2))),  # [m]
-        "tracking_error_max": float(tracking.max()),  # [m]
-        "orientation_error_max": float(np.abs(error[2:, keep]).max()),  # [rad]
-        "torque_abs_mean": float(np.abs(u[:, keep]).mean()),  # [N·m]
-    }
+    out = Metrics()
+    out.window("contact_force_mean", fz, np.mean, needs)  # [N]
+    out.window("contact_force_std", fz, np.std, needs)  # [N], per sample (signal_period)
+    out.window("contact_force_std_50ms", smooth, np.std, needs)  # [N], of the 50 ms mean
+    out.window("tracking_error_rms", tracking, rms, needs)  # [m]
+    out.window("tracking_error_max", tracking, np.max, needs)  # [m]
+    out.window("orientation_error_max", np.abs(error[2:, keep]).ravel(), np.max, needs)  # [rad]
+    out.window("torque_abs_mean", np.abs(u[:, keep]).ravel(), np.mean, needs)  # [N·m]
+    return out
 
 
 def wiping_metrics(built, scenario, root_context) -> dict:
     """Sec. 5.1 numbers for the simulated scheme and (``compare_sot``) the other one."""
+    from analysis.metrics import Metrics
     from diagrams.simulate import SimulateBuilt
 
     w = scenario.wiping
     scheme = built.info["scheme"]
-    result = {"scheme": scheme, scheme: wiping_signals(built, root_context, w.skip)}
+    runs = {scheme: wiping_signals(built, root_context, w.skip)}
     if w.compare_sot:
         other = "sot" if scheme == "pidc" else "pidc"
         built_other = MakeWipingDiagram(scenario, scheme=other)
         simulator, _ = SimulateBuilt(built_other, scenario.duration)
-        result[other] = wiping_signals(built_other, simulator.get_context(), w.skip)
+        runs[other] = wiping_signals(built_other, simulator.get_context(), w.skip)
         built.info["other"] = (built_other, simulator)
-    for key, value in result[scheme].items():
-        result[f"{scheme}_{key}"] = value
-    if w.compare_sot:
-        for key, value in result[other].items():
-            result[f"{other}_{key}"] = value
-    return {k: v for k, v in result.items() if not isinstance(v, dict)}
+    out = Metrics(scheme=scheme)
+    for name, signals in runs.items():
+        for key, value in signals.items():
+            out[f"{name}_{key}"] = value
+        out.missing.update({f"{name}_{key}": why for key, why in signals.missing.items()})
+    return out
 
 
 def plot_wiping(built, scenario, root_context, out_dir: Path) -> list:
@@ -1160,13 +1173,15 @@ def plot_wiping(built, scenario, root_context, out_dir: Path) -> list:
     fig, axes = plt.subplots(3, 1, figsize=(9, 9))
     for name, b, ctx in runs:
         t, force = _log(b, "contact_force_sim", ctx)
-        window = 50
+        window = max(1, min(50, t.size))  # 50 samples (50 ms), fewer in a shorter run
         smooth = np.convolve(force[2], np.ones(window) / window, mode="same")
         axes[0].plot(t, smooth, label=f"{name} (50 ms mean)")
         _, error = _log(b, "task_error", ctx)
         axes[1].plot(t, np.linalg.norm(error[:2], axis=0) * 1e3, label=name)
         _, u = _log(b, "torque", ctx)
         keep = t >= scenario.wiping.skip
+        if not keep.any():  # the run ended before wiping.skip: no mean |τ| to show
+            continue
         axes[2].bar(
             np.arange(u.shape[0]) + (0.2 if name == "sot" else -0.2),
             np.abs(u[:, keep]).mean(axis=1),
@@ -1180,7 +1195,8 @@ def plot_wiping(built, scenario, root_context, out_dir: Path) -> list:
     axes[2].set_ylabel("mean |τ| [N·m]")
     axes[2].set_xlabel("joint")
     for ax in axes:
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:  # a run shorter than wiping.skip has no bars
+            ax.legend(fontsize=8)
     fig.suptitle("lwr_wiping: PIDC vs Stack-of-Tasks (thesis Fig. 5.3)")
     fig.tight_layout()
     path = Path(out_dir) / "wiping.png"
@@ -1255,7 +1271,12 @@ def _yaw_error(estimated: np.ndarray, true: np.ndarray) -> np.ndarray:
 
 
 def hand_metrics(built, scenario, root_context) -> dict:
-    """Tracking, hold, slip/drop and (mass change / push) numbers of a hand run."""
+    """Tracking, hold, slip/drop and (mass change / push) numbers of a hand run.
+
+    Windowed numbers the run did not reach are None with the reason (``Metrics.missing``).
+    """
+    from analysis.metrics import Metrics, rms
+
     m, mc, pu = scenario.motion, scenario.mass_change, scenario.push
     t, ref = _log(built, "reference", root_context)
     _, true = _log(built, "object_true", root_context)
@@ -1277,41 +1298,61 @@ def hand_metrics(built, scenario, root_context) -> dict:
         "slip_flag_fraction": float(slip.mean()),
         "friction_margin_min": float(margin.min()),  # [N]
     }
+    out = Metrics(out)
     lift_end = m.lift_start + m.lift_duration
     hold_end = m.circle_start if m.circle_diameter > 0 else scenario.duration
     hold = (t >= lift_end + 0.3) & (t <= hold_end)
-    if hold.any():
-        out["hold_error_mean"] = float(np.linalg.norm(error[:, hold], axis=0).mean())  # [m]
-        out["hold_error_z_mean"] = float(error[2, hold].mean())  # [m] (+: below target)
-    if m.circle_diameter > 0 and t[-1] > m.circle_start:
-        circle = t >= m.circle_start
+    needs = f"samples in the hold window [{lift_end + 0.3:g}, {hold_end:g}] s"
+    out.window("hold_error_mean", np.linalg.norm(error[:, hold], axis=0), np.mean, needs)  # [m]
+    out.window("hold_error_z_mean", error[2, hold], np.mean, needs)  # [m] (+: below target)
+    if m.circle_diameter > 0:
+        circle = t > m.circle_start
+        needs = f"samples after motion.circle_start = {m.circle_start:g} s"
         e = np.linalg.norm(error[:, circle], axis=0)
-        out["circle_rms_error"] = float(np.sqrt(np.mean(e**2)))  # [m]
-        out["circle_max_error"] = float(e.max())  # [m]
+        out.window("circle_rms_error", e, rms, needs)  # [m]
+        out.window("circle_max_error", e, np.max, needs)  # [m]
         e_est = np.linalg.norm(ref[:, circle] - est[:3, circle], axis=0)
-        out["circle_rms_error_estimated"] = float(np.sqrt(np.mean(e_est**2)))  # [m]
+        out.window("circle_rms_error_estimated", e_est, rms, needs)  # [m]
     if mc.enabled:
         z = true[2] - ref[2]
         before = t < mc.time
         out["z_error_before_mass_change"] = float(np.abs(z[before]).max()) if before.any() else 0.0
-        out["z_drop_after_mass_change"] = float(-z[t >= mc.time].min())  # [m]
+        needs = f"samples after mass_change.time = {mc.time:g} s"
+        out.window("z_drop_after_mass_change", -z[t >= mc.time], np.max, needs)  # [m]
         last = mc.update_times[-1] if mc.update_times else mc.time
-        tail = t >= min(max(last + 0.5, t[-1] - 0.3), t[-1])  # settled, at the end
-        out["z_error_final"] = float(np.abs(z[tail]).max())  # [m]
+        if t[-1] >= last + 0.5:
+            tail = t >= max(last + 0.5, t[-1] - 0.3)  # settled, at the end
+            out["z_error_final"] = float(np.abs(z[tail]).max())  # [m]
+        else:
+            out.mark_missing(
+                "z_error_final",
+                f"needs the run to reach the last model update + 0.5 s = {last + 0.5:g} s",
+            )
         for k, tu in enumerate(mc.update_times):
             window = (t >= tu - 0.2) & (t < tu)
-            if window.any():
-                out[f"z_error_before_update_{k + 1}"] = float(z[window].mean())
+            needs = f"samples in [{tu - 0.2:g}, {tu:g}) s before model update {k + 1}"
+            out.window(f"z_error_before_update_{k + 1}", z[window], np.mean, needs)
     if pu.enabled:
         start, end = pu.start, pu.start + pu.duration
-        moved = true[:3, t >= end].mean(axis=1) - true[:3, t < start].mean(axis=1)
+        after, before = t >= end, t < start
+        if after.any() and before.any():
+            moved = true[:3, after].mean(axis=1) - true[:3, before].mean(axis=1)
+            out["push_displacement"] = float(np.linalg.norm(moved))  # [m]
+        else:
+            out.mark_missing(
+                "push_displacement", f"needs samples before {start:g} s and after {end:g} s"
+            )
         w0 = end + pu.settle
         window = (t >= w0) & (t <= w0 + pu.drift_window)
-        out["push_displacement"] = float(np.linalg.norm(moved))  # [m]
-        if window.any():
-            tw = t[window]
+        tw = t[window]
+        if tw.size > 1 and tw[-1] > tw[0]:
             p = true[:3, window]
             out["drift_speed"] = float(np.linalg.norm(p[:, -1] - p[:, 0]) / (tw[-1] - tw[0]))
+        else:
+            out.mark_missing(
+                "drift_speed",
+                f"needs two samples in the drift window [{w0:g}, {w0 + pu.drift_window:g}] s",
+            )
     return out
 
 

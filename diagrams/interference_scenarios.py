@@ -1208,12 +1208,14 @@ def lwr11_metrics(built, scenario: Lwr11ExtendedSotScenario, root_context) -> di
     error RMS after a deactivation to before it (< 1: the dimension went to the next task).
     Torque continuity: the peak |Δu|/Δt inside ramps and outside them (after 0.5 s).
     """
+    from analysis.metrics import Metrics
+
     t, _ = _log(built, "state", root_context)
     duration = float(t[-1])
     phases = lwr11_phases(scenario, duration)
     errors = {name: _log(built, f"sot.{name}.error", root_context)[1] for name in LWR11_TASKS}
     skip = scenario.phase_skip * scenario.time_scale
-    metrics: dict = {"phases": [list(p) for p in phases]}
+    metrics = Metrics(phases=[list(p) for p in phases])
     rms = {}
     for k, (a, b) in enumerate(phases):
         window = (t >= min(a + skip, 0.5 * (a + b))) & (t <= b)
@@ -1247,15 +1249,18 @@ def lwr11_metrics(built, scenario: Lwr11ExtendedSotScenario, root_context) -> di
     for ramp in built.info["ramps"]:
         in_ramp |= (mid >= ramp.t1) & (mid <= ramp.t2)
     settled = mid > 0.5
-    metrics["torque_rate_max_in_ramps"] = float(rate[in_ramp].max()) if in_ramp.any() else 0.0
-    metrics["torque_rate_max_outside"] = float(rate[settled & ~in_ramp].max())
-    metrics["torque_step_max"] = float(np.max(np.abs(np.diff(u, axis=1))[:, settled]))
+    needs = "samples inside an activation ramp"
+    metrics.window("torque_rate_max_in_ramps", rate[in_ramp], np.max, needs)
+    needs = "samples after 0.5 s outside the activation ramps"
+    metrics.window("torque_rate_max_outside", rate[settled & ~in_ramp], np.max, needs)
+    step = np.abs(np.diff(u, axis=1))[:, settled].ravel()
+    metrics.window("torque_step_max", step, np.max, "samples after 0.5 s")
     # Boundedness: the commanded torque against the plant's effort limits (which a discrete
     # plant clamps to), and the peak rate after the initial transient [N·m], [N·m/s].
     limits = built.plant.GetEffortUpperLimits()
     metrics["peak_torque"] = float(np.abs(u).max())
     metrics["peak_torque_over_effort_limit"] = float(np.max(np.abs(u).max(axis=1) / limits))
-    metrics["torque_rate_max"] = float(rate[settled].max())
+    metrics.window("torque_rate_max", rate[settled], np.max, "samples after 0.5 s")
     metrics["time_of_peak_torque"] = float(t[np.argmax(np.max(np.abs(u) / limits[:, None], 0))])
     return metrics
 

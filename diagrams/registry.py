@@ -65,9 +65,23 @@ def get_scenario(name: str) -> ScenarioEntry:
     return entries[name]
 
 
-def load_scenario(name: str, overrides=(), filename: Path | None = None):
-    """Loads the typed scenario ``name`` from its YAML (or ``filename``) with overrides."""
+def load_scenario(
+    name: str, overrides=(), filename: Path | None = None, *, allow_unstable: bool = False
+):
+    """Loads the typed scenario ``name`` from its YAML (or ``filename``) with overrides.
+
+    The result is checked by :func:`diagrams.validation.ValidateScenario` (finite numbers,
+    signs; negative gains only with ``allow_unstable``).
+
+    Raises:
+        ConfigError: unknown key, wrong type or invalid value (named by its dotted key).
+        UnknownNameError: unknown scenario name.
+    """
+    from diagrams.validation import ValidateScenario
+
     entry = get_scenario(name)
-    return load_config(
+    scenario = load_config(
         entry.schema, filename=filename or SCENARIO_DIR / entry.filename, overrides=overrides
     )
+    ValidateScenario(scenario, allow_unstable=allow_unstable)
+    return scenario

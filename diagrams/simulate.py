@@ -10,20 +10,67 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from diagrams.registry import get_scenario, load_scenario
-from systems.errors import ConfigError
+from diagrams.validation import CheckInitialPositions, ValidateScenario
+from systems.errors import ConfigError, SimulationError
 
 
 def _out_dir(out: str | Path | None, name: str) -> Path:
     path = Path(out) if out is not None else Path("out") / name
-    path.mkdir(parents=True, exist_ok=True)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"--out {str(path)!r} is an existing file, not a folder", key="out")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConfigError(f"--out {str(path)!r}: cannot create the folder ({error})", key="out")
     return path
+
+
+def json_safe(value, reasons: dict | None = None, path: str = ""):
+    """``value`` with every non-finite float replaced by None (strict JSON has no NaN/inf).
+
+    ``reasons`` (when given) collects ``{dotted path: "nan" | "inf" | "-inf"}`` for each
+    replacement, so a reader learns why a number is missing.
+    """
+    if isinstance(value, dict):
+        return {
+            k: json_safe(v, reasons, f"{path}.{k}" if path else str(k)) for k, v in value.items()
+        }
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v, reasons, f"{path}[{k}]") for k, v in enumerate(value)]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist(), reasons, path)
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        if reasons is not None:
+            reasons[path] = f"not finite ({float(value)})"
+        return None
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Writes ``data`` as strict JSON (non-finite numbers → null, listed under ``missing``)."""
+    reasons: dict = {}
+    safe = json_safe(data, reasons)
+    if reasons:
+        safe.setdefault("missing", {})
+        safe["missing"].update({k: v for k, v in reasons.items() if k not in safe["missing"]})
+    Path(path).write_text(json.dumps(safe, indent=2, allow_nan=False))
 
 
 def SimulateBuilt(built, duration: float, *, progress: bool = False, realtime_report: bool = True):
     """Simulates a built diagram from its initial state; returns (simulator, wall time [s])."""
     simulator = Simulator(built.diagram)
-    context = simulator.get_mutable_context()
-    built.set_initial_state(context)
+    built.configure_integrator(simulator)
+    built.set_initial_state(simulator.get_mutable_context())
+    try:
+        return _advance(simulator, duration, progress)
+    except RuntimeError as error:  # Drake's integrator / solver failures
+        time_reached = simulator.get_context().get_time()
+        raise SimulationError(time_reached, str(error).splitlines()[0]) from None
+
+
+def _advance(simulator, duration: float, progress: bool):
     simulator.Initialize()
     start = time.perf_counter()
     if progress:
@@ -55,41 +102,68 @@ def RunSimulation(
     out: str | Path | None = None,
     progress: bool = True,
     quiet: bool = False,
+    allow_unstable: bool = False,
 ) -> dict:
     """Simulates scenario ``name`` and writes ``recording.rrd``, ``metrics.json`` and plots.
 
+    Args:
+        name: a registered scenario name.
+        overrides: ``key=value`` overrides of the scenario's fields.
+        duration: the simulated time [s] (default: the scenario's).
+        out: the output folder (default ``out/<name>``).
+        progress: show a progress bar on a terminal.
+        quiet: print nothing.
+        allow_unstable: accept negative gains and initial positions outside the joint limits.
+
     Returns:
-        The metrics dict (also written to ``<out>/metrics.json``).
+        The metrics dict (also written to ``<out>/metrics.json``, strict JSON).
+
+    Raises:
+        ConfigError: an invalid scenario value (named by its key), before anything is built.
+        SimulationError: the integrator or the plant failed during the run.
     """
     entry = get_scenario(name)
-    scenario = load_scenario(name, overrides)
+    scenario = load_scenario(name, overrides, allow_unstable=allow_unstable)
     if duration is not None:
-        if not duration > 0:
-            raise ConfigError(f"duration must be positive, got {duration}", key="duration")
-        scenario.duration = float(duration)
+        scenario.duration = duration
+        ValidateScenario(scenario, allow_unstable=allow_unstable)
     out_dir = _out_dir(out, name)
     rerun_path = out_dir / "recording.rrd"
     built = entry.build(scenario, rerun_path=str(rerun_path))
+    CheckInitialPositions(built, allow_unstable=allow_unstable)
     simulator, wall = SimulateBuilt(built, scenario.duration, progress=progress)
     if "rerun" in built.loggers:
         built.loggers["rerun"].close()
     context = simulator.get_context()
     metrics = entry.metrics(built, scenario, context)
+    ended = f" (the run ended at t = {context.get_time():g} s)"
+    missing = {key: why + ended for key, why in getattr(metrics, "missing", {}).items()}
+    metrics = dict(metrics)
+    if missing:
+        metrics["missing"] = missing
     metrics["wall_time"] = wall  # [s]
-    metrics["realtime_factor"] = scenario.duration / wall if wall > 0 else float("inf")
+    simulated = context.get_time()  # [s] a stop rule may end the run early
+    metrics["realtime_factor"] = simulated / wall if wall > 0 else None
     figures = entry.plots(built, scenario, context, out_dir)
     metrics["files"] = {
         "recording": str(rerun_path) if rerun_path.exists() else None,
         "figures": [str(p) for p in figures],
     }
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_json(out_dir / "metrics.json", metrics)
     if not quiet:
         print(
-            f"scenario {name}: simulated {scenario.duration:g} s in {wall:.2f} s "
-            f"(real-time factor {metrics['realtime_factor']:.2f})"
+            f"scenario {name}: simulated {simulated:g} s in {wall:.2f} s "
+            f"(real-time factor {metrics['realtime_factor'] or float('inf'):.2f})"
+            + (
+                f"; stopped early, of {scenario.duration:g} s"
+                if simulated < scenario.duration
+                else ""
+            )
         )
         for key, value in metrics.items():
-            if key not in ("files",) and not isinstance(value, list):
+            if key in missing:
+                print(f"  {key}: missing, {missing[key]}")
+            elif key not in ("files", "missing") and not isinstance(value, (list, dict)):
                 print(f"  {key}: {value:.6g}" if isinstance(value, float) else f"  {key}: {value}")
         print(
             f"  wrote {out_dir / 'metrics.json'}, {', '.join(metrics['files']['figures'])}"
@@ -105,34 +179,39 @@ def RunLinearize(
     out: str | Path | None = None,
     quiet: bool = False,
     equilibrium_tolerance: float = 1e-6,
+    allow_unstable: bool = False,
 ):
     """Linearizes scenario ``name`` at its equilibrium; writes eigenvalues and a pole plot.
 
-    ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state.
+    ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state;
+    ``allow_unstable`` accepts negative gains (to study the unstable loop's poles).
     """
     from analysis.linearization import AnalyzeStability
     from analysis.plots import plot_poles
 
+    if not (np.isfinite(equilibrium_tolerance) and equilibrium_tolerance > 0):
+        raise ConfigError(
+            f"--equilibrium-tolerance must be a finite number > 0, got {equilibrium_tolerance}",
+            key="equilibrium_tolerance",
+        )
     entry = get_scenario(name)
-    scenario = load_scenario(name, overrides)
+    scenario = load_scenario(name, overrides, allow_unstable=allow_unstable)
     built = entry.build(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
     report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=equilibrium_tolerance)
     out_dir = _out_dir(out, f"{name}_linearize")
-    (out_dir / "eigenvalues.json").write_text(
-        json.dumps(
-            {
-                "eigenvalues_real": report.eigenvalues.real.tolist(),
-                "eigenvalues_imag": report.eigenvalues.imag.tolist(),
-                "discrete": report.discrete,
-                "margin": report.margin,
-                "stable": report.stable,
-                "max_derivative_at_equilibrium": report.max_derivative_at_equilibrium,
-                "equilibrium_tolerance": equilibrium_tolerance,
-            },
-            indent=2,
-        )
+    write_json(
+        out_dir / "eigenvalues.json",
+        {
+            "eigenvalues_real": report.eigenvalues.real.tolist(),
+            "eigenvalues_imag": report.eigenvalues.imag.tolist(),
+            "discrete": report.discrete,
+            "margin": report.margin,
+            "stable": report.stable,
+            "max_derivative_at_equilibrium": report.max_derivative_at_equilibrium,
+            "equilibrium_tolerance": equilibrium_tolerance,
+        },
     )
     plot_poles(
         report.eigenvalues,

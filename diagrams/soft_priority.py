@@ -290,6 +290,14 @@ def _check_scenario(scenario: SoftPriorityScenario, plant) -> np.ndarray:
             key="initial_q",
             value=q0.tolist(),
         )
+    point = scenario.controller.parameters.ee_point
+    if len(point) not in (0, 3):
+        raise ConfigError(
+            f"controller.parameters.ee_point must be empty (the frame origin) or p_FoP_F, "
+            f"3 entries [m]; got {point}",
+            key="controller.parameters.ee_point",
+            value=point,
+        )
     return q0
 
 
@@ -677,6 +685,11 @@ def MakeSoftPriorityDiagram(
         initial_q=None if linearization else q0,
         equilibrium=equilibrium,
         info=info,
+        integrator=(
+            (scenario.integrator, scenario.integrator_step)
+            if scenario.integrator and scenario.time_step == 0 and not linearization
+            else None
+        ),
     )
 
 
@@ -786,10 +799,7 @@ def run_built(built: BuiltDiagram, scenario: SoftPriorityScenario):
 def run_built_in(built: BuiltDiagram, scenario: SoftPriorityScenario, context):
     """:func:`run_built` from a given root ``context`` (its plant state is overwritten)."""
     simulator = Simulator(built.diagram, context)
-    if scenario.integrator and scenario.time_step == 0:
-        from pydrake.systems.analysis import ResetIntegratorFromFlags
-
-        ResetIntegratorFromFlags(simulator, scenario.integrator, scenario.integrator_step)
+    built.configure_integrator(simulator)
     built.set_initial_state(context)
     stop_rules = built.info.get("stop_rules")
     if stop_rules is not None:

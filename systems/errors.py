@@ -16,6 +16,8 @@ react without parsing the message.
   output (e.g. torque) from finite inputs; raised instead of passing NaN torques on.
 - :class:`ModelError`: a model could not be built or is physically invalid.
 - :class:`TrajectoryGenerationError`: ruckig or toppra failed (names the system and result).
+- :class:`SimulationError`: a simulation stopped (integrator failure, a loop too stiff for the
+  integrator); names the simulated time reached.
 """
 
 from __future__ import annotations
@@ -107,3 +109,19 @@ class TrajectoryGenerationError(PrimoError):
         super().__init__(
             f"system {system!r}: {library} failed with {result}" + (f": {detail}" if detail else "")
         )
+
+
+class SimulationError(PrimoError):
+    """A simulation stopped before its end time; names the simulated time reached.
+
+    Raised when the integrator failed (a step below its minimum: a loop too stiff for it) or the
+    plant raised.
+
+    Attributes:
+        time: the simulated time reached [s].
+        reason: the first line of the underlying error.
+    """
+
+    def __init__(self, time: float, reason: str):
+        self.time, self.reason = time, reason
+        super().__init__(f"the simulation stopped at t = {time:.6g} s: {reason}")

@@ -13,8 +13,8 @@ from diagrams.joint_motion import MakeJointMotionDiagram
 from diagrams.registry import load_scenario
 
 
-def _loop(overrides=()):
-    scenario = load_scenario("lwr_joint_motion", overrides)
+def _loop(overrides=(), allow_unstable=False):
+    scenario = load_scenario("lwr_joint_motion", overrides, allow_unstable=allow_unstable)
     built = MakeJointMotionDiagram(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
@@ -51,8 +51,11 @@ def test_lwr_loop_at_posture_target_is_stable():
 
 
 def test_negative_gains_are_reported_unstable():
-    """With K = −100, D = 40 the loop is unstable; abscissa −20 + √500 (closed form), 1e-6."""
-    _, built, context = _loop(["controller.kp=[-100.0]"])
+    """With K = −100, D = 40 the loop is unstable; abscissa −20 + √500 (closed form), 1e-6.
+
+    (A negative gain is refused unless allowed: this is the study of the unstable loop.)
+    """
+    _, built, context = _loop(["controller.kp=[-100.0]"], allow_unstable=True)
     report = AnalyzeStability(built.diagram, context)
     assert not report.stable
     assert report.margin == pytest.approx(-20.0 + np.sqrt(500.0), abs=1e-6)
