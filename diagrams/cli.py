@@ -2,7 +2,7 @@
 
 Commands:
   primo list                                  models and scenarios
-  primo simulate SCENARIO [--duration S] [--set key=value ...] [--out DIR]
+  primo simulate SCENARIO [--config FILE] [--duration S] [--set key=value ...] [--out DIR]
   primo linearize SCENARIO [--set key=value ...] [--out DIR] [--equilibrium-tolerance X]
   primo learn EXPERIMENT [--episodes N] [--trials N] [--workers N] [--scheduler ADDR]
               [--out DIR] [--resume]                CMA-ES priority learning (thesis ch. 3)
@@ -48,6 +48,7 @@ def _cmd_simulate(args) -> int:
         out=args.out,
         progress=not args.no_progress,
         allow_unstable=args.allow_unstable,
+        config=args.config,
     )
     return 0
 
@@ -61,6 +62,7 @@ def _cmd_linearize(args) -> int:
         out=args.out,
         equilibrium_tolerance=args.equilibrium_tolerance,
         allow_unstable=args.allow_unstable,
+        config=args.config,
     )
     return 0
 
@@ -76,7 +78,7 @@ def _cmd_learn(args) -> int:
         scheduler=args.scheduler,
         out_dir=args.out,
         resume=args.resume,
-        progress=not args.no_progress,
+        progress=False if args.no_progress else None,  # None: bars only on a terminal
     )
     print(f"improvement: {result['improvement']:.2f}")
     return 0
@@ -106,6 +108,12 @@ _ALLOW_UNSTABLE = (
 )
 
 
+_CONFIG = (
+    "your own scenario YAML instead of the shipped one (same schema and checks; start from a "
+    "copy of diagrams/scenarios/SCENARIO.yaml)"
+)
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``primo`` command."""
     parser = argparse.ArgumentParser(
@@ -127,6 +135,7 @@ def make_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--out", default=None, help="output folder (default out/SCENARIO)")
     simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
     simulate.add_argument("--allow-unstable", action="store_true", help=_ALLOW_UNSTABLE)
+    simulate.add_argument("--config", default=None, metavar="FILE", help=_CONFIG)
     simulate.set_defaults(func=_cmd_simulate)
 
     linearize = sub.add_parser("linearize", help="linearize a scenario at its equilibrium")
@@ -140,6 +149,7 @@ def make_parser() -> argparse.ArgumentParser:
         help="largest max |ẋ| accepted at the linearization state (default 1e-6)",
     )
     linearize.add_argument("--allow-unstable", action="store_true", help=_ALLOW_UNSTABLE)
+    linearize.add_argument("--config", default=None, metavar="FILE", help=_CONFIG)
     linearize.set_defaults(func=_cmd_linearize)
 
     learn = sub.add_parser("learn", help="learn soft priorities with CMA-ES (thesis ch. 3)")
@@ -179,19 +189,20 @@ def _one_line(error: BaseException) -> str:
 
 
 def _settings(args, error: PrimoError) -> str:
-    """For an error during a run (not a rejected setting): the settings that were in effect.
+    """The settings in effect, unless the error already names the one it is about.
 
-    A ConfigError already names its key; a simulation that diverged or stopped does not know
-    which override drove it there, so the line repeats them.
+    A value refused by its own key needs nothing more; an error elsewhere (a run that
+    diverged, an initial state a huge gain drove to a joint limit) does not know which override
+    caused it, so the line repeats them.
     """
-    from systems.errors import ConfigError, UnknownNameError
-
-    if isinstance(error, (ConfigError, UnknownNameError)):
+    given = [item.split("=", 1)[0].strip() for item in getattr(args, "set", None) or []]
+    key = getattr(error, "key", None)
+    if key is not None and any(key == g or key.startswith((g + "[", g + ".")) for g in given):
         return ""
-    given = [f"--set {item}" for item in getattr(args, "set", None) or []]
-    if getattr(args, "duration", None) is not None:
-        given.append(f"--duration {args.duration:g}")
-    return f" (with {' '.join(given)})" if given else ""
+    settings = [f"--set {item}" for item in getattr(args, "set", None) or []]
+    if getattr(args, "duration", None) is not None and key != "duration":
+        settings.append(f"--duration {args.duration:g}")
+    return f" (with {' '.join(settings)})" if settings else ""
 
 
 def _interrupted(args) -> str:

@@ -25,6 +25,16 @@ def _out_dir(out: str | Path | None, name: str) -> Path:
     return path
 
 
+def _config_file(config) -> Path | None:
+    """The ``--config`` file as a Path (None: the scenario's shipped YAML)."""
+    if config is None:
+        return None
+    path = Path(config)
+    if not path.is_file():
+        raise ConfigError(f"--config {str(path)!r}: no such file", key="config", value=str(path))
+    return path
+
+
 def json_safe(value, reasons: dict | None = None, path: str = ""):
     """``value`` with every non-finite float replaced by None (strict JSON has no NaN/inf).
 
@@ -103,6 +113,7 @@ def RunSimulation(
     progress: bool = True,
     quiet: bool = False,
     allow_unstable: bool = False,
+    config: str | Path | None = None,
 ) -> dict:
     """Simulates scenario ``name`` and writes ``recording.rrd``, ``metrics.json`` and plots.
 
@@ -114,6 +125,7 @@ def RunSimulation(
         progress: show a progress bar on a terminal.
         quiet: print nothing.
         allow_unstable: accept negative gains and initial positions outside the joint limits.
+        config: a user's scenario YAML to load instead of the shipped one (same schema).
 
     Returns:
         The metrics dict (also written to ``<out>/metrics.json``, strict JSON).
@@ -123,7 +135,7 @@ def RunSimulation(
         SimulationError: the integrator or the plant failed during the run.
     """
     entry = get_scenario(name)
-    scenario = load_scenario(name, overrides, allow_unstable=allow_unstable)
+    scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
     if duration is not None:
         scenario.duration = duration
         ValidateScenario(scenario, allow_unstable=allow_unstable)
@@ -180,6 +192,7 @@ def RunLinearize(
     quiet: bool = False,
     equilibrium_tolerance: float = 1e-6,
     allow_unstable: bool = False,
+    config: str | Path | None = None,
 ):
     """Linearizes scenario ``name`` at its equilibrium; writes eigenvalues and a pole plot.
 
@@ -195,7 +208,7 @@ def RunLinearize(
             key="equilibrium_tolerance",
         )
     entry = get_scenario(name)
-    scenario = load_scenario(name, overrides, allow_unstable=allow_unstable)
+    scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
     built = entry.build(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)

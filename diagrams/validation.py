@@ -126,7 +126,10 @@ def CheckInitialPositions(built, *, allow_unstable: bool = False) -> None:
     plant = built.plant
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     q0 = np.asarray(q0, dtype=float)
-    outside = np.flatnonzero((q0 < lower) | (q0 > upper))
+    # A state that a builder settled against a limit sits a compliance of SAP's limit
+    # constraint beyond it (≈ 1e-9 rad); a user's value outside is off by much more.
+    tolerance = 1e-6  # [rad or m]
+    outside = np.flatnonzero((q0 < lower - tolerance) | (q0 > upper + tolerance))
     if outside.size == 0:
         return
     names = {}
@@ -135,7 +138,7 @@ def CheckInitialPositions(built, *, allow_unstable: bool = False) -> None:
         for k in range(joint.num_positions()):
             names[joint.position_start() + k] = joint.name()
     details = ", ".join(
-        f"{names.get(i, f'q[{i}]')} = {q0[i]:.4g} not in [{lower[i]:.4g}, {upper[i]:.4g}]"
+        f"{names.get(i, f'q[{i}]')} = {q0[i]:.6g} not in [{lower[i]:.6g}, {upper[i]:.6g}]"
         for i in outside[:6]
     )
     raise ConfigError(

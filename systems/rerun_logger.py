@@ -68,6 +68,33 @@ def _transform(X: RigidTransform, scale=None) -> rr.Transform3D:
     return rr.Transform3D(translation=X.translation(), mat3x3=X.rotation().matrix(), scale=scale)
 
 
+def find_rerun_viewer() -> Path:
+    """The rerun viewer executable: on PATH, else next to this Python (a venv's ``bin/``).
+
+    ``make demo`` installs rerun-sdk into ``.venv``, whose ``bin/`` is not on PATH unless the
+    venv is activated; rerun's own spawn looks on PATH only.
+
+    Raises:
+        ConfigError: no viewer found (names ``logger.rerun_mode`` and what to do).
+    """
+    import shutil
+    import sys
+
+    found = shutil.which("rerun")
+    if found:
+        return Path(found)
+    beside = Path(sys.executable).parent / ("rerun.exe" if sys.platform == "win32" else "rerun")
+    if beside.exists():
+        return beside
+    raise ConfigError(
+        "logger.rerun_mode=viewer: no rerun viewer on PATH nor next to "
+        f"{sys.executable}; install rerun-sdk into this environment, or keep "
+        "logger.rerun_mode=file and open the recording with `rerun recording.rrd`",
+        key="logger.rerun_mode",
+        value="viewer",
+    )
+
+
 class RerunLogger(LeafSystem):
     """Records the plant's motion, state, actuation and extra signals to rerun.
 
@@ -171,7 +198,7 @@ class RerunLogger(LeafSystem):
         elif viewer_url is not None:
             self._stream.connect_grpc(viewer_url)
         else:
-            self._stream.spawn()
+            rr.spawn(executable_path=str(find_rerun_viewer()), recording=self._stream)
 
         self._bodies = self._collect_bodies()
         self._log_static(scene_graph, extra_names)

@@ -276,3 +276,39 @@ def test_unexpected_exception_is_one_line_with_exit_1(capsys, monkeypatch):
     assert code == 1
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("primo: internal error") and "KeyError" in err
+
+
+def test_config_file_is_loaded_with_the_same_schema_and_checks(tmp_path, capsys):
+    """--config FILE runs a user's YAML; a typo in it names the key; a missing file: exit 2."""
+    import yaml
+
+    from diagrams.registry import SCENARIO_DIR
+
+    data = yaml.safe_load((SCENARIO_DIR / "lwr_joint_motion.yaml").read_text())
+    data.update(duration=0.05, controller={"kp": [100.0], "kd": [20.0]})
+    good = tmp_path / "mine.yaml"
+    good.write_text(yaml.safe_dump(data))
+    code, out, err = run_cli(
+        capsys, "simulate", "lwr_joint_motion", "--config", str(good), "--out", str(tmp_path / "o")
+    )
+    assert code == 0, err
+    assert "simulated 0.05 s" in out
+    bad = tmp_path / "typo.yaml"
+    bad.write_text("controller: {kpp: [100.0]}\n")
+    code, _, err = run_cli(capsys, "simulate", "lwr_joint_motion", "--config", str(bad))
+    assert code == 2
+    assert_one_line_error(err, "controller.kpp")
+    code, _, err = run_cli(capsys, "simulate", "lwr_joint_motion", "--config", "nope.yaml")
+    assert code == 2
+    assert_one_line_error(err, "--config", "no such file")
+
+
+def test_learn_draws_no_bars_into_a_pipe(tmp_path):
+    """`primo learn … 2> file`: no tqdm bar in the file (bars only on a terminal)."""
+    command = [
+        sys.executable, "-m", "diagrams", "learn", "toy_reach", "--episodes", "1", "--trials",
+        "1", "--workers", "1", "--out", str(tmp_path),
+    ]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "it/s" not in done.stderr and "\r" not in done.stderr

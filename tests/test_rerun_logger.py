@@ -239,3 +239,20 @@ def test_rerun_logger_draws_every_shape_type(tmp_path):
     _, tip = _column(entities["/world/shapes/tip"][1], "Transform3D:translation")
     assert len(base) == 3 and base[-1][0][2] < base[0][0][2] - 0.01
     assert np.allclose(np.array(tip)[:, 0] - np.array(base)[:, 0], [0.0, 0.0, 0.5], atol=1e-6)
+
+
+def test_viewer_is_found_next_to_python_when_not_on_path(monkeypatch, tmp_path):
+    """With an empty PATH the venv's own bin/rerun is used; with none anywhere: ConfigError."""
+    import sys
+    from pathlib import Path
+
+    from systems.errors import ConfigError
+    from systems.rerun_logger import find_rerun_viewer
+
+    monkeypatch.setenv("PATH", "")
+    beside = Path(sys.executable).parent / "rerun"
+    if beside.exists():  # rerun-sdk installs its viewer launcher into the venv's bin/
+        assert find_rerun_viewer() == beside
+    monkeypatch.setattr(sys, "executable", str(tmp_path / "python"))
+    with pytest.raises(ConfigError, match="logger.rerun_mode=viewer: no rerun viewer"):
+        find_rerun_viewer()
