@@ -35,6 +35,8 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 	@echo "primo: installing primo into $(VENV) (editable)"
 	@PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
 		$(PIP) install --quiet --no-deps --no-build-isolation -e .
+	@echo "primo: compiling the numba kernels (once; numba caches them next to the sources)"
+	@OPENBLAS_NUM_THREADS=1 $(PY) -m diagrams.precompile
 	@touch $@
 
 demo: $(VENV)/.installed

@@ -95,7 +95,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 import models
 from diagrams.built import BuiltDiagram
-from diagrams.joint_motion import LoggerConfig
+from diagrams.joint_motion import LoggerConfig, SensorNoiseConfig
 from diagrams.validation import DISCRETE_CONTACT_STEP
 from models.lwr_hand import FINGERTIP_CONTACT_OFFSET
 from systems.errors import ConfigError, UnknownNameError
@@ -107,6 +107,7 @@ from systems.pidc import (
     object_model_vector,
 )
 from systems.ports import Connect
+from systems.sensor_noise import AddJointEncoderNoise
 
 KINDS = ("wiping", "hand")
 GRAVITY = 9.81  # [m/s²]
@@ -176,6 +177,9 @@ class HandControllerConfig:
     delta: float = 0.0  # joint damping δ [N·m·s/rad]
     mu: float = 1.0  # friction used for the margins
     neglect_object: bool = False  # controller object model m_o = 0, I_o = 0
+    # A model error of the controller's object model (the simulated object is unchanged):
+    object_mass_error: float = 0.0  # [kg] added to the controller's object mass m_o
+    object_inertia_scale: float = 1.0  # the controller's I_o × this (≥ 0)
     state_source: str = "estimated"  # "estimated" (fingertips) or "true"
     # Contact forces: "heuristic" (the thesis: squeeze toward the centroid) or "qp" (beyond the
     # thesis: the squeeze closest to it that keeps the predicted forces in the friction cones
@@ -229,6 +233,7 @@ class ContactScenario:
     motion: HandMotionConfig = field(default_factory=HandMotionConfig)
     controller: HandControllerConfig = field(default_factory=HandControllerConfig)
     mass_change: MassChangeConfig = field(default_factory=MassChangeConfig)
+    sensor_noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)  # hand only
     push: PushConfig = field(default_factory=PushConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0  # unused (deterministic scenarios), kept for batch runs
@@ -358,9 +363,41 @@ def hand_pidc_config(scenario: ContactScenario) -> PidcConfig:
     )
 
 
+def _controller_object_model(scenario, true_model: np.ndarray) -> np.ndarray:
+    """The controller's object model (7) from the true one.
+
+    ``neglect_object``: zeros; else the true mass + ``object_mass_error`` and the inertia ×
+    ``object_inertia_scale``.
+
+    Raises:
+        ConfigError: a model mass < 0 or an inertia scale < 0.
+    """
+    c = scenario.controller
+    if c.neglect_object:
+        return np.zeros(7)
+    model = true_model.copy()
+    model[0] += c.object_mass_error
+    if model[0] < 0:
+        raise ConfigError(
+            f"controller.object_mass_error = {c.object_mass_error:g} kg leaves a negative model "
+            f"mass ({model[0]:g} kg; the object weighs {true_model[0]:g} kg)",
+            key="controller.object_mass_error",
+            value=c.object_mass_error,
+        )
+    if c.object_inertia_scale < 0:
+        raise ConfigError(
+            f"controller.object_inertia_scale must be ≥ 0, got {c.object_inertia_scale:g}",
+            key="controller.object_inertia_scale",
+            value=c.object_inertia_scale,
+        )
+    model[1:] *= c.object_inertia_scale
+    return model
+
+
 def _object_model_schedule(scenario, nominal: np.ndarray):
     """(times, values) of the controller's object model (7) over the run."""
-    value = np.zeros(7) if scenario.controller.neglect_object else nominal.copy()
+    nominal = _controller_object_model(scenario, nominal)
+    value = nominal.copy()
     times, values = [0.0], [value.copy()]
     if scenario.mass_change.enabled and not scenario.controller.neglect_object:
         scale = 1.0
@@ -474,7 +511,17 @@ def MakeHandDiagram(
     controller = builder.AddSystem(
         ProjectedInverseDynamicsController(ctrl_model, hand_pidc_config(scenario))
     )
-    Connect(builder, plant.get_state_output_port(), estimator.get_plant_state_input_port())
+    noise = scenario.sensor_noise
+    encoders = AddJointEncoderNoise(
+        builder,
+        plant,
+        position_std=noise.position_std,
+        velocity_std=noise.velocity_std,
+        period=noise.period or scenario.time_step,
+        seed=noise.seed,
+    )
+    measured = plant.get_state_output_port() if encoders is None else encoders.get_output_port()
+    Connect(builder, measured, estimator.get_plant_state_input_port())
     Connect(builder, estimator.get_state_output_port(), controller.get_state_input_port())
     # The applied torque (logged from here, so the loggers do not evaluate the controller again).
     torque_port, hold = controller.get_torque_output_port(), None
@@ -798,7 +845,7 @@ def _make_hand_linearization(scenario: ContactScenario) -> BuiltDiagram:
         "acceleration_desired": np.zeros(3),
         "orientation_desired": np.array([1.0, 0.0, 0.0, 0.0]),
         "contact_force_desired": np.full(4, scenario.motion.squeeze),
-        "object_model": np.zeros(7) if scenario.controller.neglect_object else nominal,
+        "object_model": _controller_object_model(scenario, nominal),
     }
     for name, value in constants.items():
         source = builder.AddSystem(ConstantVectorSource(value))

@@ -69,6 +69,16 @@ class LoggerConfig:
 
 
 @dataclass
+class SensorNoiseConfig:
+    """Gaussian noise on the joint encoders the controller/estimator reads (seeded)."""
+
+    position_std: float = 0.0  # σ of each joint position [rad]; 0 = exact
+    velocity_std: float = 0.0  # σ of each joint velocity [rad/s]; 0 = exact
+    period: float = 0.0  # sensor sampling period [s]; 0 = the plant step
+    seed: int = 0  # noise seed (same seed, same noise)
+
+
+@dataclass
 class JointMotionScenario:
     """Scenario schema of ``lwr_joint_motion`` (and any fixed-base model's joint motion)."""
 

@@ -12,8 +12,8 @@ end in a ``Failure at simulator.cc`` abort, a hang or NaN torques):
 - gains (``kp``, ``kd``, ``ki`` as a name or a ``_``-separated part of one, ``*_gain``) are ≥ 0:
   a negative gain makes the loop unstable, so it needs ``allow_unstable=True``
   (``--allow-unstable``) for a study that wants it;
-- friction coefficients (``mu``, ``*_mu``), ``priorities``, masses, radii and random seeds
-  (``seed``) are ≥ 0;
+- friction coefficients (``mu``, ``*_mu``), ``priorities``, masses, radii, random seeds
+  (``seed``), noise deviations (``*_std``) and scale factors (``*_scale``) are ≥ 0;
 - a schema can add its own rules in a class attribute ``FIELD_RULES: ClassVar[dict]`` mapping a
   field name to ``(rule, reason)`` with rule ``"positive"`` or ``"non_negative"`` (e.g. the
   contact scenarios' ``time_step``: their SAP plant is discrete only).
@@ -64,7 +64,9 @@ def _rule_of(schema, name: str, top_level: bool) -> tuple[str, str] | None:
         return "positive", "a sampling period or step [s]"
     if _GAIN.search(name):
         return "gain", "a feedback gain"
-    if name in _NON_NEGATIVE_NAMES or name.endswith("_mu") or "duration" in name:
+    if name in _NON_NEGATIVE_NAMES or name.endswith(("_mu", "_std", "_scale")):
+        return "non_negative", ""
+    if "duration" in name:
         return "non_negative", ""
     return None
 
