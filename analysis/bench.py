@@ -9,8 +9,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import platform
+import sys
 import time
 
 import numpy as np
@@ -141,40 +144,23 @@ def bench_demo_realtime(
     return {"sim_time_s": duration, "wall_time_s": wall, "realtime_factor": duration / wall}
 
 
-def _print_nested(prefix: str, value) -> None:
-    """Prints a nested dict of benchmark numbers, one leaf per line."""
-    if isinstance(value, dict):
-        for key, child in value.items():
-            _print_nested(f"{prefix}.{key}" if prefix else str(key), child)
-    elif isinstance(value, float):
-        print(f"{prefix}: {value:.4g}")
-    else:
-        print(f"{prefix}: {value}")
-
-
 def _bench_pidc(repeats: int) -> dict:
     """PIDC projection, hand controller tick, hand and ANYmal real-time factors."""
     from analysis import bench_pidc
 
-    results = bench_pidc.bench_pidc()
-    _print_nested("pidc", results)
-    return results
+    return bench_pidc.bench_pidc()
 
 
 def _bench_dynghc(repeats: int) -> dict:
     from analysis import bench_dynghc
 
-    results = bench_dynghc.bench_dynghc(repeats=min(repeats, 3000))
-    _print_nested("dynghc", results)
-    return results
+    return bench_dynghc.bench_dynghc(repeats=min(repeats, 3000))
 
 
 def _bench_forest(repeats: int) -> dict:
     from analysis import bench_forest
 
-    results = bench_forest.bench_forest(repeats=repeats)
-    _print_nested("forest", results)
-    return results
+    return bench_forest.bench_forest(repeats=repeats)
 
 
 def _bench_learn(repeats: int) -> dict:
@@ -183,11 +169,223 @@ def _bench_learn(repeats: int) -> dict:
     return run_bench_learn()
 
 
+# --- the human-readable table -------------------------------------------------------------
+
+#: One line above each benchmark's table (keys of the results dict).
+TITLES = {
+    "controller_tick": "eq. 2.12 controller tick on the lwr (FixValue of a new state + torque)",
+    "demo": "closed-loop real-time factor of lwr_joint_motion",
+    "dynghc": "DynGHC sum of N'_i tau_i: fast kernel vs the literal Alg. 1/2",
+    "pidc": "PIDC projection, hand controller tick, hand / ANYmal real-time factors",
+    "forest": "kinematic forest (one numba call) vs the pydrake calls it replaces",
+    "learn": "goal simulations (planar3 reaching) per second",
+}
+
+#: How an integer key directly below a benchmark reads as a case (``learn``: worker counts).
+_INT_KEY_CASES = {"learn": "workers={}"}
+
+_UNITS = {"us": "µs", "ms": "ms", "s": "s", "hz": "Hz"}
+_RATIOS = ("realtime_factor", "speedup")
+_COLUMNS = ("benchmark", "case", "quantity", "value", "unit", "target", "met")
+
+
+def quantity_and_unit(key: str) -> tuple[str, str]:
+    """The quantity name and unit of a result key (``median_us`` → ``("median", "µs")``).
+
+    ``*_us``/``*_ms``/``*_s`` are times; ``*_per_X`` rates keep their name (``/s``, ``/tick``;
+    ``us_per_K``: µs/K); ``realtime_factor``/``speedup``/``*_factor`` are ratios (×); anything
+    else has no unit (counts, r², loads).
+    """
+    key = str(key)
+    if key in _RATIOS or key.endswith("_factor"):
+        return key, "×"
+    head, sep, tail = key.partition("_per_")
+    if sep:  # a rate keeps its name (goal_sims_per_s next to the count goal_sims)
+        return key, f"{_UNITS[head]}/{tail}" if head in _UNITS else f"/{tail}"
+    name, sep, suffix = key.rpartition("_")
+    if sep and suffix in _UNITS:
+        return name, _UNITS[suffix]
+    return key, ""
+
+
+def format_number(value) -> str:
+    """A number with 4 significant digits (integers and values ≥ 10⁴ without a fraction)."""
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    value = float(value)
+    if not np.isfinite(value):
+        return str(value)
+    if abs(value) >= 1e4:
+        return f"{value:.0f}"
+    return f"{value:.4g}"
+
+
+def _format_value(value) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        items = [_format_value(item) for item in value]
+        return ", ".join(items) if items else "—"
+    if isinstance(value, (int, float, np.number, np.bool_)):
+        return format_number(value)
+    return str(value)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, (bool, np.bool_))
+
+
+def _identifiers(element: dict) -> dict:
+    """The integer and text entries of a case (``{"D": 7, "K": 3, "psi": "strict"}``)."""
+    return {
+        key: value
+        for key, value in element.items()
+        if isinstance(value, (int, np.integer, str)) and not isinstance(value, bool)
+    }
+
+
+def _target_cells(name: str, entry: dict) -> tuple[str, str]:
+    """(``≤ 40``/``≥ 5``, ``yes``/``no``) of a ``{value, target, met}`` summary entry."""
+    value, target, met = entry["value"], entry["target"], bool(entry["met"])
+    if value is not None and target is not None and value != target:
+        at_least = (value > target) == met
+    else:
+        at_least = any(word in name for word in ("factor", "speedup", "per_s"))
+    return f"{'≥' if at_least else '≤'} {format_number(target)}", "yes" if met else "no"
+
+
+def result_rows(benchmark: str, results) -> list[tuple[str, ...]]:
+    """One row (:data:`_COLUMNS`) per measured quantity of one benchmark's nested results.
+
+    Nested dict keys form the case (``no_recording``, ``pidc_projection.point_rows``); a list of
+    dicts (``dynghc.cases``) gives each element's rows the case of its identifiers
+    (``D=7 K=3 psi=strict``); parallel lists indexed by an integer list (``growth_D18.soft``:
+    ``K`` and ``median_us``) give one row per index; a ``{value, target, met}`` dict (the PIDC
+    summary) one row with its target.
+    """
+    rows: list[tuple[str, ...]] = []
+
+    def add(case: str, key, value, target: str = "", met: str = "") -> None:
+        quantity, unit = quantity_and_unit(key)
+        rows.append((benchmark, case or "-", quantity, _format_value(value), unit, target, met))
+
+    def walk(case: str, value: dict, top: bool = False) -> None:
+        lists = {
+            k: v
+            for k, v in value.items()
+            if isinstance(v, (list, tuple)) and len(v) > 1 and all(_is_number(x) for x in v)
+        }
+        index = next(
+            (k for k, v in lists.items() if all(isinstance(x, (int, np.integer)) for x in v)), None
+        )
+        parallel = [
+            k for k, v in lists.items() if k != index and index and len(v) == len(lists[index])
+        ]
+        for key, child in value.items():
+            if top and isinstance(key, (int, np.integer)) and benchmark in _INT_KEY_CASES:
+                label = _INT_KEY_CASES[benchmark].format(key)
+            else:
+                label = str(key)
+            path = f"{case}.{label}" if case else label
+            if key == index and parallel:
+                for i, position in enumerate(child):
+                    for name in parallel:
+                        add(f"{case} {key}={position}".strip(), name, value[name][i])
+            elif key in parallel:
+                continue
+            elif isinstance(child, dict) and {"value", "target", "met"} <= child.keys():
+                add(case, key, child["value"], *_target_cells(str(key), child))
+            elif isinstance(child, dict):
+                walk(path, child)
+            elif (
+                isinstance(child, (list, tuple))
+                and child
+                and all(isinstance(x, dict) for x in child)
+            ):
+                for i, element in enumerate(child):
+                    ids = _identifiers(element)
+                    label = " ".join(f"{k}={v}" for k, v in ids.items())
+                    rest = {k: v for k, v in element.items() if k not in ids}
+                    walk(f"{case} {label}".strip() if label else f"{path}[{i}]", rest)
+            else:
+                add(case, key, child)
+
+    if isinstance(results, dict):
+        walk("", results, top=True)
+    else:
+        add("", benchmark, results)
+    return rows
+
+
+def format_table(rows, columns=_COLUMNS) -> str:
+    """An aligned plain-text table: a header, a rule, the rows; numbers right-aligned.
+
+    Columns that are empty in every row (``target``/``met`` without targets) are left out;
+    every line has the same column positions (two spaces between columns).
+    """
+    keep = [i for i in range(len(columns)) if i < 4 or any(row[i] for row in rows)]
+    table = [tuple(columns[i] for i in keep)] + [tuple(row[i] for i in keep) for row in rows]
+    widths = [max(len(line[j]) for line in table) for j in range(len(keep))]
+    right = {j for j, i in enumerate(keep) if columns[i] == "value"}
+
+    def line(cells) -> str:
+        return "  ".join(
+            cell.rjust(width) if j in right else cell.ljust(width)
+            for j, (cell, width) in enumerate(zip(cells, widths))
+        ).rstrip()
+
+    rule = "  ".join("-" * width for width in widths)
+    return "\n".join([line(table[0]), rule] + [line(cells) for cells in table[1:]])
+
+
+def format_results(name: str, results) -> str:
+    """One benchmark's title line and table (:func:`result_rows`, :func:`format_table`)."""
+    title = TITLES.get(name)
+    table = format_table(result_rows(name, results))
+    return f"{name}: {title}\n{table}" if title else f"{name}\n{table}"
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr(file_descriptors: bool):
+    """Sends what the benchmarks print to stderr (with ``file_descriptors``: also fd 1).
+
+    The fd-level redirection keeps stdout pure for ``--json`` even when C code or worker
+    processes (the learn benchmark's pool) write to file descriptor 1.
+    """
+    sys.stdout.flush()
+    saved = None
+    if file_descriptors:
+        try:
+            saved = os.dup(1)
+            os.dup2(2, 1)
+        except OSError:
+            saved = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        if saved is not None:
+            sys.stderr.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
 BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn")
 
 
-def run_bench(what: str = "all", repeats: int = 5000) -> dict:
+def run_bench(what: str = "all", repeats: int = 5000, *, as_json: bool = False) -> dict:
     """Runs the named benchmark(s) (``all`` or one of :data:`BENCHMARKS`) and prints the numbers.
+
+    Prints the machine line, then one aligned table per benchmark as it finishes
+    (:func:`format_results`); what the benchmarks print themselves goes to stderr. With
+    ``as_json``: only the results (machine description inside) as one strict JSON document
+    on stdout (non-finite numbers as null, named under ``missing``), nothing else.
+
+    Returns:
+        ``{"machine": description, benchmark key: its nested results, ...}`` (and
+        ``skipped``: ``{name: reason}`` for benchmarks whose module is missing, with ``all``).
 
     Raises:
         UnknownNameError: ``what`` is not a benchmark name.
@@ -197,35 +395,47 @@ def run_bench(what: str = "all", repeats: int = 5000) -> dict:
     if what != "all" and what not in BENCHMARKS:
         raise UnknownNameError("benchmark", what, ("all",) + BENCHMARKS)
     results = {"machine": machine_description()}
-    print(f"machine: {results['machine']}")
-    if what in ("all", "controller"):
-        tick = bench_controller_tick(repeats=repeats)
-        results["controller_tick"] = tick
-        print(
-            f"controller tick (eq. 2.12, lwr): median {tick['median_us']:.1f} µs, "
-            f"p99 {tick['p99_us']:.1f} µs over {tick['repeats']} ticks"
-        )
-    if what in ("all", "demo"):
-        plain = bench_demo_realtime()
-        recorded = bench_demo_realtime(with_rerun=True)
-        results["demo"] = {"no_recording": plain, "with_rerun": recorded}
-        print(
-            f"closed-loop real-time factor (lwr_joint_motion, {plain['sim_time_s']:g} s): "
-            f"{plain['realtime_factor']:.2f}x without recording, "
-            f"{recorded['realtime_factor']:.2f}x with the rerun recording"
-        )
-    extra = {
-        "dynghc": _bench_dynghc,
-        "pidc": _bench_pidc,
-        "forest": _bench_forest,
-        "learn": _bench_learn,
+    if not as_json:
+        print(f"machine: {results['machine']}", flush=True)
+
+    def show(key: str) -> None:
+        if not as_json:
+            print(f"\n{format_results(key, results[key])}", flush=True)
+
+    def demo() -> dict:
+        return {
+            "no_recording": bench_demo_realtime(),
+            "with_rerun": bench_demo_realtime(with_rerun=True),
+        }
+
+    steps = {
+        "controller": ("controller_tick", lambda: bench_controller_tick(repeats=repeats)),
+        "demo": ("demo", demo),
+        "dynghc": ("dynghc", lambda: _bench_dynghc(repeats)),
+        "pidc": ("pidc", lambda: _bench_pidc(repeats)),
+        "forest": ("forest", lambda: _bench_forest(repeats)),
+        "learn": ("learn", lambda: _bench_learn(repeats)),
     }
-    for name, function in extra.items():
-        if what in ("all", name):
-            try:
-                results[name] = function(repeats)
-            except ImportError as error:  # a benchmark whose module has not landed yet
-                if what == name:
-                    raise
-                print(f"{name}: skipped ({error})")
+    optional = ("dynghc", "pidc", "forest", "learn")
+    for name, (key, function) in steps.items():
+        if what not in ("all", name):
+            continue
+        try:
+            with _stdout_to_stderr(file_descriptors=as_json):
+                results[key] = function()
+        except ImportError as error:  # a benchmark whose module has not landed yet
+            if what == name or name not in optional:
+                raise
+            results.setdefault("skipped", {})[name] = str(error)
+            print(f"{name}: skipped ({error})", file=sys.stderr if as_json else sys.stdout)
+            continue
+        show(key)
+    if as_json:
+        from diagrams.simulate import json_safe
+
+        reasons: dict = {}
+        safe = json_safe(results, reasons)
+        if reasons:
+            safe["missing"] = reasons
+        print(json.dumps(safe, indent=2, allow_nan=False), flush=True)
     return results

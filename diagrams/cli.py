@@ -8,7 +8,7 @@ Commands:
               [--out DIR] [--resume]                CMA-ES priority learning (thesis ch. 3)
   primo analyze stability-map SCENARIO [--alphas N] [--out DIR]
                                               spectral abscissa over a priority sweep
-  primo bench [WHAT]                          benchmarks (numbers for the README)
+  primo bench [WHAT] [--json]                 benchmarks (numbers for the README)
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def _cmd_analyze(args) -> int:
 def _cmd_bench(args) -> int:
     from analysis.bench import run_bench
 
-    run_bench(args.what, repeats=args.repeats)
+    run_bench(args.what, repeats=args.repeats, as_json=args.json)
     return 0
 
 
@@ -179,13 +179,26 @@ def make_parser() -> argparse.ArgumentParser:
         help="all | controller | demo | dynghc | pidc | forest | learn",
     )
     bench.add_argument("--repeats", type=int, default=5000, help="controller ticks to time")
+    bench.add_argument(
+        "--json",
+        action="store_true",
+        help="print only the results (machine description inside) as one JSON document",
+    )
     bench.set_defaults(func=_cmd_bench)
     return parser
 
 
 def _one_line(error: BaseException) -> str:
-    """The error's message on one line (Drake's messages can span several)."""
-    return " ".join(str(error).split())
+    """The error's message on one line (Drake's messages can span several), led by its key.
+
+    A ConfigError whose message uses a math name (α_AB) rather than the key gets the key in
+    front, so every refused value is named as the user typed it.
+    """
+    text = " ".join(str(error).split())
+    key = getattr(error, "key", None)
+    if key and key not in text:
+        text = f"{key}: {text}"
+    return text
 
 
 def _settings(args, error: PrimoError) -> str:

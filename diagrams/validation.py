@@ -138,7 +138,8 @@ def CheckInitialPositions(built, *, allow_unstable: bool = False) -> None:
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)
         for k in range(joint.num_positions()):
-            names[joint.position_start() + k] = joint.name()
+            instance = plant.GetModelInstanceName(joint.model_instance())
+            names[joint.position_start() + k] = f"{instance}/{joint.name()}"
     details = ", ".join(
         f"{names.get(i, f'q[{i}]')} = {q0[i]:.6g} not in [{lower[i]:.6g}, {upper[i]:.6g}]"
         for i in outside[:6]

@@ -1,8 +1,20 @@
-"""What every benchmark prints about its machine (``analysis.bench.machine_description``)."""
+"""What ``primo bench`` prints: the machine line, the aligned tables and the ``--json`` document."""
 
+import json
 import os
+import re
 
-from analysis.bench import cpu_model, machine_description, openblas_kernels
+import numpy as np
+
+from analysis import bench
+from analysis.bench import (
+    cpu_model,
+    format_table,
+    machine_description,
+    openblas_kernels,
+    result_rows,
+)
+from diagrams.cli import main
 
 
 def test_machine_description_names_cpu_cores_and_openblas_kernel():
@@ -21,3 +33,105 @@ def test_cpu_model_matches_proc_cpuinfo():
     with open("/proc/cpuinfo") as handle:
         names = [line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")]
     assert cpu_model() == names[0]
+
+
+SYNTHETIC = {
+    "cases": [
+        {"D": 7, "K": 3, "psi": "strict", "median_us": 34.36100007547793, "speedup": 21.8333}
+    ],
+    "growth": {"K": [1, 2], "median_us": [15.04999, 30.1], "r2": 0.987654321},
+    "sim": {"wall_time_s": 0.123456789, "realtime_factor": 4.56789, "goal_sims_per_s": 12345.678},
+    "summary": {
+        "tick_median_us": {"value": 140.04, "target": 150.0, "met": True},
+        "hand_realtime_factor": {"value": 4.2, "target": 5.0, "met": False},
+    },
+    "repeats": 3000,
+}
+
+
+def test_result_rows_have_units_rounded_values_targets_and_case_identifiers():
+    """Leaves become rows: unit from the key, 4 significant digits, the case's D/K/psi, targets."""
+    rows = result_rows("bench", SYNTHETIC)
+    assert rows == [
+        ("bench", "D=7 K=3 psi=strict", "median", "34.36", "µs", "", ""),
+        ("bench", "D=7 K=3 psi=strict", "speedup", "21.83", "×", "", ""),
+        ("bench", "growth K=1", "median", "15.05", "µs", "", ""),
+        ("bench", "growth K=2", "median", "30.1", "µs", "", ""),
+        ("bench", "growth", "r2", "0.9877", "", "", ""),
+        ("bench", "sim", "wall_time", "0.1235", "s", "", ""),
+        ("bench", "sim", "realtime_factor", "4.568", "×", "", ""),
+        ("bench", "sim", "goal_sims_per_s", "12346", "/s", "", ""),
+        ("bench", "summary", "tick_median", "140", "µs", "≤ 150", "yes"),
+        ("bench", "summary", "hand_realtime_factor", "4.2", "×", "≥ 5", "no"),
+        ("bench", "-", "repeats", "3000", "", "", ""),
+    ]
+
+
+def test_format_table_puts_every_cell_at_the_header_column_positions():
+    """Each line splits at the rule's column spans into its cells; values are right-aligned."""
+    rows = result_rows("bench", SYNTHETIC)
+    lines = format_table(rows).splitlines()
+    header, rule, body = lines[0], lines[1], lines[2:]
+    spans = [(m.start(), m.end()) for m in re.finditer("-+", rule)]
+    assert [header[a:b].strip() for a, b in spans] == [
+        "benchmark", "case", "quantity", "value", "unit", "target", "met"
+    ]  # fmt: skip
+    assert len(body) == len(rows)
+    value_end = spans[3][1]
+    for line, row in zip(body, rows):
+        padded = line.ljust(len(rule))
+        assert tuple(padded[a:b].strip() for a, b in spans) == row
+        assert all(padded[b : b + 2] == "  " for _, b in spans[:-1])  # gaps between columns
+        assert padded[value_end - 1] != " "  # numbers end at the column's right edge
+    # Without targets the target/met columns are left out.
+    assert format_table(result_rows("bench", SYNTHETIC["sim"])).splitlines()[0].split() == [
+        "benchmark", "case", "quantity", "value", "unit"
+    ]  # fmt: skip
+
+
+def _strict_loads(text: str):
+    def refuse(constant):
+        raise ValueError(f"non-standard JSON constant {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_bench_controller_json_prints_one_strict_json_document(capsys):
+    """``primo bench controller --json``: stdout is only the results as strict JSON."""
+    assert main(["bench", "controller", "--repeats", "50", "--json"]) == 0
+    out = capsys.readouterr().out
+    results = _strict_loads(out)
+    assert results["machine"].startswith(f"{cpu_model()}, {os.cpu_count()} cores")
+    tick = results["controller_tick"]
+    assert tick["repeats"] == 50 and 0 < tick["median_us"] <= tick["p99_us"]
+
+
+def test_bench_json_keeps_benchmark_prints_off_stdout_and_nan_as_null(capsys, monkeypatch):
+    """A benchmark's own prints go to stderr; NaN becomes null, named under ``missing``."""
+
+    def noisy_tick(repeats):
+        print("progress line of a sub-benchmark")
+        return {"median_us": float("nan"), "p99_us": 1.0, "repeats": repeats}
+
+    monkeypatch.setattr(bench, "bench_controller_tick", noisy_tick)
+    results = bench.run_bench("controller", repeats=7, as_json=True)
+    captured = capsys.readouterr()
+    document = _strict_loads(captured.out)
+    assert document["controller_tick"] == {"median_us": None, "p99_us": 1.0, "repeats": 7}
+    assert "controller_tick.median_us" in document["missing"]
+    assert "progress line" in captured.err and "progress line" not in captured.out
+    assert np.isnan(results["controller_tick"]["median_us"])  # the returned dict is untouched
+
+
+def test_bench_prints_the_machine_line_first_then_one_table(capsys, monkeypatch):
+    """Without ``--json``: the machine line, the benchmark's title and its aligned table."""
+    monkeypatch.setattr(
+        bench, "bench_controller_tick", lambda repeats: {"median_us": 42.123456, "repeats": 7}
+    )
+    bench.run_bench("controller", repeats=7)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"machine: {cpu_model()}, {os.cpu_count()} cores")
+    assert lines[2].startswith("controller_tick: ") and lines[3].split()[:4] == [
+        "benchmark", "case", "quantity", "value"
+    ]  # fmt: skip
+    assert lines[5].split() == ["controller_tick", "-", "median", "42.12", "µs"]
