@@ -205,7 +205,7 @@ def RunLinearize(
     if not (np.isfinite(equilibrium_tolerance) and equilibrium_tolerance > 0):
         raise ConfigError(
             f"--equilibrium-tolerance must be a finite number > 0, got {equilibrium_tolerance}",
-            key="equilibrium_tolerance",
+            key="equilibrium-tolerance",
         )
     entry = get_scenario(name)
     scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)

@@ -158,8 +158,8 @@ def test_fuzz_bad_overrides(name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", scenario_names())
 def test_fuzz_bad_overrides_long(name):
-    """Forty seeded bad overrides per scenario (``make test-slow``)."""
-    _fuzz(name, examples=40)
+    """Forty seeded bad overrides per scenario (``make test-slow``; PRIMO_FUZZ_EXAMPLES=N more)."""
+    _fuzz(name, examples=int(os.environ.get("PRIMO_FUZZ_EXAMPLES", "40")))
 
 
 def test_every_scenario_has_fuzz_cases():
