@@ -42,6 +42,7 @@ it without rebuilding) and constant targets, at an equilibrium:
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -138,6 +139,8 @@ def _pyplot():
 @dataclass
 class Planar2ShapingScenario:
     """Scenario schema of ``planar2_shaping`` (a static analysis; see the module docstring)."""
+
+    FIELD_RULES: ClassVar[dict] = {"alpha_steps": ((2, 1000), "values of α in [0, 1]")}
 
     model: str = "planar2"  # the 2-DOF unit-link arm
     duration: float = 0.1  # the arm is held at rest this long for the recording [s]

@@ -36,6 +36,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -70,6 +71,11 @@ class ControllerConfig:
 class ReachingConfig:
     """Sec. 3.2: one reaching goal, the stop rule and the training/test goal sets."""
 
+    FIELD_RULES: ClassVar[dict] = {  # diagrams.validation
+        "train_sectors": ((1, 1000), "angular sectors of the goal set"),
+        "test_sectors": ((1, 1000), "angular sectors of the goal set"),
+    }
+
     target: list[float] = field(default_factory=lambda: [0.45, 0.3])  # EE target (ee_axes) [m]
     rest_velocity: float = 0.01  # at rest: max |q̇_i| below this [rad/s] ...
     rest_hold: float = 0.05  # ... for this long [s]
@@ -86,6 +92,9 @@ class ReachingConfig:
 @dataclass
 class DisturbanceConfig:
     """Sec. 3.3: the DMP force on a frame during a window."""
+
+    # diagrams.validation: a DMP with more basis functions than this is a typo, not a study.
+    FIELD_RULES: ClassVar[dict] = {"n_basis": ((1, 1000), "DMP basis functions per axis")}
 
     enabled: bool = False
     frame: str = "r_forearm_com"  # model frame key of the point of application

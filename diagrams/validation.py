@@ -15,8 +15,9 @@ end in a ``Failure at simulator.cc`` abort, a hang or NaN torques):
 - friction coefficients (``mu``, ``*_mu``), ``priorities``, masses, radii, random seeds
   (``seed``), noise deviations (``*_std``) and scale factors (``*_scale``) are ≥ 0;
 - a schema can add its own rules in a class attribute ``FIELD_RULES: ClassVar[dict]`` mapping a
-  field name to ``(rule, reason)`` with rule ``"positive"`` or ``"non_negative"`` (e.g. the
-  contact scenarios' ``time_step``: their SAP plant is discrete only).
+  field name to ``(rule, reason)`` with rule ``"positive"``, ``"non_negative"`` or a range
+  ``(lowest, highest)`` (e.g. the contact scenarios' ``time_step``: their SAP plant is discrete
+  only; counts such as ``disturbance.n_basis``, which would otherwise allocate terabytes).
 
 :func:`CheckInitialPositions` checks a built diagram's initial positions against its plant's
 joint limits (refused unless ``allow_unstable``).
@@ -71,8 +72,17 @@ def _rule_of(schema, name: str, top_level: bool) -> tuple[str, str] | None:
     return None
 
 
-def _check(value: float, dotted: str, rule: str, reason: str, allow_unstable: bool) -> None:
+def _check(value: float, dotted: str, rule, reason: str, allow_unstable: bool) -> None:
     why = f" ({reason})" if reason else ""
+    if isinstance(rule, tuple):  # (lowest, highest): a count or an index with a real bound
+        low, high = rule
+        if not low <= value <= high:
+            raise ConfigError(
+                f"{dotted} must lie in [{low:g}, {high:g}]{why}, got {value:g}",
+                key=dotted,
+                value=value,
+            )
+        return
     if rule == "positive" and not value > 0:
         raise ConfigError(f"{dotted} must be > 0{why}, got {value:g}", key=dotted, value=value)
     if rule == "non_negative" and value < 0:
