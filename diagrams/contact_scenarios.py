@@ -400,6 +400,14 @@ def _object_model_schedule(scenario, nominal: np.ndarray):
     value = nominal.copy()
     times, values = [0.0], [value.copy()]
     if scenario.mass_change.enabled and not scenario.controller.neglect_object:
+        times_given = np.asarray(scenario.mass_change.update_times, dtype=float)
+        if np.any(times_given <= 0) or np.any(np.diff(times_given) <= 0):
+            raise ConfigError(
+                "mass_change.update_times must be increasing times > 0 [s], got "
+                f"{scenario.mass_change.update_times}",
+                key="mass_change.update_times",
+                value=scenario.mass_change.update_times,
+            )
         scale = 1.0
         for t in scenario.mass_change.update_times:
             new_mass = nominal[0] * scale + scenario.mass_change.update_step

@@ -40,6 +40,7 @@ SCENARIO_MODULES = [
     "diagrams.soft_priority",
     "diagrams.anymal_scenarios",
     "diagrams.contact_scenarios",
+    "diagrams.toppra_scenarios",
 ]
 
 

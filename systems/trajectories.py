@@ -13,7 +13,8 @@ The sources:
 - :class:`RuckigTrajectorySource`: online, jerk-limited point-to-point motion computed by the
   ruckig library (re-targetable through an input port, or following a time schedule of targets).
 - :class:`ToppraTrajectorySource`: a time-optimal parameterization of a joint-space path through
-  waypoints under velocity and acceleration limits, computed by toppra at construction.
+  waypoints under velocity and acceleration limits (optionally joint-torque limits through an
+  inverse-dynamics function), computed by toppra at construction.
 - :class:`MinimumJerkSource` and :class:`CircleSource`: closed-form references, templated on the
   scalar type so that Drake's ``ToAutoDiffXd()`` / ``Linearize`` can use them.
 - :func:`MakeTabulatedReference`: any of them (or a Diagram of them) sampled once into Drake's
@@ -366,6 +367,19 @@ class ToppraTrajectorySource(LeafSystem):
     |q̇_j| ≤ max_velocity_j and |q̈_j| ≤ max_acceleration_j (``ParametrizeConstAccel``, which
     keeps the limits between grid points better than the spline re-parameterization).
 
+    Optionally also |τ_j| ≤ max_torque_j with τ = ``inverse_dynamics(q, q̇, q̈)``: toppra's
+    ``toppra.constraint.JointTorqueConstraint``, a second-order constraint in the sense of
+    Pham & Pham, "A New Approach to Time-Optimal Path Parameterization Based on Reachability
+    Analysis", IEEE T-RO 34(3), 2018. Along the path q(s) it writes the torque as
+    τ(s) = a(s) s̈ + b(s) ṡ² + c(s) with c = ID(q, 0, 0) (the static torque: gravity),
+    a = ID(q, 0, q′) − c (the inertia M(q) q′) and b = ID(q, q′, q″) − c (M q″ plus the
+    Coriolis/centrifugal term C(q, q′) q′), so for the rigid-body inverse dynamics
+    τ = M(q) q̈ + C(q, q̇) q̇ − τ_g(q) the whole torque is limited, gravity included. It assumes
+    the velocity-dependent part of ``inverse_dynamics`` is quadratic in q̇ (no viscous
+    friction; toppra's Coulomb-friction term ``fs_coef`` is zero here). The constraint is
+    imposed with toppra's ``Interpolation`` discretization (at both ends of every grid
+    interval), like the acceleration constraint.
+
     The outputs evaluate q(s(t − start_time)) and its first two time derivatives at the context
     time; before ``start_time`` the first waypoint is held and after the end the last one, with
     zero velocity and acceleration. Float-only (toppra works on doubles).
@@ -385,11 +399,17 @@ class ToppraTrajectorySource(LeafSystem):
         max_acceleration: the acceleration limits (size n, or a scalar) [unit/s²], > 0.
         start_time: the time at which the motion starts [s].
         gridpoints: optional number of TOPP-RA grid points (default: toppra's automatic choice).
+        inverse_dynamics: optional ``(q, q̇, q̈) -> τ`` (arrays of size n) [N·m], e.g. the
+            ``MultibodyPlant.CalcInverseDynamics`` of the robot with gravity; given together
+            with ``max_torque``.
+        max_torque: the torque limits (size n, or a scalar) [N·m], > 0, with
+            ``inverse_dynamics``.
 
     Raises:
         ConfigError: waypoints of the wrong shape or non-finite, repeated consecutive waypoints,
-            limits ≤ 0 or of the wrong size.
-        TrajectoryGenerationError: toppra found no feasible parameterization.
+            limits ≤ 0 or of the wrong size, only one of ``inverse_dynamics`` / ``max_torque``.
+        TrajectoryGenerationError: toppra found no feasible parameterization (e.g. torque limits
+            below the gravity torque somewhere on the path).
     """
 
     def __init__(
@@ -400,6 +420,8 @@ class ToppraTrajectorySource(LeafSystem):
         max_acceleration,
         start_time: float = 0.0,
         gridpoints: int | None = None,
+        inverse_dynamics=None,
+        max_torque=None,
     ):
         super().__init__()
         waypoints = np.asarray(waypoints, dtype=float)
@@ -438,6 +460,28 @@ class ToppraTrajectorySource(LeafSystem):
                 np.stack([-self._max_acceleration, self._max_acceleration], axis=1)
             ),
         ]
+        if (inverse_dynamics is None) != (max_torque is None):
+            raise ConfigError(
+                "inverse_dynamics and max_torque must be given together",
+                key="max_torque" if max_torque is None else "inverse_dynamics",
+            )
+        self._max_torque = None
+        if max_torque is not None:
+            if not callable(inverse_dynamics):
+                raise ConfigError(
+                    "inverse_dynamics must be a callable (q, q̇, q̈) -> τ",
+                    key="inverse_dynamics",
+                    value=inverse_dynamics,
+                )
+            self._max_torque = _vector(max_torque, n, "max_torque", positive=True)  # [N·m]
+            constraints.append(
+                ta.constraint.JointTorqueConstraint(
+                    inverse_dynamics,
+                    np.stack([-self._max_torque, self._max_torque], axis=1),
+                    np.zeros(n),  # no Coulomb friction
+                    discretization_scheme=ta.constraint.DiscretizationType.Interpolation,
+                )
+            )
         grid = None
         if gridpoints is not None:
             if int(gridpoints) != gridpoints or gridpoints < 2:
@@ -488,6 +532,18 @@ class ToppraTrajectorySource(LeafSystem):
     def waypoints(self) -> np.ndarray:
         """The waypoints, array (m, n)."""
         return self._waypoints.copy()
+
+    def max_velocity(self) -> np.ndarray:
+        """The velocity limits (size n) [unit/s]."""
+        return self._max_velocity.copy()
+
+    def max_acceleration(self) -> np.ndarray:
+        """The acceleration limits (size n) [unit/s²]."""
+        return self._max_acceleration.copy()
+
+    def max_torque(self) -> np.ndarray | None:
+        """The torque limits (size n) [N·m], or None without a torque constraint."""
+        return None if self._max_torque is None else self._max_torque.copy()
 
     def get_position_output_port(self):
         """Returns the ``position`` output port."""

@@ -96,10 +96,14 @@ def _alarm(signum, frame):
 
 def run_bad_override(name: str, key: str, value: str) -> None:
     """Runs one fuzzed override and asserts the outcome contract of the module docstring."""
+    with tempfile.TemporaryDirectory(prefix="primo-fuzz-") as folder:
+        _run_in(Path(folder), name, key, value)
+
+
+def _run_in(out_dir: Path, name: str, key: str, value: str) -> None:
     import contextlib
     import io
 
-    out_dir = Path(tempfile.mkdtemp(prefix="primo-fuzz-"))
     argv = ["simulate", name, "--set", f"{key}={value}", "--out", str(out_dir), "--no-progress"]
     if key != "duration":
         argv += ["--duration", DURATION]
