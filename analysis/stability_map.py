@@ -66,7 +66,7 @@ def closed_form_A(scenario, weighting: str, alpha: float) -> np.ndarray:
         planar4_target_equilibrium,
         planar4_tasks,
     )
-    from systems.dynghc import make_task, task_inertia_pinv
+    from systems.dynghc import make_task
     from systems.model_terms import ModelTerms
     from systems.projectors import dynghc_projector
 
@@ -91,7 +91,10 @@ def closed_form_A(scenario, weighting: str, alpha: float) -> np.ndarray:
     stiffness, damping = np.zeros((nv, nv)), np.zeros((nv, nv))
     for i, (spec, J) in enumerate(zip(specs, jacobians)):
         N = dynghc_projector(W, Psi[i], J_aug, [2, 2])
-        Lambda = task_inertia_pinv(J, M_inv, M)
+        # Λ = (J M⁻¹ Jᵀ)⁻¹ of a 2-D task at a regular equilibrium, by a plain inverse: this
+        # closed form checks Linearize of the controller, so it must not reuse the controller's
+        # own Λ kernel (systems.dynghc.task_inertia_pinv).
+        Lambda = np.linalg.inv(J @ M_inv @ J.T)
         stiffness += N @ J.T @ Lambda @ np.diag(np.broadcast_to(spec.kp, (2,))) @ J
         damping += N @ J.T @ Lambda @ np.diag(np.broadcast_to(spec.kd, (2,))) @ J
     return np.block([[np.zeros((nv, nv)), np.eye(nv)], [-M_inv @ stiffness, -M_inv @ damping]])

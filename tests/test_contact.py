@@ -152,6 +152,10 @@ def test_grasp_matrix_with_virtual_contact():
     P = grasp_nullspace_projector(G)
     np.testing.assert_allclose(G @ P, 0, atol=1e-12)
     np.testing.assert_allclose(P @ P, P, atol=1e-12)
+    # not just any projector in the nullspace (0 would pass the two lines above): the whole
+    # nullspace, I − G⁺G of the full-row-rank G (σ_min/σ_max = 0.28: numpy's pinv is exact here)
+    assert np.linalg.matrix_rank(G, tol=1e-9) == 6
+    np.testing.assert_allclose(P, np.eye(18) - np.linalg.pinv(G) @ G, atol=1e-12)
     with pytest.raises(ContactError):
         grasp_matrix([])
 

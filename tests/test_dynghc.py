@@ -69,9 +69,11 @@ def _reference_torque(model, specs, x, Psi, weighting):
     tau = terms.h().copy()
     projected = []
     for i, s in enumerate(states):
-        F = operational_space_force(
-            s, M_inv, np.zeros(plant.num_velocities()), task_inertia_pinv(s.J, M_inv, M)
-        )
+        # Λ = (J M⁻¹ Jᵀ)⁺ by numpy's SVD with the controller's rank rule stated independently
+        # (singular values ≤ 1e-9 σ_max dropped; the rank-2 elbow task's third is ≤ 1e-16 σ_max,
+        # its second 0.4–0.6 σ_max): not the controller's own eigvalsh-based task_inertia_pinv.
+        Lambda = np.linalg.pinv(s.J @ M_inv @ s.J.T, rcond=1e-9)
+        F = operational_space_force(s, M_inv, np.zeros(plant.num_velocities()), Lambda)
         projected.append(dynghc_projector(W, Psi[i], J_aug, dims) @ (s.J.T @ F))
         tau = tau + projected[-1]
     return tau, projected, states, M_inv
@@ -199,7 +201,12 @@ def test_extended_sot_full_activation_is_classical_sot_and_strict_dynghc(rng):
             model, PLANAR4_TASKS, x, np.array([[0, 0], [1, 0]]), "inverse_inertia"
         )
         N = augmented_nullspaces([s.J for s in states], M_inv)
-        assert np.allclose(N[1] @ states[1].J.T, np.eye(4) @ N[1] @ states[1].J.T)
+        # dynamic consistency of eq. 2.29 with W = M⁻¹: task 2's torque through N_2 causes no
+        # acceleration of task 1, J_1 M⁻¹ N_2 J_2ᵀ = 0 (1e-9 of ‖J_1 M⁻¹ J_2ᵀ‖)
+        coupling = states[0].J @ M_inv @ states[1].J.T
+        np.testing.assert_allclose(
+            states[0].J @ M_inv @ N[1] @ states[1].J.T, 0, atol=1e-9 * np.abs(coupling).max()
+        )
         np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
         np.testing.assert_allclose(tau, tau_dynghc, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
 

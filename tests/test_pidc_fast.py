@@ -430,13 +430,14 @@ def test_forest_tick_equals_drake_call_tick_anymal(case):
         _assert_same_fast_ticks((with_forest, drake_calls), contexts, inputs)
 
 
-def test_point_diagnostics_kernel_equals_friction_cone_margins(hand):
-    """Diagnostics of point contacts (compiled) = friction_cone_margins and ‖J_c q̇‖ (1e-12).
+def test_point_diagnostics_kernel_equals_an_independent_cone_margin(hand):
+    """Compiled point-contact diagnostics = μ f_n − ‖n × F‖ and ‖J_c q̇‖ (1e-9 N, 1e-12 m/s).
 
+    The reference is written here with the cross product (‖f_t‖ = ‖n × F‖ for a unit n), not
+    with ``contact.cone_margin``'s projection F + f_n n, so a wrong formula in the one kernel
+    both production callers share is caught (μ × 1.1 moves a margin by ≈ 0.1 μ f_n ≫ 1e-9 N).
     Seeded random hand states (some with a lifted contact, some pulling: margins < 0).
     """
-    from systems.contact import friction_cone_margins
-
     rng = np.random.default_rng(17)
     controller = _hand_controller(hand, mu=0.4)
     context = controller.CreateDefaultContext()
@@ -453,12 +454,16 @@ def test_point_diagnostics_kernel_equals_friction_cone_margins(hand):
         tick = controller._result.Eval(context)
         index = np.flatnonzero(tick.active)
         normals = controller._active_normals(tick.active, index.size == 4, tick.p_WC, tick.p_WO)
-        report = friction_cone_margins(tick.lam.reshape(-1, 3), normals, 0.4)
+        F = tick.lam.reshape(-1, 3)  # [N] the predicted contact forces
+        n = np.asarray(normals, dtype=float).reshape(-1, 3)
+        f_n = -np.einsum("ij,ij->i", n, F)  # > 0: pushing into the surface
+        expected = 0.4 * f_n - np.linalg.norm(np.cross(n, F), axis=1)
         margin = controller.GetOutputPort("friction_margin").Eval(context)
-        np.testing.assert_allclose(margin[index], report.margin, atol=1e-12 * 1e3)
+        np.testing.assert_allclose(margin[index], expected, atol=1e-9)
         assert margin[np.setdiff1d(np.arange(4), index)].tolist() == [0.0] * (4 - index.size)
         violation = controller.GetOutputPort("friction_violation").Eval(context)[0]
-        assert violation == (0.0 if report.all_inside else 1.0)
+        inside = bool(np.all((expected >= 0) & (f_n > 0)))
+        assert violation == (0.0 if inside else 1.0)
         forces = controller.GetOutputPort("contact_force").Eval(context).reshape(4, 3)
         np.testing.assert_allclose(forces[index], tick.lam.reshape(-1, 3), atol=0)
         speed = controller.GetOutputPort("constraint_velocity").Eval(context)

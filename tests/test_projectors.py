@@ -258,7 +258,10 @@ def test_dls_equals_shaped_projectors_eqs_2_31_4_14_4_15(rng, weighted, deficien
         W = _spd(rng, 7) if weighted else None
         N = P.dls_nullspace(J, z, W)
         Wm = np.eye(7) if W is None else W
-        assert _rel(N, np.eye(7) - J.T @ np.linalg.solve(J @ Wm @ J.T + z**2 * np.eye(4), J @ Wm))
+        # cond(J W Jᵀ + z² I) ≤ (σ_max² + z²) / z² ≈ 1e4 for z ≥ 0.05: 1e-9 leaves 3 decades
+        # above the solve's rounding, and a 10 % error in N (or z² → 1.21 z²) is ≫ 1e-9
+        reference = np.eye(7) - J.T @ np.linalg.solve(J @ Wm @ J.T + z**2 * np.eye(4), J @ Wm)
+        assert _rel(N, reference) < 1e-9
         assert _rel(P.dls_nullspace_svd(J, z, W), N) < 1e-9
         assert _rel(P.dls_nullspace_qr(J, z, W), N) < 1e-9
 
@@ -285,7 +288,10 @@ def test_dynghc_projector_matches_literal(rng):
     J = rng.normal(size=(11, 6))
     W = np.linalg.inv(_spd(rng, 6))
     for alpha in (rng.uniform(size=3), np.array([0.0, 1.0, 0.5]), np.array([1.0, 1.0, 0.2])):
-        assert _rel(P.dynghc_projector(W, alpha, J, dims), _literal_projector(W, alpha, J, dims))
+        assert (
+            _rel(P.dynghc_projector(W, alpha, J, dims), _literal_projector(W, alpha, J, dims))
+            < EXACT
+        )
         assert (
             _rel(
                 P.dynghc_projector(None, alpha, J, dims),
