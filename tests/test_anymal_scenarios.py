@@ -267,11 +267,16 @@ def test_ramp_short_without_contact_forces_slips_or_loses_contact():
 
 
 def test_bench_anymal_realtime_reports_a_factor():
-    """The benchmark returns a positive real-time factor and a controller tick time."""
+    """The benchmark's real-time factor is its simulated over its wall time; a tick time comes too.
+
+    (A timing itself is never asserted: only that the reported numbers are consistent.)
+    """
     from analysis.bench_anymal import bench_anymal_realtime
 
     result = bench_anymal_realtime(duration=0.3)
-    assert result["realtime_factor"] > 0 and result["sim_time_s"] == 0.3
+    assert result["sim_time_s"] == 0.3 and result["wall_time_s"] > 0
+    assert result["realtime_factor"] == pytest.approx(0.3 / result["wall_time_s"], rel=1e-12)
+    assert result["meets_target"] == (result["realtime_factor"] >= result["target"])
     assert result["controller_tick"]["median_us"] > 0
     assert result["target"] == 3.0
 

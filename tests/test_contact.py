@@ -411,13 +411,16 @@ def test_pidc_equals_eq_5_6_when_exact(rng):
 
 
 def test_structural_zero_singular_values_exist(anymal):
-    """With one point foot, N_c S has structurally zero singular values far below its scale."""
+    """With one point foot, N_c S has rank 12: 12 singular values ≥ 1e-9, the rest < 1e-12.
+
+    (The rest are zero in exact arithmetic; whether LAPACK returns 0 or rounding is not asserted.)
+    """
     model, terms = anymal
     terms.set_state(random_state(model, np.random.default_rng(41)))
     J = feet_contacts(model, FEET[:1]).evaluate(terms).J_c
     S = np.diag(actuated_mask(model.plant).astype(float))
     s = np.linalg.svd(svd_nullspace(J) @ S, compute_uv=False)
-    assert s[0] > 0.5 and np.sum(s > 1e-9) == 12 and np.sum((s > 0) & (s < 1e-12)) >= 1
+    assert s[0] > 0.5 and np.sum(s > 1e-9) == 12 and np.all(s[12:] < 1e-12)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])

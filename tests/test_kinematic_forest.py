@@ -576,11 +576,16 @@ def test_points_kernel_matches_drake_velocities():
 
 
 def test_bench_forest_reports_both_models():
-    """`primo bench forest` runs (a few calls): both models, positive times and speed-ups."""
+    """`primo bench forest` runs (a few calls): both models, speed-up = Drake time / kernel time.
+
+    (Timings themselves are never asserted: only that the reported numbers are consistent.)
+    """
     from analysis.bench_forest import bench_forest
 
     result = bench_forest(repeats=50)
     for name in ("lwr_hand", "anymal"):
-        assert result[name]["points"] == 4
-        assert result[name]["forest_kernel_median_us"] > 0
-        assert result[name]["drake_calls_median_us"] > 0
+        row = result[name]
+        assert row["points"] == 4 and row["forest_kernel_median_us"] > 0
+        assert row["speedup"] == pytest.approx(
+            row["drake_calls_median_us"] / row["forest_kernel_median_us"], rel=1e-12
+        )

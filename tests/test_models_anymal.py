@@ -266,6 +266,11 @@ def test_bad_options_raise_config_error(options):
 
 def test_package_found_without_copy():
     """The URDF is read from the installed example-robot-data package (package.xml at the root)."""
+    import site
+    from pathlib import Path
+
     root = anymal.package_path()
-    assert (root / "package.xml").is_file()
-    assert anymal.urdf_path().is_file() and "site-packages" in str(root)
+    assert (root / "package.xml").is_file() and anymal.urdf_path().is_file()
+    # inside an installed-packages folder (site-packages, or Debian's dist-packages), not a copy
+    installed = [Path(p).resolve() for p in site.getsitepackages() + [site.getusersitepackages()]]
+    assert any(folder in root.resolve().parents for folder in installed), root
