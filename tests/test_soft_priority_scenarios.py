@@ -242,3 +242,85 @@ def test_planar3_initial_policy_on_training_goals():
     ]
     assert all(np.isfinite(r["score"]) for r in results)
     assert dataclasses.is_dataclass(scenario)
+
+
+def _drake_ee(built, q, v=None, vdot=None, frame_key="ee"):
+    """EE position (and ẍ = J q̈ + J̇ q̇) over samples from Drake's own frame kinematics.
+
+    Independent of diagrams.soft_priority's ``_ee_series``/``_full_ee_series`` (which go
+    through systems.model_terms): CalcPointsPositions and CalcJacobianTranslationalVelocity /
+    CalcBiasTranslationalAcceleration on a separate context.
+    """
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    model = built.info["ctrl_model"]
+    plant, frame = model.plant, model.frame(frame_key)
+    context, world = plant.CreateDefaultContext(), plant.world_frame()
+    xs, xdds = [], []
+    for k in range(q.shape[1]):
+        plant.SetPositions(context, q[:, k])
+        xs.append(plant.CalcPointsPositions(context, frame, np.zeros(3), world)[:, 0])
+        if vdot is not None:
+            plant.SetVelocities(context, v[:, k])
+            J = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world
+            )
+            bias = plant.CalcBiasTranslationalAcceleration(
+                context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world
+            )[:, 0]
+            xdds.append(J @ vdot[:, k] + bias)
+    return np.array(xs).T, (np.array(xdds).T if vdot is not None else None)
+
+
+def test_eq_3_5_cost_terms_from_the_logs_by_hand():
+    """coman_force 0.3 s: ee and q terms = α Σ‖Δx‖Δt, β/D Σ‖Δq‖Δt from the logs (1e-9 rel).
+
+    x from Drake's own frame kinematics; α = 5000, β = 8000 as the scenario says. A 10 % error
+    in α or β (or a doubled weight) moves a term by ≥ 10 %, far above 1e-9.
+    """
+    scenario = load_scenario("coman_force", ["duration=0.3", "logger.rerun=false"])
+    built = sp.MakeSoftPriorityDiagram(scenario)
+    simulator, error = sp.run_built(built, scenario)
+    result = sp.goal_components(built, scenario, simulator.get_context(), error)
+    assert not result["failed"], result["reason"]
+    log = built.loggers["state"].FindLog(simulator.get_context())
+    t, data = log.sample_times(), log.data()
+    nq, D = built.info["nq"], built.plant.num_velocities()
+    q = data[:nq]
+    dt = float(np.median(np.diff(t)))
+    x, _ = _drake_ee(built, q)
+    ee = 5000.0 * np.sum(np.linalg.norm(np.diff(x, axis=1), axis=0)) * dt
+    joints = 8000.0 / D * np.sum(np.linalg.norm(np.diff(q, axis=1), axis=0)) * dt
+    assert (scenario.score.alpha_ee, scenario.score.beta_q) == (5000.0, 8000.0)
+    assert result["ee_term"] == pytest.approx(ee, rel=1e-9) and ee > 0
+    assert result["q_term"] == pytest.approx(joints, rel=1e-9) and joints > 0
+    assert result["cost"] == pytest.approx(ee + joints + result["reg_term"], rel=1e-12)
+
+
+def test_eq_3_6_cost_terms_from_the_logs_by_hand():
+    """coman_tracking 0.5 s: tracking and jerk terms = α Σ‖x_des − x‖Δt, β/D Σ‖Δẍ‖Δt (1e-9).
+
+    x, ẍ = J q̈ + J̇ q̇ from Drake's own kinematics and the logged q̈; α = 25, β = 0.06.
+    """
+    scenario = load_scenario("coman_tracking", ["duration=0.5", "logger.rerun=false"])
+    built = sp.MakeSoftPriorityDiagram(scenario)
+    simulator, error = sp.run_built(built, scenario)
+    context = simulator.get_context()
+    result = sp.goal_components(built, scenario, context, error)
+    assert not result["failed"], result["reason"]
+    t = built.loggers["state"].FindLog(context).sample_times()
+    data = built.loggers["state"].FindLog(context).data()
+    vdot = built.loggers["acceleration"].FindLog(context).data()
+    x_des = built.loggers["ee_position_desired"].FindLog(context).data()
+    nq, D = built.info["nq"], built.plant.num_velocities()
+    dt = float(np.median(np.diff(t)))
+    rows = built.info["ee_parameters"]
+    x, xdd = _drake_ee(built, data[:nq], data[nq:], vdot, frame_key=rows.ee_frame)
+    axes = ["xyz".index(a) for a in rows.ee_axes]
+    x, xdd = x[axes], xdd[axes]
+    n = min(x.shape[1], x_des.shape[1])
+    tracking = 25.0 * np.sum(np.linalg.norm(x_des[:, :n] - x[:, :n], axis=0)) * dt
+    jerk = 0.06 / D * np.sum(np.linalg.norm(np.diff(xdd, axis=1), axis=0)) * dt
+    assert (scenario.score.alpha_tracking, scenario.score.beta_jerk) == (25.0, 0.06)
+    assert result["tracking_term"] == pytest.approx(tracking, rel=1e-9) and tracking > 0
+    assert result["jerk_term"] == pytest.approx(jerk, rel=1e-9) and jerk > 0
