@@ -87,7 +87,11 @@ def test_eq_2_12_loop_on_every_fixed_base_model(name):
     assert np.all(np.isfinite(data))
     np.testing.assert_array_equal(data, again)
     nq = q0.size
-    start_error = np.abs(data[:nq, 0] - q0).max()
-    end_error = np.abs(data[:nq, -1] - q0).max()
-    # ë + 20 ė + 100 e = 0: after 0.3 s the error is < 0.2 of its start (1+ωt)e^{−ωt} ≈ 0.2.
-    assert end_error < 0.2 * start_error
+    # Eq. 2.12 makes every joint error obey ë + 20 ė + 100 e = 0 (K = 100, D = 20: critically
+    # damped, ω = 10 rad/s); from rest, e(t) = e₀ (1 + ω t) e^{−ω t}. The 1 ms discrete plant
+    # and the 10 ms log follow it to ≈ ω·1 ms = 1 % of e₀: 3 % tolerance. K × 2 (ω = 14.1,
+    # ζ = 0.71) is off by ≥ 20 % of e₀ at t = 0.3 s, a sign flip diverges.
+    e0 = data[:nq, 0] - q0
+    t = np.arange(data.shape[1]) * 1e-2
+    expected = e0[:, None] * (1 + 10.0 * t) * np.exp(-10.0 * t)
+    np.testing.assert_allclose(data[:nq] - q0[:, None], expected, atol=0.03 * np.abs(e0).max())

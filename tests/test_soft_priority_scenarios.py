@@ -185,8 +185,12 @@ def test_primo_simulate_planar3_writes_metrics_plots_recording(tmp_path):
 
 
 def test_linearize_planar3_reaching_at_its_rest_configuration():
-    """`primo linearize` builds the AutoDiffXd loop at a true rest configuration (|ẋ| < 1e-8)."""
-    from analysis.linearization import AnalyzeStability
+    """`primo linearize` at a true rest (|ẋ| < 1e-8): A = central FD (1e-5), asymptotically stable.
+
+    The finite differences run the float torque mix, Linearize the AutoDiffXd one: a sign or
+    weight error in either path breaks the 1e-5 match (relative to max |A|).
+    """
+    from analysis.linearization import AnalyzeStability, FiniteDifferenceA
 
     scenario = load_scenario("planar3_reaching")
     built = sp.MakeSoftPriorityDiagram(scenario, linearization=True)
@@ -195,6 +199,9 @@ def test_linearize_planar3_reaching_at_its_rest_configuration():
     report = AnalyzeStability(built.diagram, context)
     assert report.max_derivative_at_equilibrium < 1e-8
     assert report.eigenvalues.size == 6
+    A_fd = FiniteDifferenceA(built.diagram, context)
+    np.testing.assert_allclose(report.A, A_fd, rtol=1e-5, atol=1e-5 * np.abs(A_fd).max())
+    assert report.stable and report.margin < 0
 
 
 def test_linearize_coman_force_in_its_flat_rest_valley():
