@@ -839,16 +839,9 @@ def pidc_torque(J_c: np.ndarray, actuated: np.ndarray, tau_u: np.ndarray, tau_c:
 # LAPACK's reflector convention, compact-WY Q, Cholesky); tests/test_pidc.py checks the tick
 # against the generic path, tests/test_pidc_fast.py this kernel against the numpy kernels.
 
-try:  # pragma: no cover - exercised when numba is installed
-    import numba as _numba
+from systems.jit import njit  # noqa: E402 - numba is required; its cache follows the sources
 
-    njit = _numba.njit(cache=True, fastmath={"reassoc", "contract"}, error_model="numpy")
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    HAVE_NUMBA = False
-
-    def njit(function):
-        return function
+HAVE_NUMBA = True  # kept for callers that test it
 
 
 FUSED_OK = 0  # status codes of rotated_pidc_kernel

@@ -817,16 +817,9 @@ __all__ = [
 
 FAST_CODES = {name: code for code, name in enumerate(LEARNED_OBJECTIVES)}
 
-try:  # pragma: no cover - exercised when numba is installed
-    import numba as _numba
+from systems.jit import jit as _jit  # noqa: E402 - numba is required; cache follows the sources
 
-    _jit = _numba.njit(cache=True)
-    HAVE_FAST_KERNEL = True
-except ImportError:  # pragma: no cover
-    HAVE_FAST_KERNEL = False
-
-    def _jit(function):
-        return function
+HAVE_FAST_KERNEL = True  # kept for callers that test it
 
 
 @_jit
