@@ -239,7 +239,9 @@ def test_unreachable_scheduler_is_a_clear_error_before_simulating(tmp_path):
             connect_timeout=1.0,
             out_dir=tmp_path,
         )
-    assert time.perf_counter() - start < 15  # the timeout applies (not a performance check)
+    # the 1 s connect timeout applies: without it the connect waits for the OS's TCP timeout
+    # (minutes). 60 s leaves a loaded machine room; this is no performance claim.
+    assert time.perf_counter() - start < 60
     assert not (tmp_path / "results.jsonl").exists()
 
 
@@ -415,7 +417,8 @@ def test_killed_run_resumes_to_the_same_result(reference, tmp_path):
     )
     results = out / "results.jsonl"
     target = ref_result["popsize"] + 3  # mid-way through trial 0's second episode
-    deadline = time.monotonic() + 60
+    # a guard against a hung child only (no speed claim): generous for a slow, loaded machine
+    deadline = time.monotonic() + 600
     while time.monotonic() < deadline and child.poll() is None:
         if results.exists() and results.read_text().count("\n") >= 1 + target:
             break
