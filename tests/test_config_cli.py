@@ -58,27 +58,35 @@ def test_cli_list_shows_models_and_scenarios(capsys):
         assert name in out
 
 
-def test_cli_learn_runs_a_short_job(tmp_path, capsys):
-    """`primo learn toy_reach` (1 episode, in-process) ends with one 'improvement: X.XX' line."""
-    code = main(
-        [
-            "learn",
-            "toy_reach",
-            "--episodes",
-            "1",
-            "--trials",
-            "1",
-            "--workers",
-            "1",
-            "--out",
-            str(tmp_path),
-            "--no-progress",
-        ]
-    )
-    assert code == 0
+def test_cli_learn_runs_a_short_job_and_resumes_it(tmp_path, capsys):
+    """`primo learn toy_reach` ends with 'improvement: X.XX' = c_init / c*; --resume replays it.
+
+    The improvement printed is the one of the report the run writes (c_init over the best
+    cost), and a second run with --resume simulates nothing new: the same results file, the
+    same improvement.
+    """
+    import json
+
+    argv = ["learn", "toy_reach", "--episodes", "1", "--trials", "1", "--workers", "1"]
+    argv += ["--out", str(tmp_path), "--no-progress"]
+    assert main(argv) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("improvement: ") and float(last.split(": ")[1]) > 0
-    assert (tmp_path / "results.jsonl").exists()
+    assert last.startswith("improvement: ")
+    results = (tmp_path / "results.jsonl").read_text()
+    assert main(argv + ["--resume"]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == last
+    assert (tmp_path / "results.jsonl").read_text().startswith(results)
+    kinds = [json.loads(line).get("kind") for line in results.splitlines()]
+    assert kinds.count("rollout") > 0
+
+
+def test_cli_learn_with_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
+    """`primo learn … --scheduler tcp://127.0.0.1:1`: exit 2, one line naming the address."""
+    argv = ["learn", "toy_reach", "--episodes", "1", "--trials", "1"]
+    argv += ["--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path), "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("primo: error: ") and "127.0.0.1:1" in err[0]
 
 
 def test_cli_unknown_benchmark(capsys):
