@@ -59,11 +59,10 @@ def test_cli_list_shows_models_and_scenarios(capsys):
 
 
 def test_cli_learn_runs_a_short_job_and_resumes_it(tmp_path, capsys):
-    """`primo learn toy_reach` ends with 'improvement: X.XX' = c_init / c*; --resume replays it.
+    """`primo learn toy_reach` ends with 'improvement: X.XX'; a second run with --resume.
 
-    The improvement printed is the one of the report the run writes (c_init over the best
-    cost), and a second run with --resume simulates nothing new: the same results file, the
-    same improvement.
+    The resumed run replays the stored roll-outs: the same results file (appended to at most),
+    the same improvement line.
     """
     import json
 
