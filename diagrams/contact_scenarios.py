@@ -981,6 +981,12 @@ def MakeWipingDiagram(
     q0 = np.asarray(w.start_q, float)
     if q0.shape != (7,):
         raise ConfigError("wiping.start_q must have 7 entries", key="wiping.start_q")
+    if len(w.center_offset) != 2:
+        raise ConfigError(
+            f"wiping.center_offset must be [dx, dy] (2 entries) [m], got {w.center_offset}",
+            key="wiping.center_offset",
+            value=w.center_offset,
+        )
     context = ctrl_model.plant.CreateDefaultContext()
     ctrl_model.plant.SetPositions(context, q0)
     X_WE = ctrl_model.frame("tool_tip").CalcPoseInWorld(context)

@@ -684,6 +684,9 @@ PSI_A_B_C = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])  # eq.
 class LwrPrioritySwapScenario:
     """Scenario schema of ``lwr_priority_swap`` (thesis sec. 4.4.3, second experiment)."""
 
+    # diagrams.validation: the settle run is simulated before the experiment, whatever duration
+    FIELD_RULES: ClassVar[dict] = {"settle_duration": ((0.0, 60.0), "the settling run [s]")}
+
     model: str = "lwr"  # KUKA LWR IV+
     duration: float = 5.5  # [s]
     time_step: float = 1e-3  # plant step [s]; 0 = continuous

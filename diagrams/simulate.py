@@ -25,6 +25,20 @@ def _out_dir(out: str | Path | None, name: str) -> Path:
     return path
 
 
+def _build(entry, name: str, scenario, **options):
+    """``entry.build(scenario, **options)``; Drake's refusal of a value becomes a ConfigError.
+
+    Drake's builders check physical parameters themselves (a negative dissipation, say) and
+    throw a RuntimeError; that is bad input, reported in one line (the CLI adds the settings
+    in effect), not an internal error.
+    """
+    try:
+        return entry.build(scenario, **options)
+    except RuntimeError as error:
+        reason = " ".join(str(error).split())
+        raise ConfigError(f"scenario {name!r} could not be built: {reason}") from None
+
+
 def _config_file(config) -> Path | None:
     """The ``--config`` file as a Path (None: the scenario's shipped YAML)."""
     if config is None:
@@ -141,7 +155,7 @@ def RunSimulation(
         ValidateScenario(scenario, allow_unstable=allow_unstable)
     out_dir = _out_dir(out, name)
     rerun_path = out_dir / "recording.rrd"
-    built = entry.build(scenario, rerun_path=str(rerun_path))
+    built = _build(entry, name, scenario, rerun_path=str(rerun_path))
     CheckInitialPositions(built, allow_unstable=allow_unstable)
     simulator, wall = SimulateBuilt(built, scenario.duration, progress=progress)
     if "rerun" in built.loggers:
@@ -209,7 +223,7 @@ def RunLinearize(
         )
     entry = get_scenario(name)
     scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
-    built = entry.build(scenario, linearization=True)
+    built = _build(entry, name, scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
     report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=equilibrium_tolerance)

@@ -12,6 +12,7 @@ end in a ``Failure at simulator.cc`` abort, a hang or NaN torques):
 - gains (``kp``, ``kd``, ``ki`` as a name or a ``_``-separated part of one, ``*_gain``) are ≥ 0:
   a negative gain makes the loop unstable, so it needs ``allow_unstable=True``
   (``--allow-unstable``) for a study that wants it;
+- contact stiffnesses (``*_stiffness``) are > 0, dissipations and relaxation times ≥ 0;
 - friction coefficients (``mu``, ``*_mu``), ``priorities``, masses, radii, random seeds
   (``seed``), noise deviations (``*_std``) and scale factors (``*_scale``) are ≥ 0;
 - a schema can add its own rules in a class attribute ``FIELD_RULES: ClassVar[dict]`` mapping a
@@ -19,6 +20,7 @@ end in a ``Failure at simulator.cc`` abort, a hang or NaN torques):
   ``(lowest, highest)`` (e.g. the contact scenarios' ``time_step``: their SAP plant is discrete
   only; counts such as ``disturbance.n_basis``, which would otherwise allocate terabytes).
 
+``logger.signal_period`` must not exceed ``duration`` (one sample gives no metrics).
 :func:`CheckInitialPositions` checks a built diagram's initial positions against its plant's
 joint limits (refused unless ``allow_unstable``).
 """
@@ -65,6 +67,10 @@ def _rule_of(schema, name: str, top_level: bool) -> tuple[str, str] | None:
         return "positive", "a sampling period or step [s]"
     if _GAIN.search(name):
         return "gain", "a feedback gain"
+    if name.endswith("_stiffness"):
+        return "positive", "a contact stiffness [N/m]"
+    if name.endswith(("_dissipation", "_relaxation_time")):
+        return "non_negative", "a contact dissipation or relaxation time"
     if name in _NON_NEGATIVE_NAMES or name.endswith(("_mu", "_std", "_scale")):
         return "non_negative", ""
     if "duration" in name:
@@ -124,6 +130,15 @@ def ValidateScenario(scenario, *, allow_unstable: bool = False) -> None:
         allow_unstable: accept negative gains (a study of unstable loops).
     """
     _validate(scenario, "", allow_unstable)
+    logger, duration = getattr(scenario, "logger", None), getattr(scenario, "duration", None)
+    period = getattr(logger, "signal_period", None)
+    if period is not None and duration is not None and period > duration:
+        raise ConfigError(
+            f"logger.signal_period = {period:g} s is longer than the run (duration = "
+            f"{duration:g} s): the metrics would have one sample",
+            key="logger.signal_period",
+            value=period,
+        )
 
 
 def CheckInitialPositions(built, *, allow_unstable: bool = False) -> None:

@@ -86,7 +86,7 @@ def _cases(name: str) -> list[tuple[str, str]]:
 CASES = {name: _cases(name) for name in scenario_names()}
 
 
-class _Timeout(Exception):
+class _Timeout(BaseException):  # not an Exception: the CLI's catch-all must not swallow it
     pass
 
 
