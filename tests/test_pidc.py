@@ -388,6 +388,10 @@ def test_contact_switching_drops_rows(hand):
     _fix(controller, cc, {"contact_active": [1.0, 1.0, 1.0, 0.0]})
     forces = controller.GetOutputPort("contact_force").Eval(cc).reshape(4, 3)
     np.testing.assert_allclose(forces[3], 0.0)
+    tick = controller._result.Eval(cc)
+    assert [bool(a) for a in tick.active] == [True, True, True, False]
+    assert tick.J_c.shape[0] == 9  # three point contacts × 3 rows: finger 4's rows are gone
+    assert np.all(np.linalg.norm(forces[:3], axis=1) > 1.0)  # [N] the other three still push
     assert np.all(np.isfinite(controller.get_torque_output_port().Eval(cc)))
 
 
