@@ -45,10 +45,13 @@ def test_planar2_shaping_reproduces_fig_4_1(tmp_path):
     # thesis' rounded Jacobian gives −0.169, printed as −0.17
     assert metrics["beta_star"] == pytest.approx(-1.0 / 6.0, abs=1e-12)
     assert metrics["beta_last_vs_obl"] < 2e-2  # the printed β = −0.17 (0.013 from −1/6)
+    # α = 0, oblique (eq. 4.22): τ = a J_xᵀ + b J_yᵀ (a 2 × 2 solve, independent of the
+    # projector code); H keeps a J_xᵀ and N the J_y part b J_yᵀ, not the orthogonal complement.
     tau = np.array([0.1, -0.6])
-    np.testing.assert_allclose(
-        np.add(metrics["H_obl_alpha0_tau"], metrics["N_obl_alpha0_tau"]), tau, atol=1e-14
-    )
+    J_x, J_y = np.asarray(metrics["J_x"]), np.asarray(metrics["J_y"])
+    a, b = np.linalg.solve(np.column_stack([J_x, J_y]), tau)
+    np.testing.assert_allclose(metrics["H_obl_alpha0_tau"], a * J_x, atol=1e-12)
+    np.testing.assert_allclose(metrics["N_obl_alpha0_tau"], b * J_y, atol=1e-12)
     assert (tmp_path / "projection_shaping.png").exists()
     assert (tmp_path / "recording.rrd").exists()
 
