@@ -762,9 +762,8 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
         metrics.mark_missing("max_foot_slip", f"needs two {needs}")
     metrics.window("max_slip_speed", speeds[:, checked], np.max, needs)
     if metrics["min_normal_force"] is None or metrics["max_foot_slip"] is None:
-        for key in ("all_feet_in_contact", "feet_slipped"):
+        for key in ("all_feet_in_contact", "feet_slipped", "kept_contact"):
             metrics.mark_missing(key, f"needs two {needs}")
-        metrics.mark_missing("kept_contact", f"needs two {needs}")
     else:
         all_in_contact = bool(np.all(np.asarray(metrics["min_normal_force"]) > 0.0))
         slipped = bool(np.any(np.asarray(metrics["max_foot_slip"]) > m.slip_tolerance))

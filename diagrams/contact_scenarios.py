@@ -1377,7 +1377,8 @@ def hand_metrics(built, scenario, root_context) -> dict:
     if mc.enabled:
         z = true[2] - ref[2]
         before = t < mc.time
-        out["z_error_before_mass_change"] = float(np.abs(z[before]).max()) if before.any() else 0.0
+        needs = f"samples before mass_change.time = {mc.time:g} s"
+        out.window("z_error_before_mass_change", np.abs(z[before]), np.max, needs)
         needs = f"samples after mass_change.time = {mc.time:g} s"
         out.window("z_drop_after_mass_change", -z[t >= mc.time], np.max, needs)  # [m]
         last = mc.update_times[-1] if mc.update_times else mc.time

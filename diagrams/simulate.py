@@ -52,8 +52,8 @@ def _config_file(config) -> Path | None:
 def json_safe(value, reasons: dict | None = None, path: str = ""):
     """``value`` with every non-finite float replaced by None (strict JSON has no NaN/inf).
 
-    ``reasons`` (when given) collects ``{dotted path: "nan" | "inf" | "-inf"}`` for each
-    replacement, so a reader learns why a number is missing.
+    ``reasons`` (when given) collects ``{dotted path: "not finite (nan)"}`` (or inf, -inf) for
+    each replacement, so a reader learns why a number is missing.
     """
     if isinstance(value, dict):
         return {

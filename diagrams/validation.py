@@ -56,8 +56,8 @@ def _numbers(value, dotted: str):
             yield from _numbers(item, f"{dotted}[{k}]")
 
 
-def _rule_of(schema, name: str, top_level: bool) -> tuple[str, str] | None:
-    """(rule, reason) for field ``name`` of ``schema``, or None."""
+def _rule_of(schema, name: str, top_level: bool) -> tuple | None:
+    """(rule, reason) for field ``name`` of ``schema``, or None; rule: a name or (low, high)."""
     own = getattr(schema, "FIELD_RULES", {}).get(name)
     if own is not None:
         return own
@@ -71,9 +71,11 @@ def _rule_of(schema, name: str, top_level: bool) -> tuple[str, str] | None:
         return "positive", "a contact stiffness [N/m]"
     if name.endswith(("_dissipation", "_relaxation_time")):
         return "non_negative", "a contact dissipation or relaxation time"
-    if name in _NON_NEGATIVE_NAMES or name.endswith(("_mu", "_std", "_scale")):
-        return "non_negative", ""
-    if "duration" in name:
+    if (
+        name in _NON_NEGATIVE_NAMES
+        or name.endswith(("_mu", "_std", "_scale"))
+        or "duration" in name
+    ):
         return "non_negative", ""
     return None
 
