@@ -25,7 +25,7 @@ NUMERICS_TESTS := tests/test_contact.py tests/test_contact_qp.py tests/test_proj
 	tests/test_dynghc.py tests/test_pidc.py tests/test_pidc_fast.py tests/test_linalg.py \
 	tests/test_kinematic_forest.py tests/test_linearization.py tests/test_objectives.py
 
-.PHONY: demo test test-slow test-cpus bench lint lock clean
+.PHONY: demo test test-slow test-cpus bench lint lock mutation clean
 
 $(VENV)/.installed: pyproject.toml requirements.lock
 	@test -n "$(PYTHON312)" || (echo "error: python3.12 not found (drake 1.58 needs Python >= 3.12)" >&2; exit 1)
@@ -66,6 +66,16 @@ bench: $(VENV)/.installed
 lint: $(VENV)/.installed
 	$(PY) -m ruff check systems diagrams models analysis tests
 
+# A developer tool, not CI: the mutation score of the kernels and controllers (tests/mutation/run.py;
+# about 1 h on 2 cores for the default sample). cosmic-ray gets its own venv so that .venv keeps
+# exactly the locked set. MUTATION_ARGS, e.g. "--modules projectors --sample 0".
+COSMIC_RAY_VERSION := 8.9.0
+MUTATION_ARGS ?=
+mutation: $(VENV)/.installed
+	@test -x .venv-mutation/bin/python || $(PYTHON312) -m venv .venv-mutation
+	@PIP_DISABLE_PIP_VERSION_CHECK=1 .venv-mutation/bin/python -m pip install --quiet cosmic-ray==$(COSMIC_RAY_VERSION)
+	.venv-mutation/bin/python tests/mutation/run.py $(MUTATION_ARGS)
+
 lock: $(VENV)/.installed
 	@$(PIP) install --quiet uv==$(UV_VERSION)
 	@printf '$(LOCK_EXTRA)' | $(VENV)/bin/uv pip compile - pyproject.toml --quiet \
@@ -74,4 +84,4 @@ lock: $(VENV)/.installed
 	@echo "primo: requirements.lock resolved as of $(LOCK_DATE)"
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) .venv-mutation out build *.egg-info

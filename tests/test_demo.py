@@ -2,9 +2,11 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from diagrams.cli import main
+from diagrams.registry import load_scenario
 from diagrams.simulate import RunSimulation
 
 
@@ -62,3 +64,17 @@ def test_cli_linearize(tmp_path, capsys):
     assert main(["linearize", "lwr_joint_motion", "--out", str(tmp_path)]) == 0
     assert "asymptotically stable" in capsys.readouterr().out
     assert (tmp_path / "poles.png").exists() and (tmp_path / "eigenvalues.json").exists()
+    # The poles written are those of the scenario's gains: per joint the roots of
+    # s² + D s + K = 0 (eq. 2.12 with an exact model), computed here by numpy from the YAML.
+    # Tolerance 1e-4 [1/s]: a double root splits by ≈ √ε·|λ| ≈ 3e-7 in rounding; a 10 % gain
+    # error moves a pole by > 2.
+    saved = json.loads((tmp_path / "eigenvalues.json").read_text())
+    poles = np.sort_complex(
+        np.array(saved["eigenvalues_real"]) + 1j * np.array(saved["eigenvalues_imag"])
+    )
+    controller = load_scenario("lwr_joint_motion").controller
+    n = len(poles) // 2
+    K = np.broadcast_to(controller.kp, n)
+    D = np.broadcast_to(controller.kd, n)
+    expected = np.sort_complex(np.concatenate([np.roots([1.0, d, k]) for k, d in zip(K, D)]))
+    assert np.abs(poles - expected).max() < 1e-4

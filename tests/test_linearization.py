@@ -48,6 +48,10 @@ def test_lwr_loop_at_posture_target_is_stable():
     assert report.stable and not report.discrete
     assert report.margin == pytest.approx(-20.0, abs=1e-3)  # double pole at −√K = −D/2
     assert "asymptotically stable" in report.verdict()
+    # Every pole, not only the abscissa: K × 2 keeps the abscissa at −20 (poles −20 ± 20i), so
+    # all 14 must sit at the double root of s² + D s + K. Rounding splits a double root by
+    # ≈ √ε·20 ≈ 3e-7; a 10 % error in K moves the poles by ±6.3i, in D by 2 along the axis.
+    assert np.abs(report.eigenvalues - (-20.0)).max() < 1e-4
 
 
 def test_negative_gains_are_reported_unstable():

@@ -1,6 +1,5 @@
 """The chapter-3 scenarios: goal sets, goal simulations, switching, CLI runs (short versions)."""
 
-import dataclasses
 import json
 
 import numpy as np
@@ -238,17 +237,32 @@ def test_full_length_scenarios_run(name, tmp_path):
         assert metrics["peak_torque_rate_sigmoid"] < metrics["peak_torque_rate_hard"]
 
 
-@pytest.mark.slow
 def test_planar3_initial_policy_on_training_goals():
-    """λ_init of Table 3.1a on all 32 training goals: every run ends without an exception."""
+    """λ_init of Table 3.1a on all 32 training goals (Fig. 3.1b): each score is eq. 3.4.
+
+    λ_init is the thesis' hand-tuned start of the learning (sec. 3.2.1): no run may violate a
+    joint limit (a violation scores the worst value and would make λ_init useless as a start).
+    Each goal score is recomputed here from its components with the thesis' literal factors
+    α = 15, β = 1, γ = 0.005 and its two special cases (not converged: d_end = d_max;
+    violation: the worst score), to 1e-12 relative. Converged runs end within the scenario's
+    converged distance. 22 of 32 converge within t_max = 4 s on this model (measured); the test
+    asserts ≥ 20, so a policy that stops reaching (a sign or gain error) fails.
+    """
     scenario = load_scenario("planar3_reaching")
     config = sp.scenario_to_dict(scenario)
-    results = [
-        sp.simulate_goal(config, scenario.controller.priorities, g)
-        for g in sp.planar3_training_goals(scenario)
-    ]
-    assert all(np.isfinite(r["score"]) for r in results)
-    assert dataclasses.is_dataclass(scenario)
+    goals = sp.planar3_training_goals(scenario)
+    assert len(goals) == 32  # 2³ initial postures × 4 targets
+    results = [sp.simulate_goal(config, scenario.controller.priorities, g) for g in goals]
+    d_max, t_max, b_max = scenario.score.d_max, scenario.score.t_max, scenario.score.b_max
+    assert not any(r["failed"] for r in results), [r["reason"] for r in results if r["failed"]]
+    for r in results:
+        d = r["d_end"] if r["converged"] else d_max
+        expected = -(15.0 * d + 1.0 * r["t_end"] + 0.005 * r["b"])
+        assert r["score"] == pytest.approx(expected, rel=1e-12)
+        assert 0.0 < r["t_end"] <= t_max + 1e-9 and 0.0 < r["b"] < b_max
+        if r["converged"]:
+            assert r["d_end"] <= scenario.reaching.converged_distance
+    assert sum(r["converged"] for r in results) >= 20
 
 
 def _drake_ee(built, q, v=None, vdot=None, frame_key="ee"):
