@@ -144,16 +144,24 @@ def bench_demo_realtime(
     return {"sim_time_s": duration, "wall_time_s": wall, "realtime_factor": duration / wall}
 
 
-def _bench_pidc(repeats: int) -> dict:
+#: Simulated time of a ``--quick`` closed-loop benchmark [s] (a smoke run, not a measurement).
+QUICK_DURATION = 0.2
+
+
+def _bench_pidc(repeats: int, quick: bool = False) -> dict:
     """PIDC projection, hand controller tick, hand and ANYmal real-time factors."""
     from analysis import bench_pidc
 
+    if quick:
+        return bench_pidc.bench_pidc(repeats=repeats, duration=QUICK_DURATION)
     return bench_pidc.bench_pidc()
 
 
-def _bench_dynghc(repeats: int) -> dict:
+def _bench_dynghc(repeats: int, quick: bool = False) -> dict:
     from analysis import bench_dynghc
 
+    if quick:
+        return bench_dynghc.bench_dynghc(repeats=repeats, literal_repeats=repeats, runs=1)
     return bench_dynghc.bench_dynghc(repeats=min(repeats, 3000))
 
 
@@ -163,9 +171,13 @@ def _bench_forest(repeats: int) -> dict:
     return bench_forest.bench_forest(repeats=repeats)
 
 
-def _bench_learn(repeats: int) -> dict:
+def _bench_learn(quick: bool = False) -> dict:
     from analysis.bench_learn import run_bench_learn
 
+    if quick:
+        from analysis.learning import resolve_experiment
+
+        return run_bench_learn(rollouts=1, experiment=resolve_experiment("toy_reach"))
     return run_bench_learn()
 
 
@@ -178,7 +190,7 @@ TITLES = {
     "dynghc": "DynGHC sum of N'_i tau_i: fast kernel vs the literal Alg. 1/2",
     "pidc": "PIDC projection, hand controller tick, hand / ANYmal real-time factors",
     "forest": "kinematic forest (one numba call) vs the pydrake calls it replaces",
-    "learn": "goal simulations (planar3 reaching) per second",
+    "learn": "goal simulations per second (planar3 reaching; --quick: the toy task)",
 }
 
 #: How an integer key directly below a benchmark reads as a case (``learn``: worker counts).
@@ -375,13 +387,18 @@ def _stdout_to_stderr(file_descriptors: bool):
 BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn")
 
 
-def run_bench(what: str = "all", repeats: int = 5000, *, as_json: bool = False) -> dict:
+def run_bench(
+    what: str = "all", repeats: int = 5000, *, as_json: bool = False, quick: bool = False
+) -> dict:
     """Runs the named benchmark(s) (``all`` or one of :data:`BENCHMARKS`) and prints the numbers.
 
     Prints the machine line, then one aligned table per benchmark as it finishes
     (:func:`format_results`); what the benchmarks print themselves goes to stderr. With
     ``as_json``: only the results (machine description inside) as one strict JSON document
-    on stdout (non-finite numbers as null, named under ``missing``), nothing else.
+    on stdout (non-finite numbers as null, named under ``missing``), nothing else. With
+    ``quick``: a smoke run of the same code paths (``repeats`` ticks, 0.2 s simulations, the
+    toy learning experiment on one worker and two): it shows that every benchmark runs and
+    reports, its numbers are not the ones to quote.
 
     Returns:
         ``{"machine": description, benchmark key: its nested results, ...}`` (and
@@ -389,11 +406,18 @@ def run_bench(what: str = "all", repeats: int = 5000, *, as_json: bool = False) 
 
     Raises:
         UnknownNameError: ``what`` is not a benchmark name.
+        ConfigError: ``repeats`` is not a whole number ≥ 1.
     """
-    from systems.errors import UnknownNameError
+    from systems.errors import ConfigError, UnknownNameError
 
     if what != "all" and what not in BENCHMARKS:
         raise UnknownNameError("benchmark", what, ("all",) + BENCHMARKS)
+    if not (isinstance(repeats, int) and repeats >= 1):
+        raise ConfigError(
+            f"--repeats must be a whole number >= 1, got {repeats!r}",
+            key="--repeats",
+            value=repeats,
+        )
     results = {"machine": machine_description()}
     if not as_json:
         print(f"machine: {results['machine']}", flush=True)
@@ -402,19 +426,21 @@ def run_bench(what: str = "all", repeats: int = 5000, *, as_json: bool = False) 
         if not as_json:
             print(f"\n{format_results(key, results[key])}", flush=True)
 
+    duration = QUICK_DURATION if quick else None
+
     def demo() -> dict:
         return {
-            "no_recording": bench_demo_realtime(),
-            "with_rerun": bench_demo_realtime(with_rerun=True),
+            "no_recording": bench_demo_realtime(duration=duration),
+            "with_rerun": bench_demo_realtime(duration=duration, with_rerun=True),
         }
 
     steps = {
         "controller": ("controller_tick", lambda: bench_controller_tick(repeats=repeats)),
         "demo": ("demo", demo),
-        "dynghc": ("dynghc", lambda: _bench_dynghc(repeats)),
-        "pidc": ("pidc", lambda: _bench_pidc(repeats)),
+        "dynghc": ("dynghc", lambda: _bench_dynghc(repeats, quick)),
+        "pidc": ("pidc", lambda: _bench_pidc(repeats, quick)),
         "forest": ("forest", lambda: _bench_forest(repeats)),
-        "learn": ("learn", lambda: _bench_learn(repeats)),
+        "learn": ("learn", lambda: _bench_learn(quick)),
     }
     optional = ("dynghc", "pidc", "forest", "learn")
     for name, (key, function) in steps.items():

@@ -75,7 +75,11 @@ def bench_goal_simulations(
         warm_up_workers(evaluator, experiment.simulate_goal.split(":")[0])
         warm = [experiment.lam_init] * evaluator.n_workers
         evaluate_rollouts(
-            experiment, warm, experiment.train_goals[:1], evaluator, make_rollout=make
+            experiment,
+            warm,
+            experiment.train_goals[:1],
+            evaluator,
+            make_rollout=lambda index, results: make(index, results, lams=warm),
         )
         startup = time.perf_counter() - start
         begin = time.perf_counter()
@@ -89,17 +93,18 @@ def bench_goal_simulations(
         "wall_time_s": wall,
         "startup_s": startup,
         "evaluator": description,
+        "experiment": experiment.name,
     }
 
 
-def run_bench_learn(workers=(1, 2), rollouts: int = 2) -> dict:
+def run_bench_learn(workers=(1, 2), rollouts: int = 2, experiment=None) -> dict:
     """Runs :func:`bench_goal_simulations` for each worker count and prints one line each."""
     results = {}
     for n in workers:
-        result = bench_goal_simulations(n, rollouts=rollouts)
+        result = bench_goal_simulations(n, rollouts=rollouts, experiment=experiment)
         results[n] = result
         print(
-            f"goal simulations (planar3 reaching, {result['evaluator']}): "
+            f"goal simulations ({result['experiment']}, {result['evaluator']}): "
             f"{result['goal_sims_per_s']:.1f} /s over {result['goal_sims']} "
             f"(start-up {result['startup_s']:.1f} s)"
         )

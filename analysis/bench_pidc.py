@@ -145,22 +145,25 @@ TARGETS = {
 }
 
 
-def bench_pidc(quick: bool = False) -> dict:
+def bench_pidc(
+    quick: bool = False, *, repeats: int | None = None, duration: float | None = None
+) -> dict:
     """All PIDC benchmarks (``primo bench pidc``) and a summary against the issue's targets.
 
     Returns the projection kernel, the hand controller tick, the closed-loop real-time factors
     of ``hand_box_circle`` and ``anymal_circle`` (with the ANYmal controller tick), the machine
     load (1-min load average; the VM is shared) and ``summary``: each target's value and
-    whether it is met.
+    whether it is met. ``quick`` (500 ticks, 1 s simulations), or ``repeats`` ticks and
+    ``duration`` [s] simulations given explicitly (``primo bench pidc --quick``: a smoke run).
     """
     from analysis.bench_anymal import bench_anymal_realtime
 
-    repeats = 500 if quick else 5000
+    repeats = repeats or (500 if quick else 5000)
     load_before = os.getloadavg()[0]
     projection = bench_pidc_projection(repeats=repeats)
     tick = bench_hand_controller_tick(repeats=repeats)
-    hand = bench_hand_realtime(duration=1.0 if quick else 3.0)
-    anymal = bench_anymal_realtime(duration=1.0 if quick else 6.0)
+    hand = bench_hand_realtime(duration=duration or (1.0 if quick else 3.0))
+    anymal = bench_anymal_realtime(duration=duration or (1.0 if quick else 6.0))
     values = {
         "pidc_projection_median_us": projection["point_rows"]["median_us"],
         "hand_controller_tick_median_us": tick["median_us"],

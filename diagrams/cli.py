@@ -98,7 +98,7 @@ def _cmd_analyze(args) -> int:
 def _cmd_bench(args) -> int:
     from analysis.bench import run_bench
 
-    run_bench(args.what, repeats=args.repeats, as_json=args.json)
+    run_bench(args.what, repeats=args.repeats, as_json=args.json, quick=args.quick)
     return 0
 
 
@@ -179,6 +179,11 @@ def make_parser() -> argparse.ArgumentParser:
         help="all | controller | demo | dynghc | pidc | forest | learn",
     )
     bench.add_argument("--repeats", type=int, default=5000, help="controller ticks to time")
+    bench.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke run: short simulations, the toy learning task (numbers not to quote)",
+    )
     bench.add_argument(
         "--json",
         action="store_true",

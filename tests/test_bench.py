@@ -5,6 +5,7 @@ import os
 import re
 
 import numpy as np
+import pytest
 
 from analysis import bench
 from analysis.bench import (
@@ -135,3 +136,76 @@ def test_bench_prints_the_machine_line_first_then_one_table(capsys, monkeypatch)
         "benchmark", "case", "quantity", "value"
     ]  # fmt: skip
     assert lines[5].split() == ["controller_tick", "-", "median", "42.12", "µs"]
+
+
+def _positive_finite(values) -> bool:
+    return all(np.isfinite(v) and v > 0 for v in values)
+
+
+def test_bench_dynghc_quick_runs_every_case_and_the_growth_fit(capsys):
+    """``primo bench dynghc --quick``: all 9 (D, K, Ψ) cases and both K-growth fits, timed."""
+    assert main(["bench", "dynghc", "--quick", "--repeats", "3", "--json"]) == 0
+    result = _strict_loads(capsys.readouterr().out)["dynghc"]
+    cases = result["cases"]
+    assert {(c["D"], c["K"], c["psi"]) for c in cases} == {
+        (D, K, psi) for D, K in ((7, 3), (18, 4), (34, 4))
+        for psi in ("strict", "soft", "soft_new_order")
+    }  # fmt: skip
+    assert _positive_finite(c["median_us"] for c in cases)
+    assert _positive_finite(c["literal_median_us"] for c in cases)
+    for c in cases:  # the speed-up is the ratio of the two medians it is reported with
+        assert c["speedup"] == pytest.approx(c["literal_median_us"] / c["median_us"], rel=1e-9)
+    assert result["repeats"] == 3 and set(result["growth_D18"]) == {"strict", "soft"}
+    assert result["growth_D18"]["soft"]["K"] == list(range(1, 9))
+
+
+def test_bench_pidc_quick_reports_every_target(capsys):
+    """``primo bench pidc --quick``: projection, tick and both real-time factors with verdicts."""
+    assert main(["bench", "pidc", "--quick", "--repeats", "5", "--json"]) == 0
+    result = _strict_loads(capsys.readouterr().out)["pidc"]
+    from analysis.bench_pidc import TARGETS
+
+    assert set(result["summary"]) == set(TARGETS)
+    for name, entry in result["summary"].items():
+        assert entry["target"] == TARGETS[name] and entry["value"] > 0
+        better = entry["value"] >= entry["target"] if "factor" in name else (
+            entry["value"] <= entry["target"])  # fmt: skip
+        assert entry["met"] == better
+    assert result["hand_box_circle_realtime"]["simulated_s"] == pytest.approx(0.2)
+    assert result["hand_controller_tick"]["repeats"] == 5
+
+
+def test_bench_learn_quick_times_one_and_two_workers(capsys):
+    """``primo bench learn --quick``: goal simulations per second in-process and on 2 workers."""
+    assert main(["bench", "learn", "--quick", "--json"]) == 0
+    result = _strict_loads(capsys.readouterr().out)["learn"]
+    assert set(result) == {"1", "2"}
+    for entry in result.values():
+        assert entry["goal_sims"] > 0
+        assert entry["goal_sims_per_s"] == pytest.approx(
+            entry["goal_sims"] / entry["wall_time_s"], rel=1e-9
+        )
+    assert "2 worker" in result["2"]["evaluator"] or "pool" in result["2"]["evaluator"]
+
+
+def test_bench_forest_and_demo_quick_run(capsys):
+    """``primo bench forest`` and ``demo --quick`` run and report positive timings."""
+    assert main(["bench", "forest", "--repeats", "5", "--json"]) == 0
+    forest = _strict_loads(capsys.readouterr().out)["forest"]
+    models = {k: v for k, v in forest.items() if isinstance(v, dict)}
+    assert {"lwr_hand", "anymal"} <= set(models)
+    for entry in models.values():
+        assert _positive_finite([entry["forest_kernel_median_us"], entry["drake_calls_median_us"]])
+        assert entry["speedup"] == pytest.approx(
+            entry["drake_calls_median_us"] / entry["forest_kernel_median_us"], rel=1e-9
+        )
+    assert main(["bench", "demo", "--quick", "--json"]) == 0
+    demo = _strict_loads(capsys.readouterr().out)["demo"]
+    for entry in demo.values():
+        assert entry["sim_time_s"] == pytest.approx(0.2) and entry["realtime_factor"] > 0
+
+
+def test_bench_refuses_a_repeat_count_below_one(capsys):
+    """``--repeats 0`` would time nothing (a NaN median): one line naming the option, exit 2."""
+    assert main(["bench", "controller", "--repeats", "0"]) == 2
+    assert "--repeats" in capsys.readouterr().err

@@ -465,3 +465,34 @@ def test_existing_results_need_resume_and_must_match(reference, tmp_path):
         run_learning(
             fast_experiment(), episodes=1, trials=1, workers=1, out_dir=tampered, resume=True
         )
+
+
+def test_dask_worker_without_single_threaded_openblas_is_warned_about(monkeypatch, caplog):
+    """A Dask worker that reports OPENBLAS_NUM_THREADS ≠ 1 gets a warning naming it and the fix.
+
+    The worker runs in this process (``processes=False``), so it reports this process's
+    environment, set here to 4 (the slow default of a worker not started by a nanny).
+    """
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    from analysis.parallel import DaskEvaluator
+
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        with Client(cluster) as client, caplog.at_level("WARNING", logger="analysis.parallel"):
+            evaluator = DaskEvaluator(client)
+            evaluator.close()
+    warnings = [r.getMessage() for r in caplog.records if "OPENBLAS_NUM_THREADS" in r.getMessage()]
+    assert len(warnings) == 1
+    assert "'4'" in warnings[0] and "start workers with OPENBLAS_NUM_THREADS=1" in warnings[0]
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    caplog.clear()
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        with Client(cluster) as client, caplog.at_level("WARNING", logger="analysis.parallel"):
+            DaskEvaluator(client).close()
+    assert not [r for r in caplog.records if "OPENBLAS_NUM_THREADS" in r.getMessage()]
