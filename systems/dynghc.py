@@ -249,20 +249,6 @@ def task_inertia_pinv(
     return pinv.T @ M @ pinv
 
 
-def _block_diag(blocks) -> np.ndarray:
-    if all(np.asarray(b).dtype != object for b in blocks):
-        import scipy.linalg
-
-        return scipy.linalg.block_diag(*[np.asarray(b, dtype=float) for b in blocks])
-    sizes = [np.asarray(b).shape[0] for b in blocks]
-    out = np.zeros((sum(sizes), sum(sizes)), dtype=object)
-    start = 0
-    for b, n in zip(blocks, sizes):
-        out[start : start + n, start : start + n] = np.asarray(b)
-        start += n
-    return out
-
-
 def coupling_matrix(coupling: np.ndarray, task_dims: Sequence[int]) -> list[list[np.ndarray]]:
     """Splits a ``coupling`` output (K·H) into ẍ_{i→j} blocks: ``result[i][j]`` (m_j)."""
     dims = [int(m) for m in task_dims]
@@ -685,7 +671,7 @@ def ExtendedStackOfTasks_(T):
                 if i == 0:
                     N[i] = eye
                     continue
-                T_aug = _block_diag(shapings[:i])
+                T_aug = linalg.block_diag(shapings[:i])
                 J_aug = np.vstack(J[:i]) if tick.M.dtype != object else _object_vstack(J[:i])
                 if self._damping > 0.0:  # eq. 2.31: (J_aug W J_augᵀ + z² I)⁻¹
                     Lambda_aug = task_inertia(J_aug, W, self._damping)

@@ -165,3 +165,17 @@ def qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         R[j:, :] = R[j:, :] - np.outer(v, (2.0 / vv) * (v @ R[j:, :]))
         Q[:, j:] = Q[:, j:] - np.outer(Q[:, j:] @ v, (2.0 / vv) * v)
     return Q[:, :k], R[:k, :]
+
+
+def block_diag(blocks) -> np.ndarray:
+    """blockdiag(B_1 … B_n) of square blocks, float (scipy) or object (AutoDiffXd) entries."""
+    arrays = [np.asarray(b) for b in blocks]
+    if all(a.dtype != object for a in arrays):
+        return scipy.linalg.block_diag(*[a.astype(float) for a in arrays])
+    sizes = [a.shape[0] for a in arrays]
+    out = np.zeros((sum(sizes), sum(sizes)), dtype=object)
+    start = 0
+    for a, n in zip(arrays, sizes):
+        out[start : start + n, start : start + n] = a
+        start += n
+    return out

@@ -321,22 +321,9 @@ def shaped_augmented_nullspaces(
     result = [_eye_like(D, np.asarray(jacobians[0]))]
     for i in range(1, len(jacobians)):
         J = _stack(jacobians[:i])
-        if _is_float(*shapings[:i]):
-            T = scipy.linalg.block_diag(*[np.asarray(t, dtype=float) for t in shapings[:i]])
-        else:
-            T = _block_diag_object(shapings[:i])
+        T = linalg.block_diag(shapings[:i])
         result.append(_eye_like(D, J) - J.T @ T @ weighted_pinv(J, W, eps=eps).T)
     return result
-
-
-def _block_diag_object(blocks) -> np.ndarray:
-    sizes = [np.asarray(b).shape[0] for b in blocks]
-    out = np.zeros((sum(sizes), sum(sizes)), dtype=object)
-    start = 0
-    for b, n in zip(blocks, sizes):
-        out[start : start + n, start : start + n] = np.asarray(b)
-        start += n
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -564,7 +551,7 @@ def priority_matrix_check(Psi, K: int) -> np.ndarray:
     if bad.any():
         i, j = (int(k) for k in np.argwhere(bad)[0])
         raise PriorityMatrixError(
-            f"priority matrix Psi[{i}, {j}] = {values[i, j]!r} is not in [0, 1] "
+            f"priority matrix Psi[{i}, {j}] = {float(values[i, j])!r} is not in [0, 1] "
             f"(alpha_{{{i},{j}}}; {int(bad.sum())} bad entr{'y' if bad.sum() == 1 else 'ies'})",
             index=(i, j),
             value=float(values[i, j]),

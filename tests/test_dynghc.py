@@ -273,6 +273,19 @@ def test_autodiff_torque_values_match_float(rng):
         ad.get_state_input_port().FixValue(context, InitializeAutoDiff(x).reshape(-1))
         values = values_of(ad.get_torque_output_port().Eval(context))
         np.testing.assert_allclose(values, tau, rtol=1e-9, atol=1e-9 * np.abs(tau).max())
+    # Activations given on the port as AutoDiffXd (their derivatives kept, not cast to float).
+    sot = ExtendedStackOfTasks(model.plant, PLANAR4_TASKS, [1, 1, 1, 1])
+    a = np.array([1.0, 0.5, 1.0, 1.0])
+    float_context = _context(sot, x)
+    sot.get_activations_input_port().FixValue(float_context, a)
+    tau = sot.get_torque_output_port().Eval(float_context)
+    ad = sot.ToAutoDiffXd()
+    context = ad.CreateDefaultContext()
+    both = InitializeAutoDiff(np.r_[x, a]).reshape(-1)  # one derivative vector for x and a
+    ad.get_state_input_port().FixValue(context, both[: x.size])
+    ad.get_activations_input_port().FixValue(context, both[x.size :])
+    out = ad.get_torque_output_port().Eval(context)
+    np.testing.assert_allclose(values_of(out), tau, rtol=1e-9, atol=1e-9 * np.abs(tau).max())
 
 
 def test_bad_priorities_and_activations_raise_named_errors():
@@ -292,6 +305,76 @@ def test_bad_priorities_and_activations_raise_named_errors():
         sot.get_torque_output_port().Eval(context)
     with pytest.raises(ConfigError, match="weighting"):
         DynGhcController(model.plant, PLANAR4_TASKS, weighting="inertia")
+
+
+@pytest.mark.parametrize("activations, index", [([1, 1, 2, 1], 2), ([1, -0.5, 1, 1], 1)])
+def test_bad_activation_is_named_by_index_and_value(activations, index):
+    """An activation above 1 or below 0 raises ShapingError with the first bad index and value."""
+    model = models.load("planar4")
+    sot = ExtendedStackOfTasks(model.plant, PLANAR4_TASKS)
+    context = _context(sot, np.r_[model.default_q, np.zeros(4)])
+    sot.get_activations_input_port().FixValue(context, activations)
+    with pytest.raises(ShapingError) as info:
+        sot.get_torque_output_port().Eval(context)
+    assert info.value.index == index and info.value.value == activations[index]
+    assert f"indices [{index}]" in str(info.value)
+
+
+@pytest.mark.parametrize("size", [3, 5])
+def test_priorities_of_the_wrong_size_are_refused(size):
+    """A default Ψ with K² ± 1 entries raises PortSizeError (expected 4, got the size); on the
+    port Drake itself refuses a vector of the wrong size."""
+    from systems.errors import PortSizeError
+
+    model = models.load("planar4")
+    with pytest.raises(PortSizeError) as info:
+        DynGhcController(model.plant, PLANAR4_TASKS, np.zeros(size))
+    assert info.value.port == "priorities (default)"
+    assert (info.value.expected, info.value.got) == (4, size)
+
+
+def test_task_spec_is_immutable_and_its_default_gains_critically_damped():
+    """TaskSpec is a frozen value (hashable, no assignment); default D = 2 √K (ζ = 1, eq. 2.13)."""
+    import dataclasses
+
+    spec = TaskSpec("A", frame="tip")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.kp = (1.0,)
+    assert hash(spec) == hash(TaskSpec("A", frame="tip"))
+    (kp,), (kd,) = spec.kp, spec.kd
+    assert kd == pytest.approx(2.0 * np.sqrt(kp), rel=1e-15)
+
+
+def test_task_target_of_the_wrong_size_is_refused():
+    """A 2-D position task given a 3-entry target raises ConfigError naming ``A.target``."""
+    model = models.load("planar4")
+    spec = TaskSpec("A", frame="tip", axes="yz", target=(0.1, 0.2, 0.3))
+    with pytest.raises(ConfigError, match="target must have 2 entries, got 3") as info:
+        DynGhcController(model.plant, [spec, PLANAR4_TASKS[1]])
+    assert info.value.key == "A.target"
+
+
+def test_task_inertia_rank_rule_compares_with_the_largest_eigenvalue():
+    """J M⁻¹ Jᵀ = diag(1e-13, 1e-5, 1): λ_min ≤ 1e-9 λ_max, so the pseudoinverse route (App. B)
+    drops the 1e-13 direction (√1e-13 < ε = 1e-6): Λ = diag(0, 1e5, 1). The plain inverse would
+    give 1e13 there; comparing with the middle eigenvalue (1e-5) would pick it."""
+    J = np.zeros((3, 4))
+    J[[0, 1, 2], [0, 1, 2]] = np.sqrt([1e-13, 1e-5, 1.0])
+    Lambda = task_inertia_pinv(J, np.eye(4), np.eye(4))
+    np.testing.assert_allclose(Lambda, np.diag([0.0, 1e5, 1.0]), rtol=1e-9, atol=1e-6)
+    full = task_inertia_pinv(J[1:], np.eye(4), np.eye(4))  # diag(1e-5, 1): full rank, inverse
+    np.testing.assert_allclose(full, np.diag([1e5, 1.0]), rtol=1e-12)
+
+
+def test_norm_of_a_zero_autodiff_vector_has_zero_derivatives():
+    """‖x‖ at x = 0 for AutoDiffXd: value 0 and derivatives 0 (√ would give NaN there)."""
+    from systems.dynghc import _norm
+
+    n = _norm(InitializeAutoDiff(np.zeros(3)).reshape(-1))
+    assert n.value() == 0.0
+    np.testing.assert_array_equal(n.derivatives(), np.zeros(3))
+    x = InitializeAutoDiff(np.array([3.0, 0.0, 4.0])).reshape(-1)
+    np.testing.assert_allclose(_norm(x).derivatives(), [0.6, 0.0, 0.8], rtol=1e-15)
 
 
 def test_priority_schedule_is_eq_4_35_and_4_36():

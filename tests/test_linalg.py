@@ -114,3 +114,19 @@ def test_triangular_solve_transposed():
     np.testing.assert_allclose(
         _value(linalg.solve_triangular(Lad, b, trans=True)), expected, rtol=RTOL
     )
+
+
+def test_block_diag_of_object_blocks_equals_scipy():
+    """Object (AutoDiffXd) blocks of sizes 2 and 3 land where scipy puts the float ones."""
+    import scipy.linalg
+    from pydrake.autodiffutils import AutoDiffXd
+
+    rng = np.random.default_rng(7)
+    A, B = rng.normal(size=(2, 2)), rng.normal(size=(3, 3))
+    expected = scipy.linalg.block_diag(A, B)
+    as_ad = np.vectorize(lambda v: AutoDiffXd(v, np.zeros(1)), otypes=[object])
+    out = linalg.block_diag([as_ad(A), as_ad(B)])
+    assert out.shape == (5, 5)
+    values = np.vectorize(lambda v: v.value() if hasattr(v, "value") else float(v))(out)
+    np.testing.assert_array_equal(values, expected)
+    np.testing.assert_array_equal(linalg.block_diag([A, B]), expected)

@@ -157,6 +157,13 @@ def test_shaped_augmented_nullspaces_eq_4_24(rng):
     assert _rel(N @ N, N) < 1e-9  # idempotent T ⇒ a proper (oblique) projector
     assert np.max(np.abs(N @ kept.T)) < 1e-9  # kept rows stay strictly above
     assert _rel(N @ released.T, released.T) < 1e-9  # released DOFs pass to the next level
+    # The AutoDiffXd route (object shapings of sizes 3 and 2 on a block diagonal) = float.
+    flat = InitializeAutoDiff(np.concatenate([J.reshape(-1) for J in Js])).reshape(-1)
+    J_ad = [flat[:18].reshape(3, D), flat[18:30].reshape(2, D), flat[30:].reshape(2, D)]
+    select_ad = [np.array(T, dtype=object) * J_ad[0][0, 0] ** 0 for T in select]
+    N_ad = P.shaped_augmented_nullspaces(J_ad, select_ad, W)[2]
+    N_values = np.asarray(ExtractValue(N_ad), dtype=float).reshape(N.shape)
+    assert _rel(N_values, N) < 1e-12
 
 
 # -------------------------------------------------------------------------------------------
@@ -341,6 +348,117 @@ def test_fast_path_matches_literal(rng, D, dims, weighting):
         kwargs = {"M": {"M": M}, "W": {"W": W}, "I": {}}[weighting]
         tau = engine(Psi, J, T, **kwargs)
         assert _rel(tau, _literal_tau(Psi, J, T, dims, W)) < TOL
+
+
+# The exact ε-skipping route gives the right τ on its own, so a defect of the fast route (a
+# wrong Gram gather, padding or τ-block diagonal, a skipped pivot test) shows only as a group
+# sent to the exact route: these tests also assert *which* route ran (``fallbacks``).
+
+FULL_RANK_CASES = [
+    (7, [3, 3, 7]),
+    (7, [6, 3, 2]),  # groups of 5 and 7 rows: the shorter one padded
+    (7, [1, 2, 4]),  # a one-row task
+    (5, [5, 2, 5]),  # a top task of D rows: strict Ψ leaves no room below it (I − Q Qᵀ = 0)
+    (18, [6, 6, 3, 18]),
+]
+
+
+@pytest.mark.parametrize("D, dims", FULL_RANK_CASES)
+def test_fast_path_takes_no_exact_route_on_full_rank_stacks(rng, D, dims):
+    """Random full-rank stacks, strict / soft / tied Ψ, W = M⁻¹, W, I: τ = literal (1e-9) and
+    no group takes the exact route (fallbacks = 0)."""
+    K, H = len(dims), sum(dims)
+    engine = P.DynGhcTorque(dims, D)
+    for trial in range(12):
+        M, J, T = _spd(rng, D, 3.0), rng.normal(size=(H, D)), rng.normal(size=(D, K))
+        Psi = [
+            rng.uniform(size=(K, K)),
+            _strict_psi(range(K)),
+            _strict_psi(rng.permutation(K)),
+            np.round(rng.uniform(size=(K, K)) * 2) / 2,
+        ][trial % 4]
+        weighting = ("M", "W", "I")[trial % 3]
+        W = {"M": np.linalg.inv(M), "W": _spd(rng, D), "I": np.eye(D)}[weighting]
+        kwargs = {"M": {"M": M}, "W": {"W": W}, "I": {}}[weighting]
+        assert _rel(engine(Psi, J, T, **kwargs), _literal_tau(Psi, J, T, dims, W)) < TOL
+    assert engine.fallbacks == 0
+
+
+@pytest.mark.parametrize("strict", [True, False])
+def test_pivot_test_is_relative_to_the_row_norm(rng, strict):
+    """A row whose residual δ is ≥ ε but tiny against its norm (δ² ≤ pivot_rtol ‖x‖²) takes
+    the exact route; with δ² ≥ 100 pivot_rtol ‖x‖² it does not. Rows of norm ≈ 100, so the
+    relative bound (1e-2) and the absolute ε² (1e-12) differ by ten decades. One group (strict Ψ)
+    and several (soft Ψ)."""
+    D, dims = 6, [2, 2, 6]
+    Psi = _strict_psi(range(3)) if strict else np.array(
+        [[0.0, 0.3, 0.0], [0.9, 0.0, 0.0], [0.9, 0.6, 0.0]])  # fmt: skip
+    T = rng.normal(size=(D, 3))
+    for delta, exact_route in ((1e-2, True), (3.0, False)):
+        J = 40.0 * rng.normal(size=(10, D))
+        basis, _ = np.linalg.qr(J[[0, 1, 2]].T, mode="complete")
+        J[3] = J[0] - J[2] + delta * basis[:, 3]  # residual exactly δ against rows 0–2 (W = I)
+        engine = P.DynGhcTorque(dims, D)
+        tau = engine(Psi, J, T)
+        assert _rel(tau, _literal_tau(Psi, J, T, dims, np.eye(D))) < TOL
+        assert (engine.fallbacks > 0) == exact_route, delta
+
+
+def test_reused_engine_after_an_exact_group_equals_literal(rng):
+    """One engine, one Ψ: a full-rank call, then a call whose group needs the exact route, then
+    full rank again: every τ = literal (the fast route's buffers carry nothing over)."""
+    D, dims = 7, [3, 3, 7]
+    Psi = np.array([[0.0, 0.4, 0.1], [0.8, 0.0, 0.2], [0.9, 0.6, 0.0]])
+    engine = P.DynGhcTorque(dims, D)
+    M, T = _spd(rng, D), rng.normal(size=(D, 3))
+    good = rng.normal(size=(13, D))
+    bad = good.copy()
+    bad[4] = bad[0] - 2.0 * bad[2]  # task 2's row 1 depends on task 1's rows
+    for J in (good, bad, good, bad):
+        before = engine.fallbacks
+        tau = engine(Psi, J, T, M=M)
+        assert _rel(tau, _literal_tau(Psi, J, T, dims, np.linalg.inv(M))) < TOL
+        assert (engine.fallbacks > before) == (J is bad)
+
+
+def test_all_zero_psi_gives_the_sum_of_task_torques(rng):
+    """Ψ = 0: every N'_i = I, τ = Σ_i τ_i (D ≠ K, so a sum over the wrong axis cannot pass)."""
+    D, dims = 7, [3, 2]
+    T = rng.normal(size=(D, 2))
+    tau = P.DynGhcTorque(dims, D)(np.zeros((2, 2)), rng.normal(size=(5, D)), T, M=_spd(rng, D))
+    np.testing.assert_array_equal(tau, T[:, 0] + T[:, 1])
+
+
+def test_same_psi_reuses_its_plan(rng, monkeypatch):
+    """Ψ unchanged (bit for bit) between ticks: the sort-order plan is not looked up again."""
+    D, dims = 7, [3, 3, 7]
+    engine = P.DynGhcTorque(dims, D)
+    calls = []
+    plan = engine._plan
+    monkeypatch.setattr(engine, "_plan", lambda orders: calls.append(orders) or plan(orders))
+    Psi, M = rng.uniform(size=(3, 3)), _spd(rng, D)
+    for _ in range(3):
+        engine(Psi.copy(), rng.normal(size=(13, D)), rng.normal(size=(D, 3)), M=M)
+    assert len(calls) == 1
+    engine(Psi * 0.5, rng.normal(size=(13, D)), rng.normal(size=(D, 3)), M=M)
+    assert len(calls) == 2
+
+
+@pytest.mark.parametrize("shape", [(12, 7), (14, 7), (13, 6), (13, 8)])
+def test_wrong_stack_shape_is_refused_by_name(rng, shape):
+    """A J_aug of the wrong size (rows or columns, fewer or more) raises, naming the sizes."""
+    engine = P.DynGhcTorque([3, 3, 7], 7)
+    with pytest.raises(ValueError, match="expected J_aug 13×7"):
+        engine(np.zeros((3, 3)), rng.normal(size=shape), rng.normal(size=(7, 3)))
+
+
+def test_zero_jacobian_pinv_is_zero_of_the_transposed_shape(rng):
+    """J = 0 (2 × 3): J⁺ = 0 (3 × 2), unweighted and weighted (no NaN from the empty range)."""
+    J = np.zeros((2, 3))
+    for W in (None, _spd(rng, 3)):
+        pinv = P.weighted_pinv(J, W)
+        assert pinv.shape == (3, 2)
+        np.testing.assert_array_equal(pinv, 0.0)
 
 
 def _rank_deficient_cases(rng):
@@ -576,8 +694,15 @@ def test_bad_priority_matrix_raises(Psi, index):
     assert info.value.index == index
     if index is not None:
         assert f"Psi[{index[0]}, {index[1]}]" in str(info.value)
+        assert "(alpha_{%d,%d}; 1 bad entry)" % index in str(info.value)
     with pytest.raises(P.PriorityMatrixError):
         P.priority_matrix_check(Psi, 2)
+
+
+def test_bad_priority_matrix_counts_its_bad_entries():
+    """The message counts the bad entries (first one named): "3 bad entries"."""
+    with pytest.raises(P.PriorityMatrixError, match=r"Psi\[0, 1\] = 2.0 .*; 3 bad entries\)"):
+        P.priority_matrix_check(np.array([[0.0, 2.0], [-1.0, np.inf]]), 2)
 
 
 # -------------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ why, in ``tests/mutation/equivalent.toml`` and leave the denominator.
 
 How it runs, and why so:
 
-- Each worker is a copy of the working tree (``/tmp/primo-mutation-<i>``, the .venv, .git and
+- Each worker is a copy of the working tree (``/tmp/primo-mutation-<pid>-<i>``, the .venv, .git and
   ``out/`` left out) running ``cosmic-ray http-worker``; cosmic-ray writes a mutant into that
   copy, runs the module's tests there (the copy's packages shadow the editable install) and
   restores the file.
@@ -250,7 +250,7 @@ def start_workers(count: int) -> list[Worker]:
                NUMBA_CACHE_DIR=str(NUMBA_CACHE))  # fmt: skip
     workers = []
     for i in range(count):
-        directory = Path(f"/tmp/primo-mutation-{i}")
+        directory = Path(f"/tmp/primo-mutation-{os.getpid()}-{i}")
         _copy_tree(directory)
         port = _free_port()
         log = open(directory / "worker.log", "w")  # noqa: SIM115 — open for the worker's life
@@ -281,6 +281,7 @@ def stop_workers(workers: list[Worker]) -> None:
             pass
     for w in workers:
         w.process.wait(timeout=30)
+        shutil.rmtree(w.directory, ignore_errors=True)
 
 
 def test_command(target: Target) -> str:
@@ -402,7 +403,9 @@ def rerun_survivors(db_path: Path, equivalent: dict, target: Target) -> int:
     import sqlite3
 
     con = sqlite3.connect(db_path)
-    rows = con.execute("SELECT job_id FROM work_results WHERE test_outcome = 'survived'").fetchall()
+    rows = con.execute(
+        "SELECT job_id FROM work_results WHERE lower(test_outcome) = 'survived'"
+    ).fetchall()
     con.executemany("DELETE FROM work_results WHERE job_id = ?", rows)
     con.commit()
     con.close()
