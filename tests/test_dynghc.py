@@ -322,8 +322,10 @@ def test_bad_activation_is_named_by_index_and_value(activations, index):
 
 @pytest.mark.parametrize("size", [3, 5])
 def test_priorities_of_the_wrong_size_are_refused(size):
-    """A default Ψ with K² ± 1 entries raises PortSizeError (expected 4, got the size); on the
-    port Drake itself refuses a vector of the wrong size."""
+    """A default Ψ with K² ± 1 entries raises PortSizeError (expected 4, got the size).
+
+    On the port, Drake itself refuses a vector of the wrong size (FixValue).
+    """
     from systems.errors import PortSizeError
 
     model = models.load("planar4")
@@ -355,9 +357,12 @@ def test_task_target_of_the_wrong_size_is_refused():
 
 
 def test_task_inertia_rank_rule_compares_with_the_largest_eigenvalue():
-    """J M⁻¹ Jᵀ = diag(1e-13, 1e-5, 1): λ_min ≤ 1e-9 λ_max, so the pseudoinverse route (App. B)
+    """The rank test of Λ compares λ_min with λ_max (RANK_RTOL), not with another eigenvalue.
+
+    J M⁻¹ Jᵀ = diag(1e-13, 1e-5, 1): λ_min ≤ 1e-9 λ_max, so the pseudoinverse route (App. B)
     drops the 1e-13 direction (√1e-13 < ε = 1e-6): Λ = diag(0, 1e5, 1). The plain inverse would
-    give 1e13 there; comparing with the middle eigenvalue (1e-5) would pick it."""
+    give 1e13 there; comparing with the middle eigenvalue (1e-5) would pick it.
+    """
     J = np.zeros((3, 4))
     J[[0, 1, 2], [0, 1, 2]] = np.sqrt([1e-13, 1e-5, 1.0])
     Lambda = task_inertia_pinv(J, np.eye(4), np.eye(4))

@@ -329,27 +329,6 @@ def test_dynghc_projector_level_sum_formula(rng):
 # fast path vs literal
 
 
-@pytest.mark.parametrize(
-    "D, dims", [(7, [3, 3, 7]), (7, [6, 3, 2]), (18, [6, 6, 3, 18]), (11, [3, 3, 3, 11])]
-)
-@pytest.mark.parametrize("weighting", ["M", "W", "I"])
-def test_fast_path_matches_literal(rng, D, dims, weighting):
-    """DynGhcTorque equals the literal Alg. 1/2 Σ N'_i τ_i (1e-9), soft/strict/mixed Ψ."""
-    K, H = len(dims), sum(dims)
-    engine = P.DynGhcTorque(dims, D)
-    for trial in range(6):
-        M, J, T = _spd(rng, D, 3.0), rng.normal(size=(H, D)), rng.normal(size=(D, K))
-        Psi = [
-            rng.uniform(size=(K, K)),
-            _strict_psi(rng.permutation(K)),
-            np.round(rng.uniform(size=(K, K)) * 2) / 2,  # 0, ½, 1 with ties
-        ][trial % 3]
-        W = {"M": np.linalg.inv(M), "W": _spd(rng, D), "I": np.eye(D)}[weighting]
-        kwargs = {"M": {"M": M}, "W": {"W": W}, "I": {}}[weighting]
-        tau = engine(Psi, J, T, **kwargs)
-        assert _rel(tau, _literal_tau(Psi, J, T, dims, W)) < TOL
-
-
 # The exact ε-skipping route gives the right τ on its own, so a defect of the fast route (a
 # wrong Gram gather, padding or τ-block diagonal, a skipped pivot test) shows only as a group
 # sent to the exact route: these tests also assert *which* route ran (``fallbacks``).
@@ -360,13 +339,17 @@ FULL_RANK_CASES = [
     (7, [1, 2, 4]),  # a one-row task
     (5, [5, 2, 5]),  # a top task of D rows: strict Ψ leaves no room below it (I − Q Qᵀ = 0)
     (18, [6, 6, 3, 18]),
+    (11, [3, 3, 3, 11]),
 ]
 
 
 @pytest.mark.parametrize("D, dims", FULL_RANK_CASES)
 def test_fast_path_takes_no_exact_route_on_full_rank_stacks(rng, D, dims):
-    """Random full-rank stacks, strict / soft / tied Ψ, W = M⁻¹, W, I: τ = literal (1e-9) and
-    no group takes the exact route (fallbacks = 0)."""
+    """DynGhcTorque = the literal Alg. 1/2 Σ N'_i τ_i (1e-9) by its fast route alone.
+
+    Random full-rank stacks, strict / soft / tied Ψ, W = M⁻¹, W and I; no group takes the
+    exact route (fallbacks = 0).
+    """
     K, H = len(dims), sum(dims)
     engine = P.DynGhcTorque(dims, D)
     for trial in range(12):
@@ -386,10 +369,12 @@ def test_fast_path_takes_no_exact_route_on_full_rank_stacks(rng, D, dims):
 
 @pytest.mark.parametrize("strict", [True, False])
 def test_pivot_test_is_relative_to_the_row_norm(rng, strict):
-    """A row whose residual δ is ≥ ε but tiny against its norm (δ² ≤ pivot_rtol ‖x‖²) takes
-    the exact route; with δ² ≥ 100 pivot_rtol ‖x‖² it does not. Rows of norm ≈ 100, so the
-    relative bound (1e-2) and the absolute ε² (1e-12) differ by ten decades. One group (strict Ψ)
-    and several (soft Ψ)."""
+    """A row nearly dependent relative to its norm takes the exact route; ε alone does not decide.
+
+    Residual δ ≥ ε but δ² ≤ pivot_rtol ‖x‖²: exact route; δ² ≥ 100 pivot_rtol ‖x‖²: fast.
+    Rows of norm ≈ 100, so the relative bound (1e-2) and the absolute ε² (1e-12) differ by ten
+    decades. One group (strict Ψ) and several (soft Ψ).
+    """
     D, dims = 6, [2, 2, 6]
     Psi = _strict_psi(range(3)) if strict else np.array(
         [[0.0, 0.3, 0.0], [0.9, 0.0, 0.0], [0.9, 0.6, 0.0]])  # fmt: skip
@@ -405,8 +390,10 @@ def test_pivot_test_is_relative_to_the_row_norm(rng, strict):
 
 
 def test_reused_engine_after_an_exact_group_equals_literal(rng):
-    """One engine, one Ψ: a full-rank call, then a call whose group needs the exact route, then
-    full rank again: every τ = literal (the fast route's buffers carry nothing over)."""
+    """One engine, one Ψ, alternating full-rank and exact-route stacks: every τ = literal.
+
+    The fast route's buffers (the coefficient vector of the groups) carry nothing over.
+    """
     D, dims = 7, [3, 3, 7]
     Psi = np.array([[0.0, 0.4, 0.1], [0.8, 0.0, 0.2], [0.9, 0.6, 0.0]])
     engine = P.DynGhcTorque(dims, D)

@@ -12,8 +12,8 @@ How it runs, and why so:
   ``out/`` left out) running ``cosmic-ray http-worker``; cosmic-ray writes a mutant into that
   copy, runs the module's tests there (the copy's packages shadow the editable install) and
   restores the file.
-- ``NUMBA_DISABLE_JIT=1`` for the tests of ``systems/`` modules: a mutant of ``systems/*.py`` changes the source hash
-  that names the numba cache (``systems/jit.py``), so every test process would recompile every
+- ``NUMBA_DISABLE_JIT=1`` for the tests of ``systems/`` modules: a mutant of
+  ``systems/*.py`` changes the source hash that names the numba cache (``systems/jit.py``), so every test process would recompile every
   kernel (≈ 1 min). Without the JIT the kernels run as the Python they are written in, with
   the mutant in them; the default suite tests the compiled kernels against the same references.
   The cost functions (``diagrams/``) run with the JIT and the repository's numba cache.
@@ -227,6 +227,8 @@ def is_equivalent(equivalent: dict, path: str, line: int, operator: str, occurre
 
 @dataclass
 class Worker:
+    """A ``cosmic-ray http-worker`` process serving mutants in its own copy of the tree."""
+
     port: int
     directory: Path
     process: subprocess.Popen = field(repr=False)
@@ -246,6 +248,7 @@ def _copy_tree(destination: Path) -> None:
 
 
 def start_workers(count: int) -> list[Worker]:
+    """Copy the tree ``count`` times and start a worker in each; wait until they listen."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1",
                NUMBA_CACHE_DIR=str(NUMBA_CACHE))  # fmt: skip
     workers = []
@@ -274,6 +277,7 @@ def start_workers(count: int) -> list[Worker]:
 
 
 def stop_workers(workers: list[Worker]) -> None:
+    """Stop the workers (their process groups) and delete their copies."""
     for w in workers:
         try:
             os.killpg(w.process.pid, signal.SIGTERM)
@@ -305,6 +309,7 @@ def baseline(target: Target, worker: Worker) -> float:
 
 
 def write_config(target: Target, workers: list[Worker], out: Path, timeout_s: float) -> Path:
+    """cosmic-ray's TOML for one module: its path, the test command, timeout, worker URLs."""
     command = test_command(target)
     urls = ", ".join(f'"http://127.0.0.1:{w.port}"' for w in workers)
     config = out / f"{target.name}.toml"
@@ -356,6 +361,11 @@ def select(target: Target, db_path: Path, sample: int, seed: int) -> tuple[int, 
 
 
 def summarize(target: Target, db_path: Path, equivalent: dict) -> dict:
+    """Killed / survived / equivalent counts, the score and the surviving mutants of a session.
+
+    A mutant whose worker ended abnormally (a crash of the test process) counts as killed:
+    the tests did not pass.
+    """
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
@@ -413,6 +423,7 @@ def rerun_survivors(db_path: Path, equivalent: dict, target: Target) -> int:
 
 
 def markdown(reports: list[dict], args) -> str:
+    """The report: a score table, then the surviving mutants of each module with their lines."""
     lines = [
         "# Mutation score",
         "",
@@ -435,6 +446,7 @@ def markdown(reports: list[dict], args) -> str:
 
 
 def main(argv=None) -> int:
+    """Run the named modules' sessions (``--help``) and write the reports."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--modules", default=",".join(TARGETS), help="comma-separated names")
     parser.add_argument("--sample", type=int, default=80, help="mutants per module; 0 = all")
@@ -442,7 +454,8 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "mutation")
     parser.add_argument("--rerun-survivors", action="store_true",
-                        help="keep the sessions, run only the mutants that survived again")  # fmt: skip
+                        help="keep the sessions, run the surviving mutants again "
+                             "(only while the module's source is unchanged)")  # fmt: skip
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args(argv)
     names = [n.strip() for n in args.modules.split(",") if n.strip()]
