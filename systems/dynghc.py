@@ -172,13 +172,16 @@ def make_task(plant, spec: TaskSpec) -> TaskTerm:
     Raises:
         ConfigError: bad axes, joints or gains. RuntimeError: unknown frame (Drake's message).
     """
-    if spec.kind == "position":
-        return CartesianPositionTask(
+    make = {
+        "position": lambda: CartesianPositionTask(
             spec.name, plant, spec.frame, spec.offset, spec.axes, spec.kp, spec.kd
-        )
-    if spec.kind == "orientation":
-        return CartesianOrientationTask(spec.name, plant, spec.frame, spec.kp, spec.kd)
-    return PostureTask(spec.name, plant, spec.joints or None, spec.kp, spec.kd)
+        ),
+        "orientation": lambda: CartesianOrientationTask(
+            spec.name, plant, spec.frame, spec.kp, spec.kd
+        ),
+        "posture": lambda: PostureTask(spec.name, plant, spec.joints or None, spec.kp, spec.kd),
+    }
+    return make[spec.kind]()  # TaskSpec checked the kind
 
 
 def _reference_size(spec: TaskSpec, task: TaskTerm) -> int:
@@ -298,6 +301,7 @@ class _PrioritizedTaskControllerMixin:
             raise ConfigError(f"task names must be unique, got {names}", key="tasks", value=names)
         self._specs = specs
         self._weighting = weighting
+        self._inverse_inertia = weighting == "inverse_inertia"  # W = M⁻¹, else W = I
         self._damping = 0.0  # z of the damped task inertias (ExtendedStackOfTasks only)
         self._init_controller(T, plant)
         self._tasks = [make_task(self._plant, spec) for spec in specs]
@@ -459,7 +463,7 @@ class _PrioritizedTaskControllerMixin:
             for j, task in enumerate(self._tasks)
         ]
         J = [s.J for s in tick.states]
-        tick.J_aug = np.vstack(J) if tick.M.dtype != object else _object_vstack(J)
+        tick.J_aug = np.vstack(J)  # object rows (AutoDiffXd) stack to an object array
         tick.torques = self._task_torques_of(tick, zero_h)
         tick.combined = self._combine(context, tick)
         value.set_value(tick)
@@ -507,11 +511,6 @@ class _PrioritizedTaskControllerMixin:
         """τ = h + Σ_i N'_i τ_i on the controller's own model (h outside the sum)."""
         tick = self._tick_cache.Eval(context)
         return tick.h + tick.combined
-
-
-def _object_vstack(arrays: Sequence[np.ndarray]) -> np.ndarray:
-    """Stacks float or object arrays row-wise as an object array."""
-    return np.vstack([np.asarray(a, dtype=object) for a in arrays])
 
 
 @TemplateSystem.define("ExtendedStackOfTasks_")
@@ -604,6 +603,7 @@ def ExtendedStackOfTasks_(T):
                     value=shaping,
                 )
             self._shaping = shaping
+            self._wrench = shaping == "wrench"  # else "acceleration"
             if shaping == "acceleration" and any(t.law != "pd" for t in tasks):
                 raise ConfigError("acceleration shaping (eq. 4.17) needs PD tasks", key="shaping")
             self._init_tasks(T, plant, tasks, weighting)
@@ -655,9 +655,9 @@ def ExtendedStackOfTasks_(T):
 
         def _projectors(self, context, tick):
             shapings = self._shapings(context)
-            W = tick.M_inv if self._weighting == "inverse_inertia" else None
+            W = tick.M_inv if self._inverse_inertia else None
             J = [s.J for s in tick.states]
-            if self._shaping == "wrench" and self._damping == 0.0:
+            if self._wrench and self._damping == 0.0:
                 return shapings, shaped_augmented_nullspaces(J, shapings, W, eps=self._eps)
             # Acceleration shaping (sec. 4.1.8, eq. 4.17) inside eq. 4.24:
             # N'_i = I − J_augᵀ (J_aug W J_augᵀ)⁺ T_aug J_aug W, so that
@@ -672,12 +672,12 @@ def ExtendedStackOfTasks_(T):
                     N[i] = eye
                     continue
                 T_aug = linalg.block_diag(shapings[:i])
-                J_aug = np.vstack(J[:i]) if tick.M.dtype != object else _object_vstack(J[:i])
+                J_aug = np.vstack(J[:i])
                 if self._damping > 0.0:  # eq. 2.31: (J_aug W J_augᵀ + z² I)⁻¹
                     Lambda_aug = task_inertia(J_aug, W, self._damping)
                 else:
                     Lambda_aug = task_inertia_pinv(J_aug, W, W_inv, eps=self._eps)
-                if self._shaping == "wrench":  # eq. 4.24 with the damped J_aug^{W,+}
+                if self._wrench:  # eq. 4.24 with the damped J_aug^{W,+}
                     N[i] = eye - J_aug.T @ (T_aug @ (Lambda_aug @ (J_aug @ W)))
                 else:
                     N[i] = eye - J_aug.T @ (Lambda_aug @ (T_aug @ (J_aug @ W)))
@@ -688,7 +688,7 @@ def ExtendedStackOfTasks_(T):
             zero_h = tick.v * 0.0
             columns = []
             for i, (state, spec) in enumerate(zip(tick.states, self._specs)):
-                if self._shaping == "wrench":  # eq. 4.4: N'_i J_iᵀ T_i F_i
+                if self._wrench:  # eq. 4.4: N'_i J_iᵀ T_i F_i
                     F = self._task_force(state, spec, tick.M_inv, zero_h, tick.M)
                     columns.append(N[i] @ (state.J.T @ (shapings[i] @ F)))
                 else:  # eq. 4.17: N'_i J_iᵀ Λ_i T_i ẍ_i (ẍ_i = the PD command − J̇ q̇)
@@ -825,7 +825,7 @@ def DynGhcController_(T):
             return Psi
 
         def _weighted_call(self, Psi, tick, torques):
-            if self._weighting == "inverse_inertia":
+            if self._inverse_inertia:
                 return self._kernel(Psi, tick.J_aug, torques, M=tick.M)
             return self._kernel(Psi, tick.J_aug, torques)
 

@@ -418,3 +418,62 @@ def test_priority_schedule_task_removal_and_linear_ramps():
     assert schedule.priorities_at(2.5)[0, 0] == 0.0
     ad = schedule.ToAutoDiffXd()
     assert values_of(ad.get_priorities_output_port().Eval(ad.CreateDefaultContext())).size == 4
+
+
+def test_each_task_kind_builds_its_term_and_default_reference():
+    """position / orientation / posture specs give their task term, dimension and reference.
+
+    The orientation task's reference is a unit quaternion (4 entries, default identity), so at
+    the LWR's default posture its error is the rotation vector of R_WEᵀ (R_des = I), computed
+    here by scipy from Drake's pose of the ee frame (1e-12).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from systems.dynghc import make_task
+    from systems.tasks import CartesianOrientationTask, CartesianPositionTask, PostureTask
+
+    model = models.load("lwr")
+    plant = model.plant
+    kind = "".join(["orien", "tation"])  # a string built at run time, as read from YAML
+    specs = [
+        (TaskSpec("p", frame="ee", axes="xz"), CartesianPositionTask, 2),
+        (TaskSpec("o", kind=kind, frame="ee"), CartesianOrientationTask, 3),
+        (TaskSpec("q", kind="".join(["pos", "ture"]), joints=(1, 3)), PostureTask, 2),
+    ]
+    for spec, cls, dim in specs:
+        task = make_task(plant, spec)
+        assert type(task) is cls and task.dim == dim
+    controller = DynGhcController(plant, [s for s, _, _ in specs])
+    assert controller.GetInputPort("o.position_desired").size() == 4
+    assert controller.GetInputPort("p.position_desired").size() == 2
+    x = np.r_[model.default_q, np.zeros(7)]
+    context = _context(controller, x)
+    error = controller.GetOutputPort("o.error").Eval(context)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, model.default_q)
+    R_WE = (
+        plant.CalcRelativeTransform(plant_context, plant.world_frame(), model.frame("ee"))
+        .rotation()
+        .matrix()
+    )
+    expected = Rotation.from_matrix(R_WE.T).as_rotvec()
+    np.testing.assert_allclose(error, expected, atol=1e-12)
+
+
+def test_priorities_port_overrides_the_default(rng):
+    """A strict Ψ (entries 0 and 1) on the ``priorities`` port = a controller built with it.
+
+    Unconnected, the port leaves the default Ψ (here 0), whose torque differs.
+    """
+    model = models.load("planar4")
+    x = _state(rng, model)
+    strict = np.array([[0.0, 0.0], [1.0, 0.0]])
+    reference = DynGhcController(model.plant, PLANAR4_TASKS, strict)
+    expected = reference.get_torque_output_port().Eval(_context(reference, x))
+    controller = DynGhcController(model.plant, PLANAR4_TASKS)  # default Ψ = 0
+    context = _context(controller, x)
+    unconnected = controller.get_torque_output_port().Eval(context).copy()
+    controller.get_priorities_input_port().FixValue(context, strict.reshape(-1))
+    tau = controller.get_torque_output_port().Eval(context)
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+    assert np.abs(unconnected - expected).max() > 1e-3 * np.abs(expected).max()

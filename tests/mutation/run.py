@@ -52,11 +52,12 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+HOME = Path(__file__).resolve().parents[2]  # this checkout: its .venv and equivalent.toml
+ROOT = HOME  # the tree under test (``--root``: e.g. a git worktree of an older commit)
 BIN = Path(sys.executable).parent  # cosmic-ray's venv (.venv-mutation, `make mutation`)
-TEST_PYTHON = ROOT / ".venv" / "bin" / "python"  # primo's venv: the tests run in it
+TEST_PYTHON = HOME / ".venv" / "bin" / "python"  # primo's venv: the tests run in it
 # The compiled kernels of the unmutated sources (systems/jit.py names the folder by their hash).
-NUMBA_CACHE = ROOT / "systems" / "__pycache__" / "numba"
+NUMBA_CACHE = HOME / "systems" / "__pycache__" / "numba"
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ TARGETS = {
             "projectors",
             "systems/projectors.py",
             ("tests/test_projectors.py", "tests/test_dynghc.py"),
-            60,
+            30,
         ),
         Target(
             "dynghc",
@@ -91,7 +92,7 @@ TARGETS = {
                 "tests/test_linearization.py",
                 "tests/test_interference_scenarios.py",
             ),
-            120,
+            30,
         ),
         Target(
             "contact",
@@ -103,19 +104,19 @@ TARGETS = {
                 "tests/test_object_dynamics.py",
                 "tests/test_pidc.py",
             ),
-            240,
+            30,
         ),
         Target(
             "pidc",
             "systems/pidc.py",
             ("tests/test_pidc_fast.py", "tests/test_pidc.py", "tests/test_contact_scenarios.py"),
-            300,
+            30,
         ),
         Target(
             "objectives",
             "systems/objectives.py",
             ("tests/test_objectives.py", "tests/test_soft_priority.py"),
-            60,
+            30,
         ),
         Target(
             "soft_priority",
@@ -125,13 +126,13 @@ TARGETS = {
                 "tests/test_objectives.py",
                 "tests/test_soft_priority_scenarios.py",
             ),
-            240,
+            30,
         ),
         Target(
             "joint_pd",
             "systems/joint_pd.py",
             ("tests/test_joint_pd.py", "tests/test_registry.py", "tests/test_demo.py"),
-            240,
+            30,
         ),
         Target(
             "costs",
@@ -141,7 +142,7 @@ TARGETS = {
                 "tests/test_learning.py",
                 "tests/test_experiments.py",
             ),
-            300,
+            30,
             functions=("goal_components", "reaching_score", "_ee_series", "_full_ee_series"),
         ),
     )
@@ -211,7 +212,7 @@ def docstring_lines(path: Path) -> set[int]:
 
 def load_equivalent() -> dict[tuple[str, int, str, int], str]:
     """The argued equivalent mutants: (path, line, operator, occurrence) → why."""
-    data = tomllib.loads((ROOT / "tests" / "mutation" / "equivalent.toml").read_text())
+    data = tomllib.loads((HOME / "tests" / "mutation" / "equivalent.toml").read_text())
     return {
         (e["path"], int(e["line"]), e["operator"], int(e.get("occurrence", -1))): e["why"]
         for e in data.get("mutant", [])
@@ -360,6 +361,11 @@ def select(target: Target, db_path: Path, sample: int, seed: int) -> tuple[int, 
     return len(candidates), len(chosen)
 
 
+def _snapshot(target: Target, db_path: Path) -> Path:
+    """The module's source as it was mutated (saved next to the session at ``init``)."""
+    return db_path.with_suffix(".source.py")
+
+
 def summarize(target: Target, db_path: Path, equivalent: dict) -> dict:
     """Killed / survived / equivalent counts, the score and the surviving mutants of a session.
 
@@ -369,7 +375,7 @@ def summarize(target: Target, db_path: Path, equivalent: dict) -> dict:
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
-    source = (ROOT / target.path).read_text().splitlines()
+    source = _snapshot(target, db_path).read_text().splitlines()
     killed = survived = 0
     survivors, equivalents, abnormal = [], [], 0
     with use_db(str(db_path), WorkDB.Mode.open) as db:
@@ -452,12 +458,17 @@ def main(argv=None) -> int:
     parser.add_argument("--sample", type=int, default=80, help="mutants per module; 0 = all")
     parser.add_argument("--seed", type=int, default=12)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=ROOT / "out" / "mutation")
+    parser.add_argument("--out", type=Path, default=HOME / "out" / "mutation")
+    parser.add_argument("--root", type=Path, default=HOME,
+                        help="the tree to mutate and test (default: this checkout)")  # fmt: skip
     parser.add_argument("--rerun-survivors", action="store_true",
                         help="keep the sessions, run the surviving mutants again "
                              "(only while the module's source is unchanged)")  # fmt: skip
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args(argv)
+    global ROOT
+    ROOT = args.root.resolve()
+    args.out = args.out.resolve()  # cosmic-ray runs with the tree under test as cwd
     names = [n.strip() for n in args.modules.split(",") if n.strip()]
     unknown = sorted(set(names) - set(TARGETS))
     if unknown:
@@ -483,6 +494,7 @@ def main(argv=None) -> int:
                     db_path.unlink(missing_ok=True)
                     subprocess.run([str(BIN / "cosmic-ray"), "init", str(config), str(db_path)],
                                    cwd=ROOT, check=True)  # fmt: skip
+                    shutil.copyfile(ROOT / target.path, _snapshot(target, db_path))
                     n_all, n_chosen = select(target, db_path, args.sample, args.seed)
                     print(f"mutation: {name}: {n_chosen} of {n_all} mutants", flush=True)
                 t0 = time.monotonic()
