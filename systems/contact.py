@@ -664,9 +664,7 @@ class PidcProjection:
     def _B_pinv(self, z: np.ndarray) -> np.ndarray:
         bt = self._Bt
         if bt.rank == 0:
-            return (
-                np.zeros(self.B.shape[1], dtype=z.dtype) * z[:1].sum() if False else self.B[0] * 0.0
-            )
+            return self.B[0] * 0.0  # B⁺ = 0 (m zeros of B's scalar type)
         zp = z[bt.perm]
         if self.exact:
             return bt.Q @ _tri_solve(bt.R_packed[:, : bt.rank], zp, trans=True)

@@ -659,3 +659,106 @@ def test_bad_contact_input_raises(hand):
         friction_cone_margins(np.ones((2, 3)), np.zeros((2, 3)), 0.5)
     with pytest.raises(ContactError):
         relative_constraint_jacobian(np.zeros((6, 6)), np.ones((6, 4)))  # G of rank 0
+
+
+# -------------------------------------------------------------------------------------------
+# edges: exact ties, refusals, the numba kernels' own helpers
+
+
+def test_range_basis_drops_an_exactly_zero_pivot_at_zero_tolerances():
+    """Rtol = atol = 0: a zero column has |R_jj| = 0 = the threshold and is not in the range
+    (rank 1 of [e₀, 0]), on the float (LAPACK) and the AutoDiffXd (loop) paths.
+    """
+    A = np.array([[2.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    basis = range_basis(A, rtol=0.0, atol=0.0)
+    assert basis.rank == 1 and basis.Q.shape == (3, 1)
+    np.testing.assert_allclose(np.abs(basis.Q[:, 0]), [1.0, 0.0, 0.0], atol=1e-15)
+    A_ad = np.vectorize(lambda v: AutoDiffXd(v, np.ones(1)), otypes=[object])(A)
+    basis_ad = range_basis(A_ad, rtol=0.0, atol=0.0)
+    assert basis_ad.rank == 1
+
+
+def test_grasp_matrix_and_relative_constraint_refuse_wrong_row_counts():
+    """A partial grasp matrix of 3 or 7 rows, or a G of 5 or 7 rows, raises ContactError."""
+    for rows in (3, 7):
+        with pytest.raises(ContactError, match=f"block 0 has {rows} rows, not 6"):
+            grasp_matrix([np.zeros((rows, 6))])
+    for rows in (5, 7):
+        with pytest.raises(ContactError, match="relative_constraint_jacobian"):
+            relative_constraint_jacobian(np.ones((rows, 12)), np.ones((12, 4)))
+    with pytest.raises(ContactError, match="relative_constraint_jacobian"):
+        relative_constraint_jacobian(np.ones((6, 12)), np.ones((11, 4)))
+
+
+def test_friction_cone_boundaries_and_refusals():
+    """f_n = 0 is not inside even with margin 0; μ = 0 is allowed; μ < 0 and shape mismatches
+    (more or fewer normals than forces) raise.
+    """
+    normals = np.tile([0.0, 0.0, 1.0], (2, 1))
+    report = friction_cone_margins(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -5.0]]), normals, 0.0)
+    np.testing.assert_array_equal(report.margin, [0.0, 0.0])
+    np.testing.assert_array_equal(report.inside, [False, True])  # no push: not in the cone
+    with pytest.raises(ContactError, match="negative friction coefficient"):
+        friction_cone_margins(np.zeros((2, 3)), normals, [0.5, -0.1])
+    for count in (1, 3):
+        with pytest.raises(ContactError, match="vs normals"):
+            friction_cone_margins(np.zeros((2, 3)), np.tile([0.0, 0.0, 1.0], (count, 1)), 0.5)
+
+
+def test_centroid_forces_of_a_single_contact_are_refused_as_coinciding():
+    """One contact is its own centroid: refused with that reason (not as 'no contacts')."""
+    with pytest.raises(ContactError, match="coincides with the centroid"):
+        centroid_contact_forces(np.array([[0.1, 0.2, 0.3]]), 1.0)
+    with pytest.raises(ContactError, match="no contacts"):
+        centroid_contact_forces(np.zeros((0, 3)), 1.0)
+
+
+def test_cholesky_kernel_equals_numpy_and_refuses_a_singular_matrix():
+    """The PIDC kernel's Cholesky = numpy's (1e-14) on an SPD K; an exactly singular K (a zero
+    pivot, d = 0) and an indefinite one report ok = False.
+    """
+    from systems.contact import _cholesky_lower
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(5, 5))
+    K = A @ A.T + 0.5 * np.eye(5)
+    L, ok = _cholesky_lower(K)
+    assert ok
+    np.testing.assert_allclose(L, np.linalg.cholesky(K), rtol=1e-14, atol=1e-14)
+    assert not _cholesky_lower(np.array([[1.0, 1.0], [1.0, 1.0]]))[1]  # d = 1 − 1 = 0 exactly
+    assert not _cholesky_lower(np.array([[1.0, 2.0], [2.0, 1.0]]))[1]
+
+
+def test_householder_kernel_on_rows_that_need_no_reflection():
+    """Rows e₀, e₁ (already triangular: no reflection, τ = 0) and a general row: the kernel's
+    Q R reproduces Aᵀ (1e-14) and Q is orthonormal.
+    """
+    from systems.contact import _householder_q, _householder_rows
+
+    A = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.3, -0.2, 0.5, 0.7]])
+    work, taus = A.copy(), np.empty(3)
+    _householder_rows(work, taus)
+    assert taus[0] == 0.0 and taus[1] == 0.0
+    Q = _householder_q(work, taus, 3)
+    R = np.triu(work.T[:3, :3])  # R[:j, j] in work[j, :j], R_jj on the diagonal
+    np.testing.assert_allclose(Q @ R, A.T, atol=1e-14)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(3), atol=1e-14)
+
+
+def test_pidc_kernel_rank_test_is_relative_to_the_largest_pivot():
+    """Rows of scale 1e3 with a third row dependent to 1e-10 relative (pivot ratio 1e-13 <
+    RANK_RTOL = 1e-9): the fused kernel refuses them as dependent (status 2); scaled to 1 the
+    ratio is the same and so is the verdict. Well-separated rows pass (status 0).
+    """
+    from systems.contact import FUSED_DEPENDENT, FUSED_OK, passive_array, pidc_torque_kernel
+
+    rng = np.random.default_rng(5)
+    actuated = np.ones(6, bool)
+    tau_u, tau_c, out = rng.normal(size=6), rng.normal(size=6), np.empty(6)
+    for scale in (1e3, 1.0):
+        J = scale * rng.normal(size=(3, 6))
+        J[2] = J[0] + J[1] + scale * 1e-13 * rng.normal(size=6)
+        status = pidc_torque_kernel(J, passive_array(actuated), tau_u, tau_c, out)
+        assert status == FUSED_DEPENDENT, scale
+        J[2] = scale * rng.normal(size=6)
+        assert pidc_torque_kernel(J, passive_array(actuated), tau_u, tau_c, out) == FUSED_OK
