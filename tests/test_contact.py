@@ -666,8 +666,9 @@ def test_bad_contact_input_raises(hand):
 
 
 def test_range_basis_drops_an_exactly_zero_pivot_at_zero_tolerances():
-    """Rtol = atol = 0: a zero column has |R_jj| = 0 = the threshold and is not in the range
-    (rank 1 of [e₀, 0]), on the float (LAPACK) and the AutoDiffXd (loop) paths.
+    """At rtol = atol = 0 a zero column (|R_jj| = 0 = the threshold) is not in the range.
+
+    Rank 1 of [e₀, 0], on the float (LAPACK) and the AutoDiffXd (loop) paths.
     """
     A = np.array([[2.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     basis = range_basis(A, rtol=0.0, atol=0.0)
@@ -714,8 +715,9 @@ def test_centroid_forces_of_a_single_contact_are_refused_as_coinciding():
 
 
 def test_cholesky_kernel_equals_numpy_and_refuses_a_singular_matrix():
-    """The PIDC kernel's Cholesky = numpy's (1e-14) on an SPD K; an exactly singular K (a zero
-    pivot, d = 0) and an indefinite one report ok = False.
+    """The PIDC kernel's Cholesky = numpy's (1e-14); singular and indefinite K give ok = False.
+
+    The singular K has an exactly zero pivot (d = 1 − 1 = 0).
     """
     from systems.contact import _cholesky_lower
 
@@ -730,8 +732,9 @@ def test_cholesky_kernel_equals_numpy_and_refuses_a_singular_matrix():
 
 
 def test_householder_kernel_on_rows_that_need_no_reflection():
-    """Rows e₀, e₁ (already triangular: no reflection, τ = 0) and a general row: the kernel's
-    Q R reproduces Aᵀ (1e-14) and Q is orthonormal.
+    """Rows that need no reflection get τ = 0; the kernel's Q R reproduces Aᵀ (1e-14).
+
+    Rows e₀, 2e₁ are already triangular; the third is general; Q is orthonormal.
     """
     from systems.contact import _householder_q, _householder_rows
 
@@ -746,9 +749,11 @@ def test_householder_kernel_on_rows_that_need_no_reflection():
 
 
 def test_pidc_kernel_rank_test_is_relative_to_the_largest_pivot():
-    """Rows of scale 1e3 with a third row dependent to 1e-10 relative (pivot ratio 1e-13 <
-    RANK_RTOL = 1e-9): the fused kernel refuses them as dependent (status 2); scaled to 1 the
-    ratio is the same and so is the verdict. Well-separated rows pass (status 0).
+    """The fused kernel's rank test compares pivots relative to the largest one.
+
+    Rows of scale 1e3 with a third row dependent to 1e-13 relative (pivot ratio < RANK_RTOL =
+    1e-9): refused as dependent (status 2); scaled to 1, the same verdict. Well-separated rows
+    pass (status 0).
     """
     from systems.contact import FUSED_DEPENDENT, FUSED_OK, passive_array, pidc_torque_kernel
 
