@@ -692,8 +692,9 @@ def test_grasp_matrix_and_relative_constraint_refuse_wrong_row_counts():
 
 
 def test_friction_cone_boundaries_and_refusals():
-    """f_n = 0 is not inside even with margin 0; μ = 0 is allowed; μ < 0 and shape mismatches
-    (more or fewer normals than forces) raise.
+    """A zero normal force is not inside (margin 0); μ < 0 and shape mismatches raise.
+
+    μ = 0 is allowed; more or fewer normals than forces are refused.
     """
     normals = np.tile([0.0, 0.0, 1.0], (2, 1))
     report = friction_cone_margins(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -5.0]]), normals, 0.0)

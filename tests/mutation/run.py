@@ -14,8 +14,8 @@ How it runs, and why so:
   restores the file.
 - ``NUMBA_DISABLE_JIT=1`` for the tests of ``systems/`` modules: a mutant of
   ``systems/*.py`` changes the source hash that names the numba cache (``systems/jit.py``),
-  so every test process would recompile every kernel (≈ 1 min). Without the JIT the kernels run as the Python they are written in, with
-  the mutant in them; the default suite tests the compiled kernels against the same references.
+  so every test process would recompile every kernel (≈ 1 min). Without the JIT the kernels
+  run as the Python they are written in, with the mutant in them; the default suite tests the compiled kernels against the same references.
   The cost functions (``diagrams/``) run with the JIT and the repository's numba cache.
 - Operators: the arithmetic, comparison, boolean, unary, number, loop and exception mutations
   (:data:`OPERATORS`). Bitwise operators (primo has none on floats), variable insertion and
