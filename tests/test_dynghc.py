@@ -421,7 +421,7 @@ def test_priority_schedule_task_removal_and_linear_ramps():
 
 
 def test_each_task_kind_builds_its_term_and_default_reference():
-    """position / orientation / posture specs give their task term, dimension and reference.
+    """Position, orientation and posture specs give their task term, dimension and reference.
 
     The orientation task's reference is a unit quaternion (4 entries, default identity), so at
     the LWR's default posture its error is the rotation vector of R_WEᵀ (R_des = I), computed

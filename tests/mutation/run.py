@@ -8,15 +8,16 @@ why, in ``tests/mutation/equivalent.toml`` and leave the denominator.
 
 How it runs, and why so:
 
-- Each worker is a copy of the working tree (``/tmp/primo-mutation-<pid>-<i>``, the .venv, .git and
-  ``out/`` left out) running ``cosmic-ray http-worker``; cosmic-ray writes a mutant into that
-  copy, runs the module's tests there (the copy's packages shadow the editable install) and
-  restores the file.
+- Each worker is a copy of the tree under test (``/tmp/primo-mutation-<pid>-<i>``; .venv,
+  .git and ``out/`` left out) running ``cosmic-ray http-worker``; cosmic-ray writes a mutant
+  into that copy, runs the module's tests there (the copy's packages shadow the editable
+  install) and restores the file.
 - ``NUMBA_DISABLE_JIT=1`` for the tests of ``systems/`` modules: a mutant of
   ``systems/*.py`` changes the source hash that names the numba cache (``systems/jit.py``),
   so every test process would recompile every kernel (≈ 1 min). Without the JIT the kernels
-  run as the Python they are written in, with the mutant in them; the default suite tests the compiled kernels against the same references.
-  The cost functions (``diagrams/``) run with the JIT and the repository's numba cache.
+  run as the Python they are written in, with the mutant in them; the default suite tests the
+  compiled kernels against the same references. The cost functions (``diagrams/``) run with
+  the JIT and the repository's numba cache.
 - Operators: the arithmetic, comparison, boolean, unary, number, loop and exception mutations
   (:data:`OPERATORS`). Bitwise operators (primo has none on floats), variable insertion and
   decorator removal are left out.
