@@ -110,7 +110,7 @@ TARGETS = {
         Target(
             "pidc",
             "systems/pidc.py",
-            ("tests/test_pidc_fast.py", "tests/test_pidc.py", "tests/test_contact_scenarios.py"),
+            ("tests/test_pidc_fast.py", "tests/test_pidc.py"),
             30,
         ),
         Target(
