@@ -695,3 +695,108 @@ def test_qp_force_distribution_keeps_predicted_forces_in_the_cones(hand, solver)
         StackOfTasksContactController(hand, _hand_config(force_distribution="qp"))
     with pytest.raises(ConfigError):
         ProjectedInverseDynamicsController(hand, _hand_config(force_distribution="qp", qp_facets=2))
+
+
+@pytest.mark.parametrize("normal", [(0.0, 1.0), (0.0, 0.0, 0.0)])
+def test_contact_normal_must_be_a_nonzero_3_vector(lwr, normal):
+    """A normal of 2 entries, or the zero 3-vector, is refused at construction by name."""
+    config = _lwr_config(contacts=(Contact("ee", "normal", normal),))
+    with pytest.raises(ConfigError, match="'ee': normal must be a nonzero 3-vector"):
+        ProjectedInverseDynamicsController(lwr, config)
+
+
+def test_reference_ports_by_name(lwr):
+    """get_reference_input_port returns the named motion input; an unknown name is refused."""
+    controller = ProjectedInverseDynamicsController(lwr, _lwr_config())
+    port = controller.get_reference_input_port("position_desired")
+    assert port.get_name() == "position_desired" and port.size() == 7
+    assert set(controller.reference_port_names()) >= {"position_desired", "velocity_desired"}
+    with pytest.raises(UnknownNameError, match="orientation_desired"):
+        controller.get_reference_input_port("orientation_desired")
+
+
+def test_task_motion_with_orientation_reports_both_errors(lwr):
+    """motion="task" with task_orientation: x̃ = [p_des − p_WE; rotation vector of R_des R_WEᵀ].
+
+    Computed here from Drake's ee pose and scipy's rotation vector (1e-12); the torque is
+    finite. The reference orientation is the identity quaternion.
+    """
+    from scipy.spatial.transform import Rotation
+
+    config = _lwr_config(
+        motion="task",
+        task_frame="ee",
+        kp=(100.0,),
+        kd=(20.0,),
+        task_orientation=True,
+        posture_kp=10.0,
+        posture_kd=2.0,
+    )
+    controller = ProjectedInverseDynamicsController(lwr, config)
+    assert controller.GetInputPort("orientation_desired").size() == 4
+    rng = np.random.default_rng(2)
+    context, q, v = _lwr_random_state(lwr, rng)
+    cc = controller.CreateDefaultContext()
+    p_des = np.array([0.1, -0.2, 0.6])
+    _fix(
+        controller,
+        cc,
+        dict(
+            state=np.r_[q, v],
+            position_desired=p_des,
+            velocity_desired=np.zeros(3),
+            acceleration_desired=np.zeros(3),
+            orientation_desired=[1.0, 0.0, 0.0, 0.0],
+            contact_force_desired=[5.0],
+        ),
+    )
+    X_WE = lwr.plant.CalcRelativeTransform(context, lwr.plant.world_frame(), lwr.frame("ee"))
+    expected = np.r_[
+        p_des - X_WE.translation(), Rotation.from_matrix(X_WE.rotation().matrix().T).as_rotvec()
+    ]
+    error = controller.GetOutputPort("task_error").Eval(cc)
+    np.testing.assert_allclose(error, expected, atol=1e-12)
+    assert np.all(np.isfinite(controller.get_torque_output_port().Eval(cc)))
+
+
+def test_task_motion_without_active_contacts_realizes_the_task_acceleration(lwr):
+    """No active contact (N_c = I, S = I): the torque realizes ẍ_cmd of eq. 2.13 exactly.
+
+    Drake's forward dynamics under the torque give J q̈ + J̇ q̇ = a_des + K x̃ + D x̃̇ (1e-8).
+
+    Independent of the controller's algebra: q̈ = M⁻¹(τ − C q̇ + τ_g) from Drake's terms.
+    """
+    plant = lwr.plant
+    config = _lwr_config(
+        motion="task", task_frame="ee", allow_empty=True, posture_kp=10.0, posture_kd=2.0
+    )
+    controller = ProjectedInverseDynamicsController(lwr, config)
+    rng = np.random.default_rng(4)
+    context, q, v = _lwr_random_state(lwr, rng)
+    refs = dict(
+        position_desired=[0.1, -0.2, 0.6],
+        velocity_desired=[0.05, 0.0, -0.1],
+        acceleration_desired=[0.3, 0.2, -0.1],
+        contact_force_desired=[5.0],
+        contact_active=[0.0],
+    )
+    cc = controller.CreateDefaultContext()
+    _fix(controller, cc, dict(state=np.r_[q, v], **refs))
+    tau = controller.get_torque_output_port().Eval(cc)
+    M = plant.CalcMassMatrix(context)
+    h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    qdd = np.linalg.solve(M, tau - h)
+    W, ee = plant.world_frame(), lwr.frame("ee")
+    J = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, ee, np.zeros(3), W, W
+    )
+    Jdot_v = plant.CalcBiasTranslationalAcceleration(
+        context, JacobianWrtVariable.kV, ee, np.zeros(3), W, W
+    ).reshape(-1)
+    p = plant.CalcPointsPositions(context, ee, np.zeros(3), W).reshape(-1)
+    x_cmd = (
+        np.asarray(refs["acceleration_desired"])
+        + 100.0 * (np.asarray(refs["position_desired"]) - p)
+        + 20.0 * (np.asarray(refs["velocity_desired"]) - J @ v)
+    )
+    np.testing.assert_allclose(J @ qdd + Jdot_v, x_cmd, rtol=1e-8, atol=1e-8)

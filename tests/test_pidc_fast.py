@@ -469,3 +469,82 @@ def test_point_diagnostics_kernel_equals_an_independent_cone_margin(hand):
         speed = controller.GetOutputPort("constraint_velocity").Eval(context)
         rate = (tick.J_c @ tick.v).reshape(-1, 3)
         np.testing.assert_allclose(speed[index], np.linalg.norm(rate, axis=1), atol=1e-12)
+
+
+def test_point_rows_kernel_equals_numpy_formulas():
+    """The point-contact kernel against numpy, term by term, on random frames and offsets.
+
+    p_WC = p_WF + R_WF p_FC (every offset component nonzero); rigid grasp rows J_c + [S(r), −I]
+    on the object's [ω_O, v_O] columns and J̇_c q̇ + ṙ × ω_O with ṙ = J_c v − v_O (before the
+    columns change); centroid forces f (c − p)/‖c − p‖. Status 1 when a contact sits at the
+    centroid, 2 for a negative magnitude (1e-14).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from systems.contact import skew
+    from systems.pidc import _point_rows_kernel
+
+    rng = np.random.default_rng(11)
+    b, nv, ov = 3, 12, 6  # object velocities [ω_O; v_O] at columns 6..11
+    X = np.zeros((b, 3, 4))
+    for k in range(b):
+        X[k, :, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        X[k, :, 3] = rng.normal(size=3)
+    offsets = rng.uniform(0.01, 0.05, size=(b, 3)) * rng.choice([-1, 1], size=(b, 3))
+    index, f = np.arange(b), np.array([10.0, 20.0, 30.0])
+    J_c, Jdot, v, p_WO = (
+        rng.normal(size=(3 * b, nv)),
+        rng.normal(size=3 * b),
+        rng.normal(size=nv),
+        rng.normal(size=3),
+    )
+    J_in, Jdot_in = J_c.copy(), Jdot.copy()
+    status, p_WC, F_c = _point_rows_kernel(J_c, Jdot, X, offsets, index, p_WO, v, ov, True, True, f)
+    assert status == 0
+    p_expected = np.array([X[k, :, 3] + X[k, :, :3] @ offsets[k] for k in range(b)])
+    np.testing.assert_allclose(p_WC, p_expected, atol=1e-14)
+    omega, v_O = v[ov : ov + 3], v[ov + 3 :]
+    J_expected, Jdot_expected = J_in.copy(), Jdot_in.copy()
+    for k in range(b):
+        rows = slice(3 * k, 3 * k + 3)
+        r_dot = J_in[rows] @ v - v_O
+        J_expected[rows, ov : ov + 3] += skew(p_expected[k] - p_WO)
+        J_expected[rows, ov + 3 :] -= np.eye(3)
+        Jdot_expected[rows] += np.cross(r_dot, omega)
+    np.testing.assert_allclose(J_c, J_expected, atol=1e-14)
+    np.testing.assert_allclose(Jdot, Jdot_expected, atol=1e-13)
+    center = p_expected.mean(axis=0)
+    d = center - p_expected
+    F_expected = (f[:, None] * d / np.linalg.norm(d, axis=1)[:, None]).reshape(-1)
+    np.testing.assert_allclose(F_c, F_expected, atol=1e-13)
+    # A contact at the centroid (status 1), a negative magnitude (status 2).
+    X2 = X.copy()
+    X2[:, :, 3] = 0.0
+    zero = np.zeros((b, 3))
+    args = (np.zeros((3 * b, nv)), np.zeros(3 * b))
+    assert _point_rows_kernel(*args, X2, zero, index, p_WO, v, ov, False, True, f)[0] == 1
+    f_bad = np.array([10.0, -1.0, 30.0])
+    assert _point_rows_kernel(*args, X, offsets, index, p_WO, v, ov, False, True, f_bad)[0] == 2
+
+
+def test_point_diagnostics_kernel_without_a_prediction_still_reports_every_speed():
+    """Without predicted forces (λ empty) every active contact's speed is still reported.
+
+    Forces and margins stay 0; speed[i] = ‖(J_c q̇)_k‖ (numpy, 1e-14) for all, not only the first.
+    """
+    from systems.pidc import _point_diagnostics_kernel
+
+    rng = np.random.default_rng(9)
+    B, nv = 4, 10
+    indices = np.array([0, 2, 3])
+    J_c, v = rng.normal(size=(3 * indices.size, nv)), rng.normal(size=nv)
+    normals = np.tile([0.0, 0.0, 1.0], (indices.size, 1))
+    forces, margin, speed = np.zeros((B, 3)), np.zeros(B), np.zeros(B)
+    violation, status = _point_diagnostics_kernel(
+        np.zeros(0), normals, 0.5, J_c, v, indices, forces, margin, speed
+    )
+    assert (violation, status) == (False, 0)
+    expected = np.zeros(B)
+    expected[indices] = np.linalg.norm((J_c @ v).reshape(-1, 3), axis=1)
+    np.testing.assert_allclose(speed, expected, rtol=1e-14)
+    assert not forces.any() and not margin.any()

@@ -211,20 +211,20 @@ def docstring_lines(path: Path) -> set[int]:
     return lines
 
 
-def load_equivalent() -> dict[tuple[str, int, str, int], str]:
-    """The argued equivalent mutants: (path, line, operator, occurrence) → why."""
+def load_equivalent() -> dict[tuple[str, str, str], str]:
+    """The argued equivalent mutants: (path, operator, source line, stripped) → why.
+
+    Keyed by the line's text, not its number, so that edits elsewhere in the file keep the
+    entries valid; an edit of the line itself voids its entry (re-argue it).
+    """
     data = tomllib.loads((HOME / "tests" / "mutation" / "equivalent.toml").read_text())
-    return {
-        (e["path"], int(e["line"]), e["operator"], int(e.get("occurrence", -1))): e["why"]
-        for e in data.get("mutant", [])
-    }
+    entries = data.get("mutant", [])
+    return {(e["path"], e["operator"], e["source"].strip()): e["why"] for e in entries}
 
 
-def is_equivalent(equivalent: dict, path: str, line: int, operator: str, occurrence: int):
-    """The argument for an equivalent mutant, matching its occurrence or any (-1)."""
-    return equivalent.get((path, line, operator, occurrence)) or equivalent.get(
-        (path, line, operator, -1)
-    )
+def is_equivalent(equivalent: dict, path: str, operator: str, source: str) -> str | None:
+    """The argument for an equivalent mutant of ``operator`` on the line ``source``, or None."""
+    return equivalent.get((path, operator, source.strip()))
 
 
 @dataclass
@@ -387,7 +387,7 @@ def summarize(target: Target, db_path: Path, equivalent: dict) -> dict:
             line = m.start_pos[0]
             entry = {"line": line, "col": m.start_pos[1], "operator": m.operator_name,
                      "occurrence": m.occurrence, "source": source[line - 1].strip()}  # fmt: skip
-            why = is_equivalent(equivalent, target.path, line, m.operator_name, m.occurrence)
+            why = is_equivalent(equivalent, target.path, m.operator_name, source[line - 1])
             if result.worker_outcome == WorkerOutcome.ABNORMAL:
                 abnormal += 1  # the worker died, e.g. a timeout: the tests did not pass
                 killed += 1
