@@ -417,6 +417,22 @@ def test_autodiff_matches_float(hand):
     tau_ad = ad.get_torque_output_port().Eval(ac)
     np.testing.assert_allclose([t.value() for t in tau_ad], tau, rtol=1e-8, atol=1e-8)
     assert tau_ad[0].derivatives().size == 69
+    # The diagnostics: the AutoDiffXd controller takes the generic loops, the float one the
+    # compiled kernel; both report the same forces, margins, speeds and verdict.
+    for name in ("contact_force", "friction_margin", "constraint_velocity", "friction_violation"):
+        expected = controller.GetOutputPort(name).Eval(cc)
+        got = [getattr(x, "value", lambda x=x: x)() for x in ad.GetOutputPort(name).Eval(ac)]
+        np.testing.assert_allclose(got, expected, rtol=1e-8, atol=1e-8, err_msg=name)
+    # This perturbed state predicts forces outside the cones (violation 1 on both paths); the
+    # grasp at rest is inside them: 0 on both.
+    assert controller.GetOutputPort("friction_violation").Eval(cc)[0] == 1.0
+    rest = hand_pidc_inputs(hand)
+    rest.pop("object_model")
+    _fix(controller, cc, rest)
+    for name, value in rest.items():
+        ad.GetInputPort(name).FixValue(ac, np.array([AutoDiffXd(x) for x in np.ravel(value)]))
+    assert controller.GetOutputPort("friction_violation").Eval(cc)[0] == 0.0
+    assert ad.GetOutputPort("friction_violation").Eval(ac)[0].value() == 0.0
 
 
 def test_sot_baseline_realizes_force_and_task(lwr):
@@ -800,3 +816,17 @@ def test_task_motion_without_active_contacts_realizes_the_task_acceleration(lwr)
         + 20.0 * (np.asarray(refs["velocity_desired"]) - J @ v)
     )
     np.testing.assert_allclose(J @ qdd + Jdot_v, x_cmd, rtol=1e-8, atol=1e-8)
+
+
+def test_full_contacts_are_allowed_with_the_rigid_grasp(hand):
+    """'full' (6-row) fingertip contacts build with the rigid grasp.
+
+    Only 'normal' rows need the absolute constraint.
+    """
+    full = tuple(Contact(f, "full") for f in TIPS)
+    controller = ProjectedInverseDynamicsController(hand, _hand_config(contacts=full))
+    assert controller.num_contacts == 4
+    with pytest.raises(ConfigError, match="'normal' contacts need the absolute constraint"):
+        ProjectedInverseDynamicsController(
+            hand, _hand_config(contacts=(Contact(TIPS[0], "normal", (1.0, 0.0, 0.0)),))
+        )

@@ -548,3 +548,25 @@ def test_point_diagnostics_kernel_without_a_prediction_still_reports_every_speed
     expected[indices] = np.linalg.norm((J_c @ v).reshape(-1, 3), axis=1)
     np.testing.assert_allclose(speed, expected, rtol=1e-14)
     assert not forces.any() and not margin.any()
+
+
+def test_point_diagnostics_kernel_flags_a_pull_at_zero_friction():
+    """μ = 0 and a pure pull (f_t = 0, f_n < 0): margin 0, yet flagged (it does not push).
+
+    A force in the cone must push: f_n > 0.
+    """
+    from systems.pidc import _point_diagnostics_kernel
+
+    normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    lam = np.array([0.0, 0.0, -10.0, 0.0, 0.0, 5.0])  # push 10 N; pull 5 N (F along +n)
+    forces, margin, speed = np.zeros((2, 3)), np.zeros(2), np.zeros(2)
+    J_c, v = np.zeros((6, 3)), np.zeros(3)
+    violation, status = _point_diagnostics_kernel(
+        lam, normals, 0.0, J_c, v, np.arange(2), forces, margin, speed
+    )
+    assert status == 0 and violation
+    np.testing.assert_array_equal(margin, [0.0, 0.0])
+    violation, _ = _point_diagnostics_kernel(
+        lam[:3], normals[:1], 0.0, J_c[:3], v, np.arange(1), forces, margin, speed
+    )
+    assert not violation  # the pushing one alone is inside (margin 0 at μ = 0)
