@@ -286,6 +286,34 @@ def test_fast_kernel_equals_objective_classes(name, rng):
 
 
 @needs_numba
+@pytest.mark.parametrize("objective", ALL)
+def test_fast_kernel_with_one_objective_equals_its_class(objective, rng):
+    """Each objective alone: the kernel's weighted torque equals the class's (1e-10).
+
+    The kernel computes M q̇ or the momenta only when an objective needs them (coman_upper).
+    """
+    from systems.objectives import FastObjectives
+    from systems.soft_priority import soft_priority_mix
+
+    model, params, _ = _fast_setup("coman_upper")
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    fast = FastObjectives(plant, [objective], params)
+    terms = make_objectives(plant, [objective], params)  # [GC, the objective]
+    m = len(params.ee_axes)
+    for _ in range(3):
+        q = model.default_q + rng.uniform(-0.3, 0.3, plant.num_positions())
+        v = rng.normal(0.0, 1.0, plant.num_velocities())
+        plant.SetPositionsAndVelocities(context, np.r_[q, v])
+        reference = EndEffectorReference(*(rng.normal(0, 0.3, m) for _ in range(3)))
+        lam = np.array([rng.uniform(0.5, 2.0)])
+        tick = ObjectiveTerms(ModelTerms(plant, context), reference)
+        expected = soft_priority_mix(lam, [t.torque(tick) for t in terms])
+        for a, b in zip(fast.evaluate(np.r_[q, v], lam, reference), expected):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
+
+
+@needs_numba
 @pytest.mark.parametrize("name", ["planar3", "coman_upper", "lwr", "chain"])
 def test_fast_kernel_kinematics_mass_matrix_gravity_match_drake(name, rng, chain_plant):
     """The kernel's forward kinematics, M q̇ (JM) and g (GC) equal Drake's (1e-12 / 1e-10)."""
