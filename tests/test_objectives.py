@@ -337,6 +337,66 @@ def test_fast_kernel_kinematics_mass_matrix_gravity_match_drake(name, rng, chain
         np.testing.assert_allclose(weighted[1], -plant.CalcMassMatrix(context) @ x[nv:], atol=1e-10)
 
 
+@needs_numba
+@pytest.mark.parametrize("name", ["coman_upper", "chain"])
+def test_fast_kernel_gravity_terms_in_any_direction(name, rng, chain_plant):
+    """GC and ME of the kernel = Drake's −τ_g and the ME class, gravity off the z axis.
+
+    Gravity with all three components (1e-10); LM, AM and JM along.
+    A z-only gravity hides which component of the weighted COM a term reads.
+    """
+    from systems.objectives import FastObjectives
+    from systems.soft_priority import soft_priority_mix
+
+    plant = chain_plant if name == "chain" else models.load(name).plant
+    gravity = plant.gravity_field().gravity_vector().copy()
+    names = ["ME", "JM", "LM", "AM"]
+    try:
+        plant.mutable_gravity_field().set_gravity_vector([1.5, -2.0, -9.0])
+        kernel = FastObjectives(plant, names, ObjectiveParameters())
+        terms = make_objectives(plant, names, ObjectiveParameters())
+        context = plant.CreateDefaultContext()
+        nv = plant.num_velocities()
+        for _ in range(3):
+            x = np.r_[rng.uniform(-1.0, 1.0, nv), rng.normal(size=nv)]
+            plant.SetPositionsAndVelocities(context, x)
+            lam = rng.uniform(0.5, 2.0, len(names))
+            _, weighted, _ = kernel.evaluate(x, lam)
+            np.testing.assert_allclose(
+                weighted[0], -plant.CalcGravityGeneralizedForces(context), atol=1e-10
+            )
+            tick = ObjectiveTerms(ModelTerms(plant, context), None)
+            _, expected, _ = soft_priority_mix(lam, [t.torque(tick) for t in terms])
+            np.testing.assert_allclose(weighted, expected, rtol=1e-10, atol=1e-10)
+    finally:
+        plant.mutable_gravity_field().set_gravity_vector(gravity)
+
+
+def test_objective_parameters_refuse_negative_or_nan_gains():
+    """me_gain < 0 or NaN is refused by name (a negative gain would push away)."""
+    for bad in (-0.5, float("nan")):
+        with pytest.raises(ConfigError, match="me_gain"):
+            ObjectiveParameters(me_gain=bad).validate()
+
+
+def test_default_ee_point_is_the_frame_origin(rng):
+    """An empty ee_point means the EE frame's origin: the same torques as (0, 0, 0)."""
+    _, plant, context, _, _ = _setup("planar3", rng)
+    reference = EndEffectorReference(np.array([0.3, -0.2]), np.zeros(2), np.zeros(2))
+    torques = [
+        _torques(
+            plant,
+            context,
+            ["EEP"],
+            ObjectiveParameters(ee_frame="tip", ee_axes="yz", **point),
+            reference,
+        )
+        for point in ({}, {"ee_point": (0.0, 0.0, 0.0)})
+    ]
+    assert np.abs(torques[0]["EEP"]).max() > 1e-3
+    np.testing.assert_array_equal(torques[0]["EEP"], torques[1]["EEP"])
+
+
 def test_me_and_jm_gains_scale_their_torques(rng):
     """me_gain and jm_gain scale τ_ME and τ_JM linearly (the classes, 1e-12)."""
     _, plant, context, _, _ = _setup("planar3", rng)
