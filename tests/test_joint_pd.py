@@ -106,3 +106,37 @@ def test_overflowing_torque_raises_instead_of_passing_inf(chain_plant):
     _fix(controller, context, np.zeros(6), np.full(3, 1e10), np.zeros(3), np.zeros(3))
     with pytest.raises(NonFiniteOutputError, match="'torque'"):
         controller.get_torque_output_port().Eval(context)
+
+
+def test_default_gains_are_critically_damped(chain_plant):
+    """Defaults K = 100 [1/s²], D = 20 [1/s]: D = 2 √K (ζ = 1, the demo's choice for eq. 2.12)."""
+    kp, kd = InverseDynamicsPdController(chain_plant).gains()
+    np.testing.assert_array_equal(kp, np.full(3, 100.0))
+    np.testing.assert_array_equal(kd, 2.0 * np.sqrt(kp))
+
+
+@pytest.mark.parametrize("kp", [[], [1.0, 2.0], [1.0, 2.0, 3.0, 4.0]])
+def test_gain_of_the_wrong_size_is_refused(chain_plant, kp):
+    """A gain must be a scalar, a 1-vector or nv entries: 0, 2 or 4 entries are refused."""
+    with pytest.raises(ConfigError, match="'kp' must be a scalar or a vector of size 3"):
+        InverseDynamicsPdController(chain_plant, kp=kp)
+
+
+def test_a_joint_without_actuator_is_refused():
+    """nq = nv = 2 but one actuator (nu = 1): eq. 2.12 needs every joint actuated."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import RevoluteJoint, SpatialInertia, UnitInertia
+
+    plant = MultibodyPlant(0.0)
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia(0.1, 0.1, 0.1))
+    parent = plant.world_frame()
+    for i in range(2):
+        body = plant.AddRigidBody(f"b{i}", inertia)
+        joint = plant.AddJoint(RevoluteJoint(f"j{i}", parent, body.body_frame(), [0, 0, 1]))
+        if i == 0:
+            plant.AddJointActuator("u0", joint)
+        parent = body.body_frame()
+    plant.Finalize()
+    assert (plant.num_positions(), plant.num_velocities(), plant.num_actuators()) == (2, 2, 1)
+    with pytest.raises(ModelError):
+        InverseDynamicsPdController(plant)
