@@ -123,7 +123,7 @@ def test_gain_of_the_wrong_size_is_refused(chain_plant, kp):
 
 
 def test_a_joint_without_actuator_is_refused():
-    """nq = nv = 2 but one actuator (nu = 1): eq. 2.12 needs every joint actuated."""
+    """Nq = nv = 2 but one actuator (nu = 1): eq. 2.12 needs every joint actuated."""
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import RevoluteJoint, SpatialInertia, UnitInertia
 
