@@ -489,6 +489,12 @@ def main(argv=None) -> int:
                       f"timeout {timeout_s:.0f} s", flush=True)  # fmt: skip
                 config = write_config(target, workers, args.out, timeout_s)
                 if args.rerun_survivors and db_path.exists():
+                    snapshot = _snapshot(target, db_path)
+                    if snapshot.read_bytes() != (ROOT / target.path).read_bytes():
+                        raise SystemExit(
+                            f"mutation: {name}: {target.path} changed since the session was "
+                            "made: its mutants are not the file's any more (run it afresh)"
+                        )
                     n = rerun_survivors(db_path, equivalent, target)
                     print(f"mutation: {name}: running {n} survivors again", flush=True)
                 else:
