@@ -418,7 +418,9 @@ def test_forest_tick_equals_drake_call_tick_anymal(case):
                 contact_force_desired=[50.0] * 4,
             ),
         )
-        with pytest.raises(ContactError, match="'state'.*quaternion"):
+        with pytest.raises(
+            ContactError, match=r"'state'.*quaternion \[0\.0, 0\.0, 0\.0, 0\.0\] is zero"
+        ):
             with_forest.get_torque_output_port().Eval(context)
         return
     drake_calls = ProjectedInverseDynamicsController(anymal, config)
