@@ -439,6 +439,14 @@ def test_wrong_stack_shape_is_refused_by_name(rng, shape):
         engine(np.zeros((3, 3)), rng.normal(size=shape), rng.normal(size=(7, 3)))
 
 
+@pytest.mark.parametrize("shape", [(7, 2), (7, 4), (6, 3), (8, 3)])
+def test_wrong_torques_shape_is_refused_by_name(rng, shape):
+    """Task torques not D × K (fewer or more joints or tasks) raise, naming the sizes."""
+    engine = P.DynGhcTorque([3, 3, 7], 7)
+    with pytest.raises(ValueError, match="torques 7×3"):
+        engine(np.zeros((3, 3)), rng.normal(size=(13, 7)), rng.normal(size=shape))
+
+
 def test_zero_jacobian_pinv_is_zero_of_the_transposed_shape(rng):
     """J = 0 (2 × 3): J⁺ = 0 (3 × 2), unweighted and weighted (no NaN from the empty range)."""
     J = np.zeros((2, 3))
