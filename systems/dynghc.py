@@ -202,16 +202,6 @@ def _default_target(spec: TaskSpec, task: TaskTerm) -> np.ndarray:
     return target
 
 
-def _norm(x: np.ndarray):
-    """‖x‖ for float or AutoDiffXd arrays (derivative 0 instead of NaN at x = 0)."""
-    if x.dtype != object:
-        return float(np.sqrt(x @ x))
-    values = values_of(x)
-    if values is not None and not np.any(values):
-        return x[0] * 0.0
-    return np.sqrt(x @ x)
-
-
 def _inv_spd(A: np.ndarray, what: str) -> np.ndarray:
     """A⁻¹ of a symmetric positive definite A (float: one LAPACK call, objects: linalg)."""
     if A.dtype == object:
@@ -501,7 +491,7 @@ class _PrioritizedTaskControllerMixin:
 
     def _calc_coupling_norms(self, context, output) -> None:
         blocks = self._coupling_cache.Eval(context)
-        output.SetFromVector(np.array([_norm(b) for row in blocks for b in row]))
+        output.SetFromVector(np.array([linalg.norm(b) for row in blocks for b in row]))
 
     def _calc_task_torques(self, context, output) -> None:
         projected = self._projected_cache.Eval(context)

@@ -179,3 +179,14 @@ def block_diag(blocks) -> np.ndarray:
         out[start : start + n, start : start + n] = a
         start += n
     return out
+
+
+def norm(x: np.ndarray):
+    """‖x‖ for float or AutoDiffXd vectors; at x = 0 the derivatives are 0 (√ would give NaN)."""
+    x = np.asarray(x)
+    if x.dtype != object:
+        return float(np.sqrt(x @ x))
+    values = values_of(x)
+    if values is not None and not np.any(values):
+        return x[0] * 0.0
+    return np.sqrt(x @ x)

@@ -23,6 +23,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from systems import linalg
 from systems.controller import TorqueControllerMixin
 from systems.errors import (
     ConfigError,
@@ -72,15 +73,6 @@ def check_priorities(values, size: int, *, system: str, port: str = "priorities"
     return lam
 
 
-def _norm(x: np.ndarray):
-    """‖x‖ for float or AutoDiffXd arrays (derivative 0 at x = 0 instead of NaN)."""
-    if x.dtype != object:
-        return float(np.sqrt(x @ x))
-    if values_of(x) is not None and not np.any(values_of(x)):
-        return x[0] * 0.0 if x.dtype == object else 0.0
-    return np.sqrt(x @ x)
-
-
 def soft_priority_mix(priorities: np.ndarray, torques: Sequence[np.ndarray]):
     """Eq. 2.30 with GC first at weight 1: returns (τ, weighted (K+1, nv), Σ_i λ_i ‖τ_i‖).
 
@@ -100,7 +92,7 @@ def soft_priority_mix(priorities: np.ndarray, torques: Sequence[np.ndarray]):
         total = total + tau
     regularization = 0.0 * total[0] if total.dtype == object else 0.0
     for lam, tau in zip(priorities, torques[1:]):
-        regularization = regularization + lam * _norm(tau)
+        regularization = regularization + lam * linalg.norm(tau)
     return total, np.array(weighted), regularization
 
 

@@ -373,7 +373,7 @@ def test_task_inertia_rank_rule_compares_with_the_largest_eigenvalue():
 
 def test_norm_of_a_zero_autodiff_vector_has_zero_derivatives():
     """‖x‖ at x = 0 for AutoDiffXd: value 0 and derivatives 0 (√ would give NaN there)."""
-    from systems.dynghc import _norm
+    from systems.linalg import norm as _norm
 
     n = _norm(InitializeAutoDiff(np.zeros(3)).reshape(-1))
     assert n.value() == 0.0

@@ -399,13 +399,15 @@ def test_reused_engine_after_an_exact_group_equals_literal(rng):
     engine = P.DynGhcTorque(dims, D)
     M, T = _spd(rng, D), rng.normal(size=(D, 3))
     good = rng.normal(size=(13, D))
-    bad = good.copy()
-    bad[4] = bad[0] - 2.0 * bad[2]  # task 2's row 1 depends on task 1's rows
-    for J in (good, bad, good, bad):
+    # This Ψ's plan has three groups: rows 0–5 (for task 3), 0–2 + 6–12 (task 2), 3–12 (task 1).
+    bad_first, bad_second = good.copy(), good.copy()
+    bad_first[4] = good[0] - 2.0 * good[2]  # dependent inside the first group only
+    bad_second[6] = good[0] + good[1]  # dependent inside the second group only
+    for J in (good, bad_first, good, bad_second, good, bad_second, bad_first):
         before = engine.fallbacks
         tau = engine(Psi, J, T, M=M)
         assert _rel(tau, _literal_tau(Psi, J, T, dims, np.linalg.inv(M))) < TOL
-        assert (engine.fallbacks > before) == (J is bad)
+        assert (engine.fallbacks > before) == (J is not good)
 
 
 def test_all_zero_psi_gives_the_sum_of_task_torques(rng):
@@ -678,6 +680,8 @@ def test_plan_cache_is_consistent(rng):
         (np.array([[0.0, 0.0], [-0.1, 0.0]]), (1, 0)),
         (np.array([[0.0, 0.0], [np.nan, 0.0]]), (1, 0)),
         (np.zeros((3, 3)), None),
+        (np.zeros((2, 1)), None),
+        (np.zeros((1, 2)), None),
     ],
 )
 def test_bad_priority_matrix_raises(Psi, index):
@@ -774,9 +778,10 @@ def test_autodiff_generic_projectors_match_float(rng):
     assert _rel(val(P.dls_nullspace(J_ad, 0.3, W_ad)), P.dls_nullspace(J, 0.3, W)) < 1e-12
     aug_ad = P.augmented_nullspaces([J_ad[:1], J_ad[1:]], W_ad)
     assert _rel(val(aug_ad[1]), P.augmented_nullspaces([J[:1], J[1:]], W)[1]) < 1e-12
-    Q_ad, _, p_ad, r_ad = P.modified_qr(J_ad.T)
-    Q, _, p, r = P.modified_qr(J.T)
+    Q_ad, R_ad, p_ad, r_ad = P.modified_qr(J_ad.T)
+    Q, R, p, r = P.modified_qr(J.T)
     assert r_ad == r and list(p_ad) == list(p) and _rel(val(Q_ad), Q) < 1e-12
+    assert _rel(val(R_ad), R) < 1e-12 and not np.tril(val(R_ad), -1).any()  # zeros below
     with pytest.raises(P.FloatOnlyError):
         P.svd_basis(J_ad)
 
@@ -791,3 +796,33 @@ def test_non_positive_definite_inertia_raises(rng):
             rng.normal(size=(4, 2)),
             M=M,
         )
+
+
+def test_torque_and_velocity_range_projectors_are_transposes(rng):
+    """kind="torque" is Jᵀ (J^{W,+})ᵀ, kind="velocity" its transpose J^{W,+} J (1e-10).
+
+    Closed forms with numpy's inverse; they differ for W ≠ I.
+    """
+    J, W = rng.normal(size=(2, 5)), _spd(rng, 5)
+    pinv = W @ J.T @ np.linalg.inv(J @ W @ J.T)
+    torque = P.range_projector(J, W, kind="torque")
+    velocity = P.range_projector(J, W, kind="velocity")
+    assert _rel(torque, J.T @ pinv.T) < EXACT and _rel(velocity, pinv @ J) < EXACT
+    assert np.abs(torque - velocity).max() > 0.1
+
+
+def test_single_jacobian_stack_has_only_the_identity(rng):
+    """One task: the (shaped) augmented nullspaces are [I] (nothing above it)."""
+    J = rng.normal(size=(2, 4))
+    for result in (P.augmented_nullspaces([J]), P.shaped_augmented_nullspaces([J], [np.eye(2)])):
+        assert len(result) == 1
+        np.testing.assert_array_equal(result[0], np.eye(4))
+
+
+def test_qr_basis_has_a_positive_diagonal_at_any_scale(rng):
+    """R_jj > 0 (the thesis' sign convention) for entries of scale 0.01 as well as 100."""
+    for scale in (0.01, 100.0):
+        J = scale * rng.normal(size=(3, 6))
+        basis = P.qr_basis(J)
+        R = np.asarray(basis.R)
+        assert np.all(np.diag(R)[: basis.rank] > 0), scale
