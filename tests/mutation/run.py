@@ -125,7 +125,14 @@ TARGETS = {
             (
                 "tests/test_soft_priority.py",
                 "tests/test_objectives.py",
-                "tests/test_soft_priority_scenarios.py",
+                # the scenario tests of the controller itself (the rest simulate for ≈ 100 s
+                # without the JIT): the switching blend and the two linearizations
+                "tests/test_soft_priority_scenarios.py::"
+                "test_switching_sigmoid_has_lower_peak_torque_rate_than_hard_switch",
+                "tests/test_soft_priority_scenarios.py::"
+                "test_linearize_planar3_reaching_at_its_rest_configuration",
+                "tests/test_soft_priority_scenarios.py::"
+                "test_linearize_coman_force_in_its_flat_rest_valley",
             ),
             30,
         ),
@@ -138,13 +145,10 @@ TARGETS = {
         Target(
             "costs",
             "diagrams/soft_priority.py",
-            (
-                "tests/test_soft_priority_scenarios.py",
-                "tests/test_learning.py",
-                "tests/test_experiments.py",
-            ),
+            ("tests/test_soft_priority_scenarios.py",),  # the goal simulations and their costs
             30,
             functions=("goal_components", "reaching_score", "_ee_series", "_full_ee_series"),
+            jit=True,
         ),
     )
 }
