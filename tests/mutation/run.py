@@ -43,6 +43,7 @@ import json
 import os
 import random
 import re
+import shlex
 import shutil
 import signal
 import socket
@@ -145,7 +146,8 @@ TARGETS = {
         Target(
             "costs",
             "diagrams/soft_priority.py",
-            ("tests/test_soft_priority_scenarios.py",),  # the goal simulations and their costs
+            # the goal simulations and their costs (not the CLI, linearization, switching runs)
+            ("tests/test_soft_priority_scenarios.py", '-k "cost or goal or initial_policy"'),
             30,
             functions=("goal_components", "reaching_score", "_ee_series", "_full_ee_series"),
             jit=True,
@@ -306,7 +308,7 @@ def baseline(target: Target, worker: Worker) -> float:
     """Run the module's tests unmutated in a worker's copy; their wall time [s]."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", NUMBA_CACHE_DIR=str(NUMBA_CACHE))
     t0 = time.monotonic()
-    run = subprocess.run(test_command(target).split(), cwd=worker.directory, env=env,
+    run = subprocess.run(shlex.split(test_command(target)), cwd=worker.directory, env=env,
                          capture_output=True, text=True)  # fmt: skip
     if run.returncode != 0:
         tail = "\n".join(run.stdout.splitlines()[-15:])
