@@ -326,7 +326,7 @@ def write_config(target: Target, workers: list[Worker], out: Path, timeout_s: fl
         f'module-path = "{target.path}"\n'
         f"timeout = {timeout_s:.0f}\n"
         "excluded-modules = []\n"
-        f'test-command = "{command}"\n\n'
+        f"test-command = {json.dumps(command)}\n\n"
         "[cosmic-ray.distributor]\n"
         'name = "http"\n\n'
         "[cosmic-ray.distributor.http]\n"
