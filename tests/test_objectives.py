@@ -380,21 +380,19 @@ def test_objective_parameters_refuse_negative_or_nan_gains():
 
 
 def test_default_ee_point_is_the_frame_origin(rng):
-    """An empty ee_point means the EE frame's origin: the same torques as (0, 0, 0)."""
-    _, plant, context, _, _ = _setup("planar3", rng)
-    reference = EndEffectorReference(np.array([0.3, -0.2]), np.zeros(2), np.zeros(2))
+    """An empty ee_point means the EE frame's origin: the same torques as (0, 0, 0).
+
+    On coman_upper's 3-D ee task (an offset along any frame axis would move the point).
+    """
+    _, plant, context, _, _ = _setup("coman_upper", rng, scale=0.3)
+    reference = EndEffectorReference(np.array([0.3, -0.2, 0.4]), np.zeros(3), np.zeros(3))
     torques = [
-        _torques(
-            plant,
-            context,
-            ["EEP"],
-            ObjectiveParameters(ee_frame="tip", ee_axes="yz", **point),
-            reference,
-        )
-        for point in ({}, {"ee_point": (0.0, 0.0, 0.0)})
+        _torques(plant, context, ["EEP"], ObjectiveParameters(ee_frame="ee", **point), reference)
+        for point in ({"ee_point": []}, {"ee_point": [0.0, 0.0, 0.0]}, {"ee_point": [-1.0, 0, 0]})
     ]
     assert np.abs(torques[0]["EEP"]).max() > 1e-3
     np.testing.assert_array_equal(torques[0]["EEP"], torques[1]["EEP"])
+    assert np.abs(torques[0]["EEP"] - torques[2]["EEP"]).max() > 1e-3  # an offset matters
 
 
 def test_me_and_jm_gains_scale_their_torques(rng):
