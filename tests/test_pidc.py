@@ -16,6 +16,7 @@ from systems.contact import (
     PidcProjection,
     centroid_contact_forces,
     drake_to_thesis_rows,
+    friction_cone_margins,
 )
 from systems.errors import ConfigError, NonFiniteInputError, UnknownNameError
 from systems.estimators import ObjectStateEstimator, fit_rigid_transform
@@ -816,6 +817,8 @@ def test_task_motion_without_active_contacts_realizes_the_task_acceleration(lwr)
         + 20.0 * (np.asarray(refs["velocity_desired"]) - J @ v)
     )
     np.testing.assert_allclose(J @ qdd + Jdot_v, x_cmd, rtol=1e-8, atol=1e-8)
+    # No active contact: no predicted force, so no friction-cone violation is reported.
+    assert controller.GetOutputPort("friction_violation").Eval(cc)[0] == 0.0
 
 
 def test_full_contacts_are_allowed_with_the_rigid_grasp(hand):
@@ -830,3 +833,35 @@ def test_full_contacts_are_allowed_with_the_rigid_grasp(hand):
         ProjectedInverseDynamicsController(
             hand, _hand_config(contacts=(Contact(TIPS[0], "normal", (1.0, 0.0, 0.0)),))
         )
+
+
+def test_given_and_radial_normals_mix_per_contact(hand):
+    """One fingertip with a given normal, three radial: each margin uses its own normal.
+
+    The squeeze points to the centroid whatever the normals, so the predicted forces equal
+    the all-radial controller's; the margins of the radial three are equal too, and the given
+    one's is friction_cone_margins of that force with the given normal (1e-9).
+    """
+    inputs = hand_pidc_inputs(hand)
+    given = (0.0, 0.0, 1.0)
+    mixed_contacts = (Contact(TIPS[0], "point", given),) + tuple(Contact(f) for f in TIPS[1:])
+    outputs = []
+    for contacts in (tuple(Contact(f) for f in TIPS), mixed_contacts):
+        controller = ProjectedInverseDynamicsController(hand, _hand_config(contacts=contacts))
+        cc = controller.CreateDefaultContext()
+        _fix(controller, cc, inputs)
+        outputs.append(
+            {
+                name: np.array(controller.GetOutputPort(name).Eval(cc))
+                for name in ("contact_force", "friction_margin")
+            }
+        )
+    radial, mixed = outputs
+    np.testing.assert_allclose(mixed["contact_force"], radial["contact_force"], atol=1e-9)
+    np.testing.assert_allclose(
+        mixed["friction_margin"][1:], radial["friction_margin"][1:], atol=1e-9
+    )
+    F0 = mixed["contact_force"][:3]
+    expected = friction_cone_margins(F0[None, :], np.array([given]), 1.0).margin[0]
+    assert mixed["friction_margin"][0] == pytest.approx(expected, abs=1e-9)
+    assert abs(mixed["friction_margin"][0] - radial["friction_margin"][0]) > 1e-3
