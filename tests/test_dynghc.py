@@ -477,3 +477,31 @@ def test_priorities_port_overrides_the_default(rng):
     tau = controller.get_torque_output_port().Eval(context)
     np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
     assert np.abs(unconnected - expected).max() > 1e-3 * np.abs(expected).max()
+
+
+@pytest.mark.parametrize("weighting", ["identity", "inverse_inertia"])
+def test_acceleration_shaped_nullspaces_at_a_rank_deficient_stack(rng, weighting):
+    """Acceleration-shaped nullspaces (sec. 4.1.8 in eq. 4.24) at a rank-deficient J_aug.
+
+    J_aug = [J_ee; J_elbow] has rank 5 of 6 rows. N'_i = I − J_augᵀ (J_aug W J_augᵀ)⁺ T_aug
+    J_aug W with numpy's pinv (rcond 1e-10), 1e-8. The rank-deficient branch of Λ needs W⁻¹
+    (M for W = M⁻¹, I for W = I).
+    """
+    model = models.load("lwr")
+    activations = rng.uniform(0.2, 1.0, 13)
+    sot = ExtendedStackOfTasks(
+        model.plant, LWR_TASKS, activations, weighting=weighting, shaping="acceleration"
+    )
+    context = _context(sot, _state(rng, model))
+    tick = sot._tick_cache.Eval(context)
+    shapings, N = sot._projectors(context, tick)
+    J = [s.J for s in tick.states]
+    W = np.linalg.inv(tick.M) if weighting == "inverse_inertia" else np.eye(7)
+    for i in (1, 2):
+        J_aug = np.vstack(J[:i])
+        T_aug = np.diag(np.concatenate([np.diag(T) for T in shapings[:i]]))
+        expected = np.eye(7) - J_aug.T @ np.linalg.pinv(J_aug @ W @ J_aug.T, rcond=1e-10) @ (
+            T_aug @ J_aug @ W
+        )
+        np.testing.assert_allclose(N[i], expected, rtol=1e-8, atol=1e-8)
+    assert np.linalg.matrix_rank(np.vstack(J[:2]), tol=1e-10) == 5
