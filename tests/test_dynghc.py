@@ -505,3 +505,32 @@ def test_acceleration_shaped_nullspaces_at_a_rank_deficient_stack(rng, weighting
         )
         np.testing.assert_allclose(N[i], expected, rtol=1e-8, atol=1e-8)
     assert np.linalg.matrix_rank(np.vstack(J[:2]), tol=1e-10) == 5
+
+
+def test_shaping_given_as_a_run_time_string_selects_the_same_law(rng):
+    """A shaping name built at run time (as read from YAML) selects the same law as the literal.
+
+    Both laws; they differ at a partial activation.
+    """
+    model = models.load("planar4")
+    x = _state(rng, model)
+    torques = {}
+    for shaping in ("wrench", "acceleration"):
+        for name in (shaping, "".join(list(shaping))):
+            sot = ExtendedStackOfTasks(model.plant, PLANAR4_TASKS, [1, 0.5, 1, 1], shaping=name)
+            tau = sot.get_torque_output_port().Eval(_context(sot, x))
+            if shaping in torques:
+                np.testing.assert_array_equal(tau, torques[shaping])
+            torques[shaping] = tau
+    assert np.abs(torques["wrench"] - torques["acceleration"]).max() > 1e-6
+
+
+@pytest.mark.parametrize("size", [3, 5])
+def test_default_activations_of_the_wrong_size_are_refused(size):
+    """H = 4 activations: 3 or 5 given as the default raise PortSizeError (expected 4)."""
+    from systems.errors import PortSizeError
+
+    model = models.load("planar4")
+    with pytest.raises(PortSizeError) as info:
+        ExtendedStackOfTasks(model.plant, PLANAR4_TASKS, np.ones(size))
+    assert (info.value.expected, info.value.got) == (4, size)
