@@ -293,6 +293,37 @@ def _drake_ee(built, q, v=None, vdot=None, frame_key="ee"):
     return np.array(xs).T, (np.array(xdds).T if vdot is not None else None)
 
 
+def test_eq_3_4_reaching_goal_components_from_the_logs_by_hand():
+    """planar3, a training goal: d_end, b, t_end and the convergence flag from the logs (1e-9).
+
+    d_end = ‖x_tip(t_end) − target‖ with Drake's own tip position (y, z) at the last sample;
+    b = Σ_k Σ_j |τ_j| Δt / D from the torque log; t_end the last sample time; converged = at
+    rest and d_end ≤ the converged distance. A sign or offset error in d_end or a D instead of
+    1/D in b moves them far beyond 1e-9.
+    """
+    base = load_scenario("planar3_reaching", ["logger.rerun=false"])
+    goal = sp.planar3_training_goals(base)[0]
+    scenario = sp.with_goal(base, base.controller.priorities, goal)
+    built = sp.MakeSoftPriorityDiagram(scenario)
+    simulator, error = sp.run_built(built, scenario)
+    context = simulator.get_context()
+    result = sp.goal_components(built, scenario, context, error)
+    assert not result["failed"], result["reason"]
+    state = built.loggers["state"].FindLog(context)
+    t, x = state.sample_times(), state.data()
+    u = built.loggers["torque"].FindLog(context).data()
+    nq, D = built.info["nq"], built.plant.num_velocities()
+    dt = float(np.median(np.diff(t)))
+    x_tip, _ = _drake_ee(built, x[:nq, -1:], frame_key="tip")
+    d_end = float(np.linalg.norm(x_tip[1:, 0] - np.asarray(goal["target"])))
+    b = float(np.sum(np.abs(u[:, : t.size])) * dt / D)
+    assert result["d_end"] == pytest.approx(d_end, rel=1e-9) and d_end > 0
+    assert result["b"] == pytest.approx(b, rel=1e-9) and b > 0
+    assert result["t_end"] == pytest.approx(float(t[-1]), rel=1e-12)
+    converged = result["at_rest"] and d_end <= scenario.reaching.converged_distance
+    assert result["converged"] == converged
+
+
 def test_eq_3_5_cost_terms_from_the_logs_by_hand():
     """coman_force 0.3 s: ee and q terms = α Σ‖Δx‖Δt, β/D Σ‖Δq‖Δt from the logs (1e-9 rel).
 
@@ -315,7 +346,10 @@ def test_eq_3_5_cost_terms_from_the_logs_by_hand():
     assert (scenario.score.alpha_ee, scenario.score.beta_q) == (5000.0, 8000.0)
     assert result["ee_term"] == pytest.approx(ee, rel=1e-9) and ee > 0
     assert result["q_term"] == pytest.approx(joints, rel=1e-9) and joints > 0
-    assert result["cost"] == pytest.approx(ee + joints + result["reg_term"], rel=1e-12)
+    regularization = built.loggers["regularization"].FindLog(simulator.get_context()).data()
+    reg = float(np.sum(regularization[0]) * dt / D)  # γ Σ_k Σ_i λ_i ‖τ_i‖ Δt / D, γ = 1
+    assert result["reg_term"] == pytest.approx(reg, rel=1e-9) and reg > 0
+    assert result["cost"] == pytest.approx(ee + joints + reg, rel=1e-9)
 
 
 def test_eq_3_6_cost_terms_from_the_logs_by_hand():
@@ -345,3 +379,6 @@ def test_eq_3_6_cost_terms_from_the_logs_by_hand():
     assert (scenario.score.alpha_tracking, scenario.score.beta_jerk) == (25.0, 0.06)
     assert result["tracking_term"] == pytest.approx(tracking, rel=1e-9) and tracking > 0
     assert result["jerk_term"] == pytest.approx(jerk, rel=1e-9) and jerk > 0
+    error = np.linalg.norm(x_des[:, :n] - x[:, :n], axis=0)  # the reported error metrics
+    assert result["tracking_error_max"] == pytest.approx(error.max(), rel=1e-9)
+    assert result["tracking_error_rms"] == pytest.approx(np.sqrt(np.mean(error**2)), rel=1e-9)
