@@ -302,7 +302,7 @@ def test_eq_3_4_reaching_goal_components_from_the_logs_by_hand():
     1/D in b moves them far beyond 1e-9.
     """
     base = load_scenario("planar3_reaching", ["logger.rerun=false"])
-    goal = sp.planar3_training_goals(base)[0]
+    goal = sp.planar3_training_goals(base)[1]  # one that converges (at rest near the target)
     scenario = sp.with_goal(base, base.controller.priorities, goal)
     built = sp.MakeSoftPriorityDiagram(scenario)
     simulator, error = sp.run_built(built, scenario)
@@ -321,7 +321,7 @@ def test_eq_3_4_reaching_goal_components_from_the_logs_by_hand():
     assert result["b"] == pytest.approx(b, rel=1e-9) and b > 0
     assert result["t_end"] == pytest.approx(float(t[-1]), rel=1e-12)
     converged = result["at_rest"] and d_end <= scenario.reaching.converged_distance
-    assert result["converged"] == converged
+    assert result["converged"] == converged and converged
 
 
 def test_eq_3_5_cost_terms_from_the_logs_by_hand():
