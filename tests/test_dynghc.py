@@ -534,3 +534,16 @@ def test_default_activations_of_the_wrong_size_are_refused(size):
     with pytest.raises(PortSizeError) as info:
         ExtendedStackOfTasks(model.plant, PLANAR4_TASKS, np.ones(size))
     assert (info.value.expected, info.value.got) == (4, size)
+
+
+def test_acceleration_shaping_needs_pd_tasks_and_wrench_shaping_does_not():
+    """Eq. 4.17 shapes the PD task acceleration: impedance tasks need shaping="wrench".
+
+    Refused with "acceleration" (also a name built at run time), accepted with "wrench".
+    """
+    model = models.load("planar4")
+    impedance = [TaskSpec("A", frame="tip", axes="yz", law="impedance"), PLANAR4_TASKS[1]]
+    for shaping in ("acceleration", "".join(["acceler", "ation"])):
+        with pytest.raises(ConfigError, match="needs PD tasks"):
+            ExtendedStackOfTasks(model.plant, impedance, shaping=shaping)
+    ExtendedStackOfTasks(model.plant, impedance, shaping="wrench")
