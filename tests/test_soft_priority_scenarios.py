@@ -72,6 +72,9 @@ def test_goal_simulation_reports_failures_without_raising():
     result = sp.simulate_goal(scenario, lam, sp.planar3_training_goals(scenario)[0])
     assert result["failed"] and "velocity limit" in result["reason"]
     assert result["score"] == pytest.approx(-(15 * 2.0 + 4.0 + 0.005 * 80.0))
+    # stopped at the first step (one sample): the components are the worst values, not NaN
+    assert (result["d_end"], result["b"], result["t_end"]) == (2.0, 0.0, 0.0)
+    assert not result["converged"] and not result["at_rest"]
     lam[:] = 1e308  # the weighted sum overflows: a non-finite torque (limits not checked)
     scenario.stop_on_limits = False
     result = sp.simulate_goal(scenario, lam, sp.planar3_training_goals(scenario)[0])
@@ -346,6 +349,7 @@ def test_eq_3_5_cost_terms_from_the_logs_by_hand():
     assert (scenario.score.alpha_ee, scenario.score.beta_q) == (5000.0, 8000.0)
     assert result["ee_term"] == pytest.approx(ee, rel=1e-9) and ee > 0
     assert result["q_term"] == pytest.approx(joints, rel=1e-9) and joints > 0
+    assert result["t_end"] == pytest.approx(float(t[-1]), rel=1e-12) and t[-1] > 0.29
     regularization = built.loggers["regularization"].FindLog(simulator.get_context()).data()
     reg = float(np.sum(regularization[0]) * dt / D)  # γ Σ_k Σ_i λ_i ‖τ_i‖ Δt / D, γ = 1
     assert result["reg_term"] == pytest.approx(reg, rel=1e-9) and reg > 0
