@@ -126,14 +126,10 @@ TARGETS = {
             (
                 "tests/test_soft_priority.py",
                 "tests/test_objectives.py",
-                # the scenario tests of the controller itself (the rest simulate for ≈ 100 s
-                # without the JIT): the switching blend and the two linearizations
+                # the policy switch in a scenario (the linearizations, ≈ 100 s without the JIT,
+                # check the loop; the exact AutoDiffXd derivatives are in test_soft_priority)
                 "tests/test_soft_priority_scenarios.py::"
                 "test_switching_sigmoid_has_lower_peak_torque_rate_than_hard_switch",
-                "tests/test_soft_priority_scenarios.py::"
-                "test_linearize_planar3_reaching_at_its_rest_configuration",
-                "tests/test_soft_priority_scenarios.py::"
-                "test_linearize_coman_force_in_its_flat_rest_valley",
             ),
             30,
         ),
