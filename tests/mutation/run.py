@@ -124,12 +124,10 @@ TARGETS = {
             "soft_priority",
             "systems/soft_priority.py",
             (
+                # the controller's own tests (mixer, ports, AutoDiffXd derivatives, the policy
+                # selector's blends); the scenario runs take ≈ 100 s each without the JIT
                 "tests/test_soft_priority.py",
                 "tests/test_objectives.py",
-                # the policy switch in a scenario (the linearizations, ≈ 100 s without the JIT,
-                # check the loop; the exact AutoDiffXd derivatives are in test_soft_priority)
-                "tests/test_soft_priority_scenarios.py::"
-                "test_switching_sigmoid_has_lower_peak_torque_rate_than_hard_switch",
             ),
             30,
         ),
