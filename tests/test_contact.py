@@ -768,3 +768,25 @@ def test_pidc_kernel_rank_test_is_relative_to_the_largest_pivot():
         assert status == FUSED_DEPENDENT, scale
         J[2] = scale * rng.normal(size=6)
         assert pidc_torque_kernel(J, passive_array(actuated), tau_u, tau_c, out) == FUSED_OK
+
+
+def test_pidc_with_passive_joints_the_contacts_do_not_move(rng):
+    """Eq. 5.7 = the SVD reference (1e-9) when the contacts do not move the passive joint.
+
+    Then B (the passive rows of Q₁) is 0, rank 0, B⁺ = 0; also with passive joints that are
+    not contiguous (1 and 3). Both the fused kernel and PidcProjection.
+    """
+    D = 6
+    for passive in ([5], [1, 3]):
+        actuated = np.ones(D, bool)
+        actuated[passive] = False
+        J = rng.normal(size=(2, D))
+        if passive == [5]:
+            J[:, 5] = 0.0  # the contact rows do not involve the passive joint: B = 0
+        tau_u, tau_c = rng.normal(size=D), rng.normal(size=D)
+        expected = reference_pidc(J, actuated, tau_u, tau_c)
+        for tau in (
+            pidc_torque(J, actuated, tau_u, tau_c),
+            PidcProjection(ContactNullspace(J), actuated).torque(tau_u, tau_c),
+        ):
+            np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9)

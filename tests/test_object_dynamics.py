@@ -366,6 +366,12 @@ def test_slip_detection(hand):
     v[7:14] += 0.5  # arm1 moves on its own
     report = detect_slip(k.J_c, v, k.rows, 1e-3)
     assert report.any_slip and report.slipping[1]
+    # Each contact's rows are its own: 3 per fingertip point, then the virtual object's 6.
+    expected_rows = [(0, 3), (3, 6), (6, 9), (9, 12), (12, 18)]
+    assert [(r.start, r.stop) for r in k.rows] == expected_rows
+    rate = k.J_c @ v
+    per = [np.linalg.norm(rate[a:b]) for a, b in expected_rows]
+    np.testing.assert_allclose(report.per_contact, per, rtol=1e-12)
     with pytest.raises(ContactError):
         detect_slip(k.J_c, v, k.rows, -1.0)
 
