@@ -208,3 +208,56 @@ def test_dmp_converges_to_goal_and_force_source_statistics():
     (applied,) = source.GetOutputPort("spatial_forces").Eval(context)
     assert plant.get_body(applied.body_index).name() == "RElb"
     np.testing.assert_allclose(applied.F_Bq_W.translational(), source.force_at(1.5))
+
+
+def test_policy_selector_through_three_distinct_policies():
+    """A → B → C (no return to A, so no term cancels): eq. 3.8 steps and eq. 3.9 sums."""
+    lam_a, lam_b, lam_c = np.array([1.0, 0.0]), np.array([0.0, 3.0]), np.array([2.0, 1.0])
+    switches = [(1.0, lam_b), (2.0, lam_c)]
+    hard = PolicySelector(lam_a, switches, "hard")
+    soft = PolicySelector(lam_a, switches, "sigmoid", 20.0)
+    for t in (0.0, 0.5, 1.0, 1.5, 2.0, 3.0):
+        expected_hard = lam_a if t < 1.0 else (lam_b if t < 2.0 else lam_c)
+        np.testing.assert_allclose(hard.priorities_at(t), expected_hard, atol=1e-15)
+        s1, s2 = 1 / (1 + np.exp(-20 * (t - 1))), 1 / (1 + np.exp(-20 * (t - 2)))
+        expected = lam_a + s1 * (lam_b - lam_a) + s2 * (lam_c - lam_b)
+        np.testing.assert_allclose(soft.priorities_at(t), expected, atol=1e-14)
+
+
+def test_sigmoid_is_finite_and_exact_far_from_the_switch():
+    """σ at k (t − t*) = ±800 (e^800 overflows a float): 1 and 0, never NaN; 1/2 at t*.
+
+    For float and AutoDiffXd t.
+    """
+    from systems.soft_priority import sigmoid
+
+    assert sigmoid(0.0, -8.0, 100.0) == pytest.approx(1.0, abs=1e-300)
+    assert sigmoid(0.0, 8.0, 100.0) == pytest.approx(0.0, abs=1e-300)
+    assert sigmoid(2.0, 2.0, 100.0) == 0.5
+    t = AutoDiffXd(0.0, np.ones(1))
+    for t_star, value in ((-8.0, 1.0), (8.0, 0.0)):
+        s = sigmoid(t, t_star, 100.0)
+        assert s.value() == pytest.approx(value, abs=1e-300) and np.isfinite(s.derivatives()).all()
+
+
+def test_autodiff_mix_regularization_equals_float_with_exact_derivatives(rng):
+    """Σ_i λ_i ‖τ_i‖ for AutoDiffXd torques: the float value and exact derivatives (1e-12).
+
+    d/dx = Σ λ_i τ_iᵀ (dτ_i/dx)/‖τ_i‖ (a closed form); GC is not in the sum.
+    """
+    from systems.soft_priority import soft_priority_mix
+
+    lam = np.array([0.5, 2.0])
+    taus = [rng.normal(size=3) for _ in range(3)]  # GC, τ_1, τ_2
+    dtaus = [rng.normal(size=(3, 2)) for _ in range(3)]  # two derivative directions
+    ad = [np.array([AutoDiffXd(v, d) for v, d in zip(tau, dtau)]) for tau, dtau in zip(taus, dtaus)]
+    total, _, reg = soft_priority_mix(lam, ad)
+    _, _, reg_float = soft_priority_mix(lam, taus)
+    assert reg.value() == pytest.approx(reg_float, rel=1e-12)
+    expected = sum(
+        w * (tau @ dtau) / np.linalg.norm(tau) for w, tau, dtau in zip(lam, taus[1:], dtaus[1:])
+    )
+    np.testing.assert_allclose(reg.derivatives(), expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        [x.value() for x in total], taus[0] + lam[0] * taus[1] + lam[1] * taus[2], rtol=1e-12
+    )
