@@ -261,3 +261,48 @@ def test_autodiff_mix_regularization_equals_float_with_exact_derivatives(rng):
     np.testing.assert_allclose(
         [x.value() for x in total], taus[0] + lam[0] * taus[1] + lam[1] * taus[2], rtol=1e-12
     )
+
+
+def test_controller_falls_back_to_the_classes_where_the_kernel_refuses(rng):
+    """Where the compiled kernel refuses (operational-space EE terms) the classes take over.
+
+    The controller builds and its torque is the classes' g + Σ λ_i τ_i (1e-12).
+    """
+    plant = models.load("planar3").plant
+    params = ObjectiveParameters(
+        ee_frame="tip", ee_axes="yz", ee_kp=3.0, ee_kd=1.5, ee_mode="operational_space"
+    )
+    controller = SoftPriorityController(plant, NAMES, LAMBDA, params)
+    context = controller.CreateDefaultContext()
+    x = _state(rng)
+    _fix(controller, context, x, None)
+    tau = controller.get_torque_output_port().Eval(context)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(plant_context, x)
+    reference = EndEffectorReference(np.array([0.3, 0.2]), np.array([0.05, -0.1]), np.zeros(2))
+    tick = ObjectiveTerms(ModelTerms(plant, plant_context), reference)
+    torques = [o.torque(tick) for o in make_objectives(plant, NAMES, params)]
+    expected = torques[0] + sum(w * t for w, t in zip(LAMBDA, torques[1:]))
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_zero_priorities_are_allowed_on_the_port(rng):
+    """λ_i = 0 switches an objective off (≥ 0 is the rule): the torque is then GC alone."""
+    _, controller = _controller()
+    context = controller.CreateDefaultContext()
+    _fix(controller, context, _state(rng), np.zeros(len(LAMBDA)))
+    tau = controller.get_torque_output_port().Eval(context)
+    assert np.all(np.isfinite(tau))
+
+
+def test_sigmoid_steepness_rule_and_default():
+    """K > 0 (eq. 3.9): 0.5 accepted, 0 refused; the default k = 60 [1/s] gives a 73 ms rise.
+
+    σ = 0.9 at t* + ln 9 / 60 (the 10–90 % rise takes 2 ln 9 / 60 ≈ 73 ms).
+    """
+    lam_a, lam_b = np.array([0.0]), np.array([1.0])
+    PolicySelector(lam_a, [(1.0, lam_b)], "sigmoid", 0.5)
+    with pytest.raises(Exception, match="k"):
+        PolicySelector(lam_a, [(1.0, lam_b)], "sigmoid", 0.0)
+    default = PolicySelector(lam_a, [(1.0, lam_b)], "sigmoid")
+    assert default.priorities_at(1.0 + np.log(9.0) / 60.0)[0] == pytest.approx(0.9, rel=1e-12)
