@@ -774,15 +774,18 @@ def test_pidc_with_passive_joints_the_contacts_do_not_move(rng):
     """Eq. 5.7 = the SVD reference (1e-9) when the contacts do not move the passive joint.
 
     Then B (the passive rows of Q₁) is 0, rank 0, B⁺ = 0; also with passive joints that are
-    not contiguous (1 and 3). Both the fused kernel and PidcProjection.
+    not contiguous (1 and 3) on dependent rows (the rank-revealing route). Both pidc_torque
+    and PidcProjection.
     """
-    D = 6
-    for passive in ([5], [1, 3]):
+    D = 7
+    for passive in ([6], [1, 3]):
         actuated = np.ones(D, bool)
         actuated[passive] = False
-        J = rng.normal(size=(2, D))
-        if passive == [5]:
-            J[:, 5] = 0.0  # the contact rows do not involve the passive joint: B = 0
+        J = rng.normal(size=(4, D))
+        if passive == [6]:
+            J[:, 6] = 0.0  # the contact rows do not involve the passive joint: B = 0
+        else:  # a dependent fourth row (rank 3 ≥ the span 1..3 of the passive joints): the
+            J[3] = J[0] + J[1]  # rank-revealing (LAPACK) route, not the fused kernel
         tau_u, tau_c = rng.normal(size=D), rng.normal(size=D)
         expected = reference_pidc(J, actuated, tau_u, tau_c)
         for tau in (
