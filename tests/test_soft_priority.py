@@ -306,3 +306,17 @@ def test_sigmoid_steepness_rule_and_default():
         PolicySelector(lam_a, [(1.0, lam_b)], "sigmoid", 0.0)
     default = PolicySelector(lam_a, [(1.0, lam_b)], "sigmoid")
     assert default.priorities_at(1.0 + np.log(9.0) / 60.0)[0] == pytest.approx(0.9, rel=1e-12)
+
+
+def test_overflowing_priorities_raise_instead_of_nan_torques(rng):
+    """λ = 1e308 (finite, allowed) overflows the weighted sum: an error, not inf/NaN torques.
+
+    NonFiniteOutputError on 'torque', from the compiled tick.
+    """
+    from systems.errors import NonFiniteOutputError
+
+    _, controller = _controller()
+    context = controller.CreateDefaultContext()
+    _fix(controller, context, _state(rng), np.full(len(LAMBDA), 1e308))
+    with pytest.raises(NonFiniteOutputError, match="torque"):
+        controller.get_torque_output_port().Eval(context)
