@@ -325,6 +325,18 @@ def test_eq_3_4_reaching_goal_components_from_the_logs_by_hand():
     assert result["t_end"] == pytest.approx(float(t[-1]), rel=1e-12)
     converged = result["at_rest"] and d_end <= scenario.reaching.converged_distance
     assert result["converged"] == converged and converged
+    # At rest but farther than a (tighter) converged distance: not converged.
+    tight = sp.with_goal(
+        load_scenario(
+            "planar3_reaching", ["logger.rerun=false", f"reaching.converged_distance={0.5 * d_end}"]
+        ),
+        base.controller.priorities,
+        goal,
+    )
+    built = sp.MakeSoftPriorityDiagram(tight)
+    simulator, error = sp.run_built(built, tight)
+    result = sp.goal_components(built, tight, simulator.get_context(), error)
+    assert result["at_rest"] and not result["converged"]
 
 
 def test_eq_3_5_cost_terms_from_the_logs_by_hand():
