@@ -826,3 +826,14 @@ def test_qr_basis_has_a_positive_diagonal_at_any_scale(rng):
         basis = P.qr_basis(J)
         R = np.asarray(basis.R)
         assert np.all(np.diag(R)[: basis.rank] > 0), scale
+
+
+def test_unknown_projector_kind_is_refused(rng):
+    """kind must be 'torque' or 'velocity'; any other name raises ValueError naming it.
+
+    Names sorting before and after them in the alphabet.
+    """
+    J = rng.normal(size=(2, 4))
+    for kind in ("acceleration", "wrench"):
+        with pytest.raises(ValueError, match=repr(kind)):
+            P.range_projector(J, kind=kind)
