@@ -829,7 +829,7 @@ def test_qr_basis_has_a_positive_diagonal_at_any_scale(rng):
 
 
 def test_unknown_projector_kind_is_refused(rng):
-    """kind must be 'torque' or 'velocity'; any other name raises ValueError naming it.
+    """Kind must be 'torque' or 'velocity'; any other name raises ValueError naming it.
 
     Names sorting before and after them in the alphabet.
     """
