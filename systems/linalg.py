@@ -154,9 +154,9 @@ def qr(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for j in range(k):
         x = R[j:, j]
         xv = values_of(x)
-        norm_x = np.sqrt(np.dot(x, x))
-        if np.linalg.norm(xv) == 0.0:
+        if np.linalg.norm(xv) == 0.0:  # nothing to reflect (and √0 would give inf derivatives)
             continue
+        norm_x = np.sqrt(np.dot(x, x))
         sign = 1.0 if xv[0] >= 0 else -1.0
         v = np.array(x, dtype=object)
         v[0] = v[0] + sign * norm_x

@@ -308,6 +308,8 @@ def test_sigmoid_steepness_rule_and_default():
     assert default.priorities_at(1.0 + np.log(9.0) / 60.0)[0] == pytest.approx(0.9, rel=1e-12)
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_overflowing_priorities_raise_instead_of_nan_torques(rng):
     """λ = 1e308 (finite, allowed) overflows the weighted sum: an error, not inf/NaN torques.
 
