@@ -95,6 +95,55 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    from pathlib import Path
+
+    from analysis import batch_compare, batch_run
+    from analysis.batch_suite import load_suite
+
+    if args.action == "run":
+        suite = load_suite(args.suite)
+        out = Path(args.out or f"out/batch/{suite.name}")
+        rows = batch_run.RunBatch(
+            suite,
+            out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            resume=args.resume,
+            progress=not args.no_progress,
+        )
+        counts = {
+            s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "diverged", "timeout")
+        }
+        print(
+            f"batch {suite.name}: {len(rows)} cases, "
+            + ", ".join(f"{v} {k}" for k, v in counts.items())
+        )
+        print(f"  wrote {out / batch_run.RESULTS}, {out / batch_run.PARQUET}")
+        return 0
+    if args.action == "show":
+        for row in batch_run.read_rows(Path(args.results)):
+            wall = f"{row['wall_time']:.2f} s" if row.get("wall_time") is not None else "-"
+            print(f"{row['case']:<28} {row['status']:<9} {wall:>9}  {row.get('error', '')}")
+        return 0
+    if args.action == "bless":
+        rows = batch_run.read_rows(Path(args.results))
+        suite = rows[0]["suite"] if rows else "unknown"
+        Path(args.to).write_text(batch_compare.bless_rows(rows, suite))
+        print(f"golden metrics of {len(rows)} cases written to {args.to}")
+        return 0
+    golden = batch_compare.load_golden(args.golden)
+    rows = batch_run.read_rows(Path(args.results))
+    comparisons = batch_compare.compare_rows(golden, rows, rtol=args.rtol, atol=args.atol)
+    print(batch_compare.format_comparison(comparisons, only_failures=not args.all))
+    report = Path(args.results)
+    report = (report if report.is_dir() else report.parent) / "report.md"
+    report.write_text(batch_compare.comparison_markdown(comparisons, args.golden, args.results))
+    failed = sum(not c.ok for c in comparisons)
+    print(f"{len(comparisons)} quantities checked, {failed} regression(s); wrote {report}")
+    return 1 if failed else 0
+
+
 def _cmd_bench(args) -> int:
     from analysis.bench import run_bench
 
@@ -162,6 +211,32 @@ def make_parser() -> argparse.ArgumentParser:
     learn.add_argument("--resume", action="store_true", help="continue an interrupted run")
     learn.add_argument("--no-progress", action="store_true", help="no progress bars")
     learn.set_defaults(func=_cmd_learn)
+
+    batch = sub.add_parser("batch", help="batch regression simulations (run, show, compare, bless)")
+    actions = batch.add_subparsers(dest="action", required=True)
+    run = actions.add_parser("run", help="run a suite (built-in name or YAML path)")
+    run.add_argument("suite")
+    run.add_argument("--workers", type=int, default=1, help="local worker processes")
+    run.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://host:port")
+    run.add_argument("--out", default=None, help="results folder (default out/batch/SUITE)")
+    run.add_argument("--resume", action="store_true", help="run only the cases not yet in --out")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    show = actions.add_parser("show", help="print a results table")
+    show.add_argument("results")
+    compare = actions.add_parser(
+        "compare", help="compare results with golden metrics (exit 1 on a regression)"
+    )
+    compare.add_argument("golden")
+    compare.add_argument("results")
+    compare.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance")
+    compare.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance")
+    compare.add_argument(
+        "--all", action="store_true", help="print every quantity, not only failures"
+    )
+    bless = actions.add_parser("bless", help="write the golden metrics of a results folder")
+    bless.add_argument("results")
+    bless.add_argument("--to", required=True, help="the golden YAML to write")
+    batch.set_defaults(func=_cmd_batch)
 
     analyze = sub.add_parser("analyze", help="analyses (stability-map)")
     analyze.add_argument("analysis", help="stability-map")

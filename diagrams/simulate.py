@@ -118,6 +118,54 @@ def _advance(simulator, duration: float, progress: bool):
     return simulator, time.perf_counter() - start
 
 
+def SimulateScenarioMetrics(
+    name: str,
+    *,
+    overrides=(),
+    duration: float | None = None,
+    rerun_path: str | Path | None = None,
+    progress: bool = False,
+    allow_unstable: bool = False,
+    config: str | Path | None = None,
+):
+    """Loads, builds and simulates scenario ``name``; its metrics without plots or files.
+
+    The core of :func:`RunSimulation` (which adds the figures and ``metrics.json``) and of the
+    batch runs (:mod:`analysis.batch_run`). ``rerun_path``: record there (None: no recording,
+    whatever the scenario's ``logger.rerun``).
+
+    Returns:
+        (entry, built, scenario, context, metrics): metrics is a plain dict with
+        ``wall_time`` [s], ``realtime_factor`` and, for metrics the run could not compute,
+        ``missing`` {key: why}.
+
+    Raises:
+        ConfigError, SimulationError: as :func:`RunSimulation`.
+    """
+    entry = get_scenario(name)
+    if rerun_path is None:
+        overrides = list(overrides) + ["logger.rerun=false"]
+    scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
+    if duration is not None:
+        scenario.duration = duration
+        ValidateScenario(scenario, allow_unstable=allow_unstable)
+    built = _build(entry, name, scenario, rerun_path=str(rerun_path) if rerun_path else None)
+    CheckInitialPositions(built, allow_unstable=allow_unstable)
+    simulator, wall = SimulateBuilt(built, scenario.duration, progress=progress)
+    if "rerun" in built.loggers:
+        built.loggers["rerun"].close()
+    context = simulator.get_context()
+    metrics = entry.metrics(built, scenario, context)
+    ended = f" (the run ended at t = {context.get_time():g} s)"
+    missing = {key: why + ended for key, why in getattr(metrics, "missing", {}).items()}
+    metrics = dict(metrics)
+    if missing:
+        metrics["missing"] = missing
+    metrics["wall_time"] = wall  # [s]
+    metrics["realtime_factor"] = context.get_time() / wall if wall > 0 else None
+    return entry, built, scenario, context, metrics
+
+
 def RunSimulation(
     name: str,
     *,
@@ -148,28 +196,19 @@ def RunSimulation(
         ConfigError: an invalid scenario value (named by its key), before anything is built.
         SimulationError: the integrator or the plant failed during the run.
     """
-    entry = get_scenario(name)
-    scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
-    if duration is not None:
-        scenario.duration = duration
-        ValidateScenario(scenario, allow_unstable=allow_unstable)
     out_dir = _out_dir(out, name)
     rerun_path = out_dir / "recording.rrd"
-    built = _build(entry, name, scenario, rerun_path=str(rerun_path))
-    CheckInitialPositions(built, allow_unstable=allow_unstable)
-    simulator, wall = SimulateBuilt(built, scenario.duration, progress=progress)
-    if "rerun" in built.loggers:
-        built.loggers["rerun"].close()
-    context = simulator.get_context()
-    metrics = entry.metrics(built, scenario, context)
-    ended = f" (the run ended at t = {context.get_time():g} s)"
-    missing = {key: why + ended for key, why in getattr(metrics, "missing", {}).items()}
-    metrics = dict(metrics)
-    if missing:
-        metrics["missing"] = missing
-    metrics["wall_time"] = wall  # [s]
+    entry, built, scenario, context, metrics = SimulateScenarioMetrics(
+        name,
+        overrides=overrides,
+        duration=duration,
+        rerun_path=rerun_path,
+        progress=progress,
+        allow_unstable=allow_unstable,
+        config=config,
+    )
+    missing = metrics.get("missing", {})
     simulated = context.get_time()  # [s] a stop rule may end the run early
-    metrics["realtime_factor"] = simulated / wall if wall > 0 else None
     figures = entry.plots(built, scenario, context, out_dir)
     metrics["files"] = {
         "recording": str(rerun_path) if rerun_path.exists() else None,
@@ -178,7 +217,7 @@ def RunSimulation(
     write_json(out_dir / "metrics.json", metrics)
     if not quiet:
         print(
-            f"scenario {name}: simulated {simulated:g} s in {wall:.2f} s "
+            f"scenario {name}: simulated {simulated:g} s in {metrics['wall_time']:.2f} s "
             f"(real-time factor {metrics['realtime_factor'] or float('inf'):.2f})"
             + (
                 f"; stopped early, of {scenario.duration:g} s"

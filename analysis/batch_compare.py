@@ -1,0 +1,142 @@
+"""Golden metrics: bless a batch's results, compare a batch against them.
+
+The golden file is YAML that diffs well in review: per case its status and its metrics, one
+per line, sorted, with the provenance it was produced with (``bless_rows``). ``compare_rows``
+checks every golden metric of every golden case: |now − golden| ≤ atol + rtol |golden|
+(two-sided), the case's status unchanged, nothing missing. The default tolerances
+(:data:`RTOL`, :data:`ATOL`) cover the spread between OpenBLAS kernels and runs measured on
+the ``regression`` suite (README, "Batch regression simulations").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+RTOL = 1e-6  # relative tolerance of a metric against its golden value
+ATOL = 1e-9  # absolute tolerance (metrics that are 0 in the golden run)
+
+
+@dataclass
+class Comparison:
+    """One checked quantity: a case's metric (or its status, ``metric="status"``)."""
+
+    case: str
+    metric: str
+    golden: object
+    now: object
+    tolerance: float | None
+    ok: bool
+
+    @property
+    def delta(self):
+        """Now − golden for two numbers, else None."""
+        if isinstance(self.golden, float) and isinstance(self.now, float):
+            return self.now - self.golden
+        return None
+
+
+def bless_rows(rows: list[dict], suite: str) -> str:
+    """The golden YAML text of a batch's rows (ok cases keep their metrics)."""
+    cases = {}
+    for row in sorted(rows, key=lambda r: r["case"]):
+        entry = {"scenario": row["scenario"], "status": row["status"]}
+        if row["status"] == "ok":
+            entry["metrics"] = {k: float(v) for k, v in sorted(row["metrics"].items())}
+        cases[row["case"]] = entry
+    provenance = rows[0].get("provenance", {}) if rows else {}
+    header = (
+        "# Golden metrics of a batch suite (primo batch bless); compared by primo batch compare.\n"
+    )
+    return header + yaml.safe_dump(
+        {"suite": suite, "provenance": provenance, "cases": cases},
+        sort_keys=False,
+        default_flow_style=False,
+        width=100,
+    )
+
+
+def load_golden(path: str | Path) -> dict:
+    """The golden YAML (``bless_rows``) as a dict."""
+    return yaml.safe_load(Path(path).read_text())
+
+
+def compare_rows(
+    golden: dict, rows: list[dict], *, rtol: float = RTOL, atol: float = ATOL
+) -> list[Comparison]:
+    """Every golden case and metric against the rows (see the module docstring)."""
+    by_case = {r["case"]: r for r in rows}
+    result = []
+    for case, entry in golden["cases"].items():
+        row = by_case.get(case)
+        status = row["status"] if row else "missing"
+        result.append(
+            Comparison(case, "status", entry["status"], status, None, status == entry["status"])
+        )
+        if row is None or entry["status"] != "ok" or status != "ok":
+            continue
+        for metric, value in entry.get("metrics", {}).items():
+            now = row["metrics"].get(metric)
+            value = float(value)
+            if not math.isfinite(value):  # ∞ (e.g. never settled) must stay the same ∞
+                ok = now is not None and (now == value or (math.isnan(value) and math.isnan(now)))
+                result.append(Comparison(case, metric, value, now, 0.0, ok))
+                continue
+            tolerance = atol + rtol * abs(value)
+            ok = now is not None and math.isfinite(now) and abs(now - value) <= tolerance
+            result.append(Comparison(case, metric, value, now, tolerance, ok))
+    return result
+
+
+def format_comparison(comparisons: list[Comparison], *, only_failures: bool = False) -> str:
+    """An aligned table: case, metric, golden, now, delta, tolerance, verdict."""
+    header = ("case", "metric", "golden", "now", "delta", "tolerance", "verdict")
+    lines = []
+    for c in comparisons:
+        if only_failures and c.ok:
+            continue
+
+        def fmt(x):
+            return f"{x:.6g}" if isinstance(x, float) else ("-" if x is None else str(x))
+
+        lines.append(
+            (
+                c.case,
+                c.metric,
+                fmt(c.golden),
+                fmt(c.now),
+                fmt(c.delta),
+                fmt(c.tolerance),
+                "ok" if c.ok else "REGRESSION",
+            )  # fmt: skip
+        )
+    widths = [max(len(h), *(len(line[i]) for line in lines)) if lines else len(h)
+              for i, h in enumerate(header)]  # fmt: skip
+    text = [" ".join(h.ljust(w) for h, w in zip(header, widths))]
+    text += [" ".join(v.ljust(w) for v, w in zip(line, widths)) for line in lines]
+    return "\n".join(text)
+
+
+def comparison_markdown(comparisons: list[Comparison], golden_path, results_path) -> str:
+    """report.md: the verdict, the counts and every checked quantity."""
+    failed = [c for c in comparisons if not c.ok]
+    lines = [
+        "# Batch comparison",
+        "",
+        f"golden `{golden_path}` vs results `{results_path}`: "
+        + ("**no regression**" if not failed else f"**{len(failed)} regression(s)**"),
+        f"({len(comparisons)} quantities checked)",
+        "",
+        "| case | metric | golden | now | delta | tolerance | verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in comparisons:
+        cells = [c.case, c.metric] + [
+            f"{x:.6g}" if isinstance(x, float) else ("-" if x is None else str(x))
+            for x in (c.golden, c.now, c.delta, c.tolerance)
+        ]
+        lines.append("| " + " | ".join(cells + ["ok" if c.ok else "**REGRESSION**"]) + " |")
+    return "\n".join(lines) + "\n"

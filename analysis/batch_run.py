@@ -1,0 +1,228 @@
+"""Running a batch suite: one row per case, written as cases finish, resumable.
+
+:func:`RunBatch` hands the cases of a :class:`~analysis.batch_suite.BatchSuite` to an
+evaluator of :mod:`analysis.parallel` (in-process, local worker processes or a Dask cluster).
+Each case runs :func:`run_case` in a worker: the scenario's metrics without plots or recording
+(:func:`diagrams.simulate.SimulateScenarioMetrics`). A case never stops the batch: its row says
+
+- ``ok``: simulated, metrics computed;
+- ``diverged``: the integrator or the plant failed (SimulationError); a metric may be ∞ in an
+  ``ok`` row (e.g. a settle time of a run too short to settle), compared as such;
+- ``failed``: any other exception (its type and message in ``error``, e.g. a bad override);
+- ``timeout``: over its ``timeout`` [s] of wall time (local runs: SIGALRM in the worker).
+
+Rows go to ``<out>/results.jsonl`` as they finish (one JSON line each, flushed): a killed batch
+keeps every finished case and ``resume=True`` runs only the others. At the end the rows are
+also written as Apache Parquet (``results.parquet``, pyarrow), one column per metric
+(``metric.<name>``). Every row carries the provenance: primo's git commit and dirty flag, the
+drake / numpy / python versions, the host and its CPU model.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from analysis.batch_suite import BatchCase, BatchSuite
+
+RESULTS = "results.jsonl"
+PARQUET = "results.parquet"
+REPO = Path(__file__).resolve().parents[1]
+
+
+class CaseTimeout(Exception):
+    """A case ran over its wall-time limit."""
+
+
+def provenance() -> dict:
+    """Primo's commit (and whether the tree is dirty), versions, host and CPU model."""
+    import numpy
+
+    from analysis.bench import cpu_model
+
+    def _version(package):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version(package)
+        except PackageNotFoundError:
+            return "unknown"
+
+    def git(*args):
+        try:
+            run = subprocess.run(
+                ["git", *args], cwd=REPO, capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return run.stdout.strip() if run.returncode == 0 else None
+
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {
+        "commit": git("rev-parse", "HEAD") or "unknown",
+        "dirty": bool(status) if status is not None else None,
+        "drake": _version("drake"),
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+        "host": platform.node(),
+        "cpu": cpu_model(),
+    }
+
+
+def _scalar_metrics(metrics: dict) -> dict:
+    """The numeric scalar metrics (lists, dicts and file paths are not compared)."""
+    out = {}
+    for key, value in metrics.items():
+        if isinstance(value, bool):
+            out[key] = float(value)
+        elif isinstance(value, (int, float)) and key not in ("wall_time", "realtime_factor"):
+            out[key] = float(value)
+    return out
+
+
+def run_case(case: dict) -> dict:
+    """Simulates one case (a :class:`BatchCase` as a dict) and returns its row (never raises)."""
+    from diagrams.simulate import SimulateScenarioMetrics
+    from systems.errors import SimulationError
+
+    row = {"case": case["id"], "scenario": case["scenario"], "overrides": case["overrides"]}
+    row.update(status="ok", error="", wall_time=None, realtime_factor=None, metrics={})
+    timeout = float(case.get("timeout") or 0.0)
+    alarm = timeout > 0 and threading.current_thread() is threading.main_thread()
+
+    def expired(signum, frame):
+        raise CaseTimeout(f"over the case's {timeout:g} s wall-time limit")
+
+    start = time.perf_counter()
+    previous = signal.signal(signal.SIGALRM, expired) if alarm else None
+    if alarm:
+        signal.setitimer(signal.ITIMER_REAL, timeout)
+    try:
+        *_, metrics = SimulateScenarioMetrics(
+            case["scenario"], overrides=case["overrides"], duration=case["duration"] or None
+        )
+        row["metrics"] = _scalar_metrics(metrics)
+        row["realtime_factor"] = metrics.get("realtime_factor")
+    except CaseTimeout as error:
+        row.update(status="timeout", error=str(error))
+    except SimulationError as error:
+        row.update(status="diverged", error=" ".join(str(error).split()))
+    except Exception as error:  # one bad case never stops the batch: it is reported
+        row.update(status="failed", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
+    finally:
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+    row["wall_time"] = time.perf_counter() - start
+    return row
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a results folder or file (JSONL journal; a line cut by a kill is skipped)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / RESULTS
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def write_parquet(rows: list[dict], path: Path) -> None:
+    """The rows as one Parquet table: flat columns, ``metric.<name>`` per metric."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    names = sorted({k for r in rows for k in r.get("metrics", {})})
+    flat = []
+    for r in rows:
+        item = {k: v for k, v in r.items() if k not in ("metrics", "overrides", "provenance")}
+        item["overrides"] = json.dumps(r.get("overrides", []))
+        item.update({f"provenance.{k}": v for k, v in r.get("provenance", {}).items()})
+        item.update({f"metric.{n}": r.get("metrics", {}).get(n) for n in names})
+        flat.append(item)
+    pq.write_table(pa.Table.from_pylist(flat), path)
+
+
+def RunBatch(
+    suite: BatchSuite,
+    out: str | Path,
+    *,
+    workers: int | None = 1,
+    scheduler=None,
+    resume: bool = False,
+    progress: bool = False,
+) -> list[dict]:
+    """Runs the suite's cases; returns all rows (the resumed ones too), in suite order.
+
+    Args:
+        suite: the cases.
+        out: the results folder (``results.jsonl``, ``results.parquet``).
+        workers: local worker processes (1: in-process); ignored with ``scheduler``.
+        scheduler: a Dask scheduler address (``tcp://host:port``) or ``distributed.Client``.
+        resume: keep the rows already in ``out`` and run only the missing cases; without it an
+            existing journal is an error (nothing is overwritten).
+        progress: a tqdm bar (cases done, failures).
+
+    Raises:
+        ConfigError: an existing journal without ``resume``, or bad evaluator options.
+    """
+    from analysis.parallel import make_evaluator
+    from systems.errors import ConfigError
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    journal = out / RESULTS
+    done: dict[str, dict] = {}
+    if journal.exists():
+        if not resume:
+            raise ConfigError(
+                f"{journal} exists: pass --resume to finish that batch, or another --out",
+                key="out",
+                value=str(out),
+            )
+        done = {r["case"]: r for r in read_rows(journal)}
+    origin = provenance()
+    cases = [c for c in suite.cases if c.id not in done]
+    tasks = [(_case_dict(c),) for c in cases]
+    bar = None
+    if progress and tasks:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), desc=f"batch {suite.name}", unit="case", disable=None)
+    failures = 0
+    with open(journal, "a") as handle, make_evaluator(workers=workers, scheduler=scheduler) as ev:
+        for _, row in ev.imap_unordered(run_case, tasks):
+            row.update(suite=suite.name, provenance=origin)
+            handle.write(json.dumps(row, allow_nan=True) + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+            done[row["case"]] = row
+            failures += row["status"] != "ok"
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failures=failures)
+    if bar is not None:
+        bar.close()
+    rows = [done[c.id] for c in suite.cases if c.id in done]
+    write_parquet(rows, out / PARQUET)
+    return rows
+
+
+def _case_dict(case: BatchCase) -> dict:
+    return {
+        "id": case.id,
+        "scenario": case.scenario,
+        "overrides": list(case.overrides),
+        "duration": case.duration,
+        "timeout": case.timeout,
+    }

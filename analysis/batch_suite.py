@@ -1,0 +1,115 @@
+"""Batch suites: typed YAML lists of simulation cases (``primo batch run SUITE``).
+
+A suite is a :class:`BatchSuite` loaded with ``yaml_load_typed`` (like the scenarios): a name,
+a description and its :class:`BatchCase` list, each a registered scenario with overrides and a
+duration. Built-in suites live in ``analysis/suites/<name>.yaml``; a path to a user's YAML
+works the same. ``regression`` runs every registered scenario for a short time (a test keeps it
+complete).
+
+Example (``analysis/suites/regression.yaml``)::
+
+    name: regression
+    description: every registered scenario, short
+    cases:
+    - {id: planar4_ghc, scenario: planar4_ghc, duration: 1.0}
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed needs real (not string) annotations.
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from diagrams.config import load_config
+from systems.errors import ConfigError
+
+SUITES = Path(__file__).resolve().parent / "suites"
+
+
+@dataclass
+class BatchCase:
+    """One simulation of a suite.
+
+    Attributes:
+        id: unique within the suite (the key of its results and golden metrics).
+        scenario: a registered scenario name (``primo list``).
+        overrides: ``key=value`` scenario overrides, as ``primo simulate --set``.
+        duration: simulated time [s]; 0 = the scenario's own.
+        timeout: wall-time limit of the case [s] (0: none); a case over it is ``timeout``.
+    """
+
+    id: str = ""
+    scenario: str = ""
+    overrides: list[str] = field(default_factory=list)
+    duration: float = 0.0
+    timeout: float = 0.0
+
+
+@dataclass
+class BatchSuite:
+    """A named list of cases (see the module docstring)."""
+
+    name: str = ""
+    description: str = ""
+    cases: list[BatchCase] = field(default_factory=list)
+
+
+def suite_names() -> list[str]:
+    """The built-in suites (``analysis/suites/*.yaml``)."""
+    return sorted(p.stem for p in SUITES.glob("*.yaml"))
+
+
+def load_suite(name_or_path) -> BatchSuite:
+    """A built-in suite by name, or a suite YAML by path; checked (:func:`check_suite`).
+
+    Raises:
+        ConfigError: no such suite or file, a YAML/type error, or an invalid case.
+    """
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = SUITES / f"{name_or_path}.yaml"
+        if not path.exists():
+            raise ConfigError(
+                f"unknown batch suite {str(name_or_path)!r}; built-in: {suite_names()} "
+                "(or give the path of a suite YAML)",
+                key="suite",
+                value=str(name_or_path),
+            )
+    if not path.exists():
+        raise ConfigError(f"batch suite file {str(path)!r} does not exist", key="suite")
+    return check_suite(load_config(BatchSuite, filename=path))  # typed, unknown keys named
+
+
+def check_suite(suite: BatchSuite) -> BatchSuite:
+    """Unique, non-empty case ids; registered scenarios; durations and timeouts finite ≥ 0.
+
+    Raises:
+        ConfigError: naming the case and the field.
+    """
+    from diagrams.registry import scenario_names
+
+    known = set(scenario_names())
+    if not suite.cases:
+        raise ConfigError(f"batch suite {suite.name!r} has no cases", key="cases")
+    seen: set[str] = set()
+    for k, case in enumerate(suite.cases):
+        where = f"cases[{k}]"
+        if not case.id:
+            raise ConfigError(f"{where}: a case needs an id", key=f"{where}.id")
+        if case.id in seen:
+            raise ConfigError(f"{where}: duplicate case id {case.id!r}", key=f"{where}.id")
+        seen.add(case.id)
+        if case.scenario not in known:
+            raise ConfigError(
+                f"case {case.id!r}: unknown scenario {case.scenario!r}; known: {sorted(known)}",
+                key=f"{where}.scenario",
+                value=case.scenario,
+            )
+        for key in ("duration", "timeout"):
+            value = getattr(case, key)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(
+                    f"case {case.id!r}: {key} must be a finite number >= 0 [s], got {value!r}",
+                    key=f"{where}.{key}",
+                    value=value,
+                )
+    return suite

@@ -1,0 +1,150 @@
+"""Batch regression simulations: suites, runs (one row per case, resumable), golden metrics."""
+
+import json
+
+import pytest
+import yaml
+
+from analysis import batch_compare, batch_run
+from analysis.batch_suite import BatchCase, BatchSuite, check_suite, load_suite
+from diagrams.cli import main
+from diagrams.registry import scenario_names
+from systems.errors import ConfigError
+
+MINI = BatchSuite(
+    name="mini",
+    cases=[
+        BatchCase(id="planar4", scenario="planar4_ghc", duration=0.3),
+        BatchCase(id="bad", scenario="planar4_ghc", duration=0.3, overrides=["nope=1"]),
+        BatchCase(id="lwr", scenario="lwr_joint_motion", duration=0.3),
+    ],
+)
+
+
+def test_regression_suite_has_every_registered_scenario():
+    """A scenario registered but missing from `regression` fails here (and vice versa)."""
+    suite = load_suite("regression")
+    assert sorted(c.scenario for c in suite.cases) == sorted(scenario_names())
+    assert all(0 < c.duration <= 1.0 for c in suite.cases)  # short: inside make test's budget
+
+
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        (BatchCase(id="", scenario="planar4_ghc"), "needs an id"),
+        (BatchCase(id="a", scenario="nope"), "unknown scenario 'nope'"),
+        (BatchCase(id="a", scenario="planar4_ghc", duration=-1.0), "duration must be"),
+        (BatchCase(id="a", scenario="planar4_ghc", timeout=float("nan")), "timeout must be"),
+    ],
+)
+def test_bad_cases_are_refused_by_name(case, match):
+    """Each invalid case field raises ConfigError naming the case and the key."""
+    with pytest.raises(ConfigError, match=match):
+        check_suite(BatchSuite(name="s", cases=[case]))
+
+
+def test_duplicate_ids_unknown_suites_and_keys_are_refused(tmp_path):
+    """Two cases with one id, an unknown suite name, an unknown YAML key: ConfigError."""
+    case = BatchCase(id="a", scenario="planar4_ghc")
+    with pytest.raises(ConfigError, match="duplicate case id 'a'"):
+        check_suite(BatchSuite(name="s", cases=[case, case]))
+    with pytest.raises(ConfigError, match="unknown batch suite 'nope'"):
+        load_suite("nope")
+    path = tmp_path / "s.yaml"
+    path.write_text("name: s\ncases:\n- {id: a, scenario: planar4_ghc, durations: 1}\n")
+    with pytest.raises(ConfigError, match="durations"):
+        load_suite(path)
+
+
+@pytest.fixture(scope="module")
+def mini_run(tmp_path_factory):
+    """The mini suite run once in-process: one ok planar4, one bad override, one ok lwr."""
+    out = tmp_path_factory.mktemp("batch")
+    return out, batch_run.RunBatch(MINI, out)
+
+
+def test_each_case_gets_a_row_and_a_bad_case_does_not_stop_the_batch(mini_run):
+    """Rows in suite order; the bad override is 'failed' with its ConfigError; provenance."""
+    out, rows = mini_run
+    assert [r["case"] for r in rows] == ["planar4", "bad", "lwr"]
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert "ConfigError" in rows[1]["error"] and "nope" in rows[1]["error"]
+    assert rows[2]["metrics"]["final_error"] > 0 and rows[2]["wall_time"] > 0
+    assert rows[0]["provenance"]["drake"] != "unknown" and len(rows[0]["provenance"]["commit"]) >= 7
+    journal = batch_run.read_rows(out)  # as they finished: the same three rows
+    assert sorted(r["case"] for r in journal) == sorted(r["case"] for r in rows)
+
+
+def test_results_are_parquet_with_a_column_per_metric(mini_run):
+    """results.parquet: one row per case, metric.<name> columns, the provenance columns."""
+    import pyarrow.parquet as pq
+
+    out, rows = mini_run
+    table = pq.read_table(out / batch_run.PARQUET).to_pylist()
+    assert [r["case"] for r in table] == ["planar4", "bad", "lwr"]
+    assert table[2]["metric.final_error"] == pytest.approx(rows[2]["metrics"]["final_error"])
+    assert table[1]["metric.final_error"] is None and table[0]["provenance.cpu"]
+
+
+def test_resume_runs_only_the_missing_cases(mini_run, tmp_path, monkeypatch):
+    """A journal cut after two cases (and a half-written line): --resume runs the third only.
+
+    Without --resume an existing journal is refused.
+    """
+    out, rows = mini_run
+    lines = (out / batch_run.RESULTS).read_text().splitlines()
+    kept = [line for line in lines if json.loads(line)["case"] != "lwr"]
+    (tmp_path / batch_run.RESULTS).write_text("\n".join(kept) + '\n{"case": "lw')
+    ran = []
+    original = batch_run.run_case
+    monkeypatch.setattr(
+        batch_run, "run_case", lambda case: ran.append(case["id"]) or original(case)
+    )
+    with pytest.raises(ConfigError, match="--resume"):
+        batch_run.RunBatch(MINI, tmp_path)
+    resumed = batch_run.RunBatch(MINI, tmp_path, resume=True)
+    assert ran == ["lwr"] and [r["status"] for r in resumed] == ["ok", "failed", "ok"]
+    assert resumed[2]["metrics"] == pytest.approx(rows[2]["metrics"], rel=1e-12)
+
+
+def test_a_case_over_its_time_limit_is_a_timeout():
+    """Timeout = 0.05 s on a 3 s simulation: status 'timeout', the batch goes on."""
+    slow = BatchCase(id="slow", scenario="lwr_joint_motion", duration=3.0, timeout=0.05)
+    row = batch_run.run_case(batch_run._case_dict(slow))
+    assert row["status"] == "timeout" and "0.05 s" in row["error"]
+
+
+def test_bless_then_compare_passes_and_a_moved_metric_fails(mini_run, tmp_path, capsys):
+    """Bless → compare is clean (exit 0); a moved golden value or a missing case is not.
+
+    A golden value moved by 1e-4 relative is a regression (exit 1), shown in the table and
+    report.md; so is a golden case missing from the results.
+    """
+    out, _ = mini_run
+    golden = tmp_path / "golden.yaml"
+    assert main(["batch", "bless", str(out), "--to", str(golden)]) == 0
+    assert main(["batch", "compare", str(golden), str(out)]) == 0
+    data = yaml.safe_load(golden.read_text())
+    data["cases"]["lwr"]["metrics"]["final_error"] *= 1 + 1e-4
+    data["cases"]["ghost"] = {"scenario": "planar4_ghc", "status": "ok", "metrics": {}}
+    golden.write_text(yaml.safe_dump(data))
+    capsys.readouterr()
+    assert main(["batch", "compare", str(golden), str(out)]) == 1
+    printed = capsys.readouterr().out
+    assert "final_error" in printed and "REGRESSION" in printed and "ghost" in printed
+    assert "2 regression(s)" in (out / "report.md").read_text()
+
+
+def test_compare_tolerance_is_atol_plus_rtol_times_the_golden_value():
+    """|now − golden| ≤ atol + rtol |golden|: inside passes, outside fails; ∞ must stay ∞."""
+    golden = {
+        "cases": {"c": {"scenario": "s", "status": "ok", "metrics": {"m": 2.0, "t": float("inf")}}}
+    }
+    row = {"case": "c", "status": "ok", "metrics": {"m": 2.0 + 1.9e-6, "t": float("inf")}}
+    result = batch_compare.compare_rows(golden, [row], rtol=1e-6, atol=0.0)
+    assert [c.ok for c in result] == [True, True, True]
+    row["metrics"]["m"] = 2.0 + 2.1e-6
+    row["metrics"]["t"] = 3.0
+    assert [c.ok for c in batch_compare.compare_rows(golden, [row], rtol=1e-6, atol=0.0)] == [
+        True, False, False
+    ]  # fmt: skip
