@@ -4,8 +4,11 @@ The golden file is YAML that diffs well in review: per case its status and its m
 per line, sorted, with the provenance it was produced with (``bless_rows``). ``compare_rows``
 checks every golden metric of every golden case: |now − golden| ≤ atol + rtol |golden|
 (two-sided), the case's status unchanged, nothing missing. The default tolerances
-(:data:`RTOL`, :data:`ATOL`) cover the spread between OpenBLAS kernels and runs measured on
-the ``regression`` suite (README, "Batch regression simulations").
+(:data:`RTOL`, :data:`ATOL`) cover the spread measured on the ``regression`` suite: its 315
+metrics were bit-identical on 1 and 2 workers, and under another OpenBLAS kernel (Prescott vs
+SkylakeX) 181 differed in their last bits, at most 7.3e-8 relative (a 6e-9 yaw error) and
+2e-16 absolute on residual-sized ones. Per-metric tolerances declared by the scenarios (issue
+13, item 3) are not there yet.
 """
 
 from __future__ import annotations

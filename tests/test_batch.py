@@ -148,3 +148,33 @@ def test_compare_tolerance_is_atol_plus_rtol_times_the_golden_value():
     assert [c.ok for c in batch_compare.compare_rows(golden, [row], rtol=1e-6, atol=0.0)] == [
         True, False, False
     ]  # fmt: skip
+
+
+def test_regression_suite_matches_its_golden_metrics(tmp_path):
+    """`primo batch run regression` (2 workers) matches analysis/golden/regression.yaml.
+
+    Every scenario ok, every golden metric within atol 1e-9 + rtol 1e-6 (the measured spread:
+    bit-identical on 1 and 2 workers, ≤ 7.3e-8 relative under another OpenBLAS kernel).
+
+    A change that moves a number fails here; bless the new values in their own commit
+    (`primo batch bless`) with the reason each number moved.
+    """
+    from pathlib import Path
+
+    golden = Path(__file__).resolve().parents[1] / "analysis" / "golden" / "regression.yaml"
+    assert (
+        main(
+            [
+                "batch",
+                "run",
+                "regression",
+                "--workers",
+                "2",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert main(["batch", "compare", str(golden), str(tmp_path)]) == 0
