@@ -29,7 +29,7 @@ import threading
 import time
 from pathlib import Path
 
-from analysis.batch_suite import BatchCase, BatchSuite
+from analysis.batch_suite import BatchSuite, Run, expand_cases
 
 RESULTS = "results.jsonl"
 PARQUET = "results.parquet"
@@ -92,6 +92,7 @@ def run_case(case: dict) -> dict:
     from systems.errors import SimulationError
 
     row = {"case": case["id"], "scenario": case["scenario"], "overrides": case["overrides"]}
+    row.update(sample=case.get("sample", 0), parameters=case.get("parameters", {}))
     row.update(status="ok", error="", wall_time=None, realtime_factor=None, metrics={})
     timeout = float(case.get("timeout") or 0.0)
     alarm = timeout > 0 and threading.current_thread() is threading.main_thread()
@@ -145,9 +146,11 @@ def write_parquet(rows: list[dict], path: Path) -> None:
     names = sorted({k for r in rows for k in r.get("metrics", {})})
     flat = []
     for r in rows:
-        item = {k: v for k, v in r.items() if k not in ("metrics", "overrides", "provenance")}
+        skip = ("metrics", "overrides", "provenance", "parameters")
+        item = {k: v for k, v in r.items() if k not in skip}
         item["overrides"] = json.dumps(r.get("overrides", []))
         item.update({f"provenance.{k}": v for k, v in r.get("provenance", {}).items()})
+        item.update({f"param.{k}": v for k, v in r.get("parameters", {}).items()})
         item.update({f"metric.{n}": r.get("metrics", {}).get(n) for n in names})
         flat.append(item)
     pq.write_table(pa.Table.from_pylist(flat), path)
@@ -162,7 +165,7 @@ def RunBatch(
     resume: bool = False,
     progress: bool = False,
 ) -> list[dict]:
-    """Runs the suite's cases; returns all rows (the resumed ones too), in suite order.
+    """Runs the suite's runs (:func:`~analysis.batch_suite.expand_cases`); all rows, in order.
 
     Args:
         suite: the cases.
@@ -192,8 +195,8 @@ def RunBatch(
             )
         done = {r["case"]: r for r in read_rows(journal)}
     origin = provenance()
-    cases = [c for c in suite.cases if c.id not in done]
-    tasks = [(_case_dict(c),) for c in cases]
+    runs = expand_cases(suite)
+    tasks = [(_run_dict(run),) for run in runs if run.id not in done]
     bar = None
     if progress and tasks:
         from tqdm import tqdm
@@ -213,16 +216,19 @@ def RunBatch(
                 bar.set_postfix(failures=failures)
     if bar is not None:
         bar.close()
-    rows = [done[c.id] for c in suite.cases if c.id in done]
+    rows = [done[run.id] for run in runs if run.id in done]
     write_parquet(rows, out / PARQUET)
     return rows
 
 
-def _case_dict(case: BatchCase) -> dict:
+def _run_dict(run: Run) -> dict:
+    """A run as the plain dict a worker receives (picklable, no Drake objects)."""
     return {
-        "id": case.id,
-        "scenario": case.scenario,
-        "overrides": list(case.overrides),
-        "duration": case.duration,
-        "timeout": case.timeout,
+        "id": run.id,
+        "scenario": run.case.scenario,
+        "overrides": list(run.overrides),
+        "duration": run.case.duration,
+        "timeout": run.case.timeout,
+        "sample": run.sample,
+        "parameters": dict(run.parameters),
     }

@@ -16,11 +16,22 @@ Example (``analysis/suites/regression.yaml``)::
 
 # No `from __future__ import annotations`: yaml_load_typed needs real (not string) annotations.
 import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from diagrams.config import load_config
+import pydrake.common.schema as schema
+from pydrake.common import RandomGenerator
+from pydrake.common.yaml import yaml_load_typed
+
 from systems.errors import ConfigError
+
+#: A random (or fixed) scalar parameter: Drake's stochastic schema types, e.g. in YAML
+#: ``!Uniform {min: 0.8, max: 1.2}``, ``!Gaussian {mean: 0, stddev: 0.1}``,
+#: ``!UniformDiscrete {values: [1, 2]}``, ``!Deterministic {value: 3}`` or a plain number.
+Distribution = typing.Union[
+    float, schema.Deterministic, schema.Gaussian, schema.Uniform, schema.UniformDiscrete
+]
 
 SUITES = Path(__file__).resolve().parent / "suites"
 
@@ -35,6 +46,10 @@ class BatchCase:
         overrides: ``key=value`` scenario overrides, as ``primo simulate --set``.
         duration: simulated time [s]; 0 = the scenario's own.
         timeout: wall-time limit of the case [s] (0: none); a case over it is ``timeout``.
+        parameters: scenario keys (dotted, as overrides) → :data:`Distribution`; each of the
+            ``samples`` runs draws them from a ``RandomGenerator(seed)`` (:func:`expand_cases`).
+        samples: runs of a case with parameters (ids ``<id>/000`` …).
+        seed: the generator's seed (the same seed gives the same draws on any machine).
     """
 
     id: str = ""
@@ -42,6 +57,9 @@ class BatchCase:
     overrides: list[str] = field(default_factory=list)
     duration: float = 0.0
     timeout: float = 0.0
+    parameters: typing.Dict[str, Distribution] = field(default_factory=dict)
+    samples: int = 1
+    seed: int = 0
 
 
 @dataclass
@@ -76,7 +94,11 @@ def load_suite(name_or_path) -> BatchSuite:
             )
     if not path.exists():
         raise ConfigError(f"batch suite file {str(path)!r} does not exist", key="suite")
-    return check_suite(load_config(BatchSuite, filename=path))  # typed, unknown keys named
+    try:  # Drake's typed loader: the !Uniform … tags, unknown keys and wrong types refused
+        suite = yaml_load_typed(schema=BatchSuite, filename=str(path), defaults=BatchSuite())
+    except (RuntimeError, AssertionError, TypeError, ValueError) as error:
+        raise ConfigError(f"batch suite {str(path)!r}: {' '.join(str(error).split())}") from None
+    return check_suite(suite)
 
 
 def check_suite(suite: BatchSuite) -> BatchSuite:
@@ -104,6 +126,12 @@ def check_suite(suite: BatchSuite) -> BatchSuite:
                 key=f"{where}.scenario",
                 value=case.scenario,
             )
+        if case.samples < 1 or (case.samples > 1 and not case.parameters):
+            raise ConfigError(
+                f"case {case.id!r}: samples must be >= 1, and > 1 only with parameters",
+                key=f"{where}.samples",
+                value=case.samples,
+            )
         for key in ("duration", "timeout"):
             value = getattr(case, key)
             if not (math.isfinite(value) and value >= 0):
@@ -113,3 +141,39 @@ def check_suite(suite: BatchSuite) -> BatchSuite:
                     value=value,
                 )
     return suite
+
+
+@dataclass
+class Run:
+    """One simulation of a case: its id, overrides with the drawn values, and those values."""
+
+    id: str
+    case: BatchCase
+    overrides: list[str]
+    parameters: dict
+    sample: int
+
+
+def expand_cases(suite: BatchSuite) -> list[Run]:
+    """The runs of the suite: one per case, ``samples`` per case with parameters.
+
+    The draws come from ``RandomGenerator(case.seed)``, parameter by parameter in the YAML's
+    order, sample after sample, before anything runs: the same suite gives the same runs on
+    one worker, several, or a cluster.
+    """
+    runs = []
+    for case in suite.cases:
+        if not case.parameters:
+            runs.append(Run(case.id, case, list(case.overrides), {}, 0))
+            continue
+        generator = RandomGenerator(case.seed)
+        for k in range(case.samples):
+            drawn = {
+                key: float(value)
+                if isinstance(value, (int, float))
+                else float(value.Sample(generator))
+                for key, value in case.parameters.items()
+            }
+            overrides = list(case.overrides) + [f"{key}={value!r}" for key, value in drawn.items()]
+            runs.append(Run(f"{case.id}/{k:03d}", case, overrides, drawn, k))
+    return runs

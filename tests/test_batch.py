@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from analysis import batch_compare, batch_run
-from analysis.batch_suite import BatchCase, BatchSuite, check_suite, load_suite
+from analysis.batch_suite import BatchCase, BatchSuite, check_suite, expand_cases, load_suite
 from diagrams.cli import main
 from diagrams.registry import scenario_names
 from systems.errors import ConfigError
@@ -110,7 +110,7 @@ def test_resume_runs_only_the_missing_cases(mini_run, tmp_path, monkeypatch):
 def test_a_case_over_its_time_limit_is_a_timeout():
     """Timeout = 0.05 s on a 3 s simulation: status 'timeout', the batch goes on."""
     slow = BatchCase(id="slow", scenario="lwr_joint_motion", duration=3.0, timeout=0.05)
-    row = batch_run.run_case(batch_run._case_dict(slow))
+    row = batch_run.run_case(batch_run._run_dict(expand_cases(BatchSuite(cases=[slow]))[0]))
     assert row["status"] == "timeout" and "0.05 s" in row["error"]
 
 
@@ -178,3 +178,60 @@ def test_regression_suite_matches_its_golden_metrics(tmp_path):
         == 0
     )
     assert main(["batch", "compare", str(golden), str(tmp_path)]) == 0
+
+
+SAMPLED_YAML = """
+name: sampled
+cases:
+- id: segment
+  scenario: lwr_joint_motion
+  duration: 0.3
+  parameters: {motion.segment_duration: !Uniform {min: 0.6, max: 1.0}}
+  samples: 3
+  seed: 5
+"""
+
+
+def test_random_parameters_are_drawn_from_the_seed_before_running(tmp_path):
+    """!Uniform parameters: three runs with Drake's draws from RandomGenerator(5), in order.
+
+    The ids are segment/000…002; the values (checked with an independent generator here) go
+    into the runs' overrides.
+    """
+    import pydrake.common.schema as schema
+    from pydrake.common import RandomGenerator
+
+    path = tmp_path / "sampled.yaml"
+    path.write_text(SAMPLED_YAML)
+    runs = expand_cases(load_suite(path))
+    generator = RandomGenerator(5)
+    expected = [schema.Uniform(min=0.6, max=1.0).Sample(generator) for _ in range(3)]
+    assert [r.id for r in runs] == ["segment/000", "segment/001", "segment/002"]
+    assert [r.parameters["motion.segment_duration"] for r in runs] == expected
+    assert runs[1].overrides == [f"motion.segment_duration={expected[1]!r}"]
+    assert len(set(expected)) == 3 and all(0.6 <= v <= 1.0 for v in expected)
+
+
+def test_same_suite_same_seed_same_numbers_on_1_2_workers_and_dask(tmp_path):
+    """1 worker, 2 local workers, a 2-worker Dask LocalCluster: the same rows.
+
+    The same parameters and bit-identical metrics (wall-time columns aside).
+    """
+    pytest.importorskip("distributed")
+    from analysis.parallel import local_cluster
+
+    path = tmp_path / "sampled.yaml"
+    path.write_text(SAMPLED_YAML)
+    suite = load_suite(path)
+    results = [
+        batch_run.RunBatch(suite, tmp_path / "one", workers=1),
+        batch_run.RunBatch(suite, tmp_path / "two", workers=2),
+    ]
+    with local_cluster(2) as cluster:
+        results.append(
+            batch_run.RunBatch(suite, tmp_path / "dask", scheduler=cluster.scheduler_address)
+        )
+    reference = [(r["case"], r["parameters"], r["metrics"], r["status"]) for r in results[0]]
+    assert all(r[3] == "ok" for r in reference) and len(reference) == 3
+    for rows in results[1:]:
+        assert [(r["case"], r["parameters"], r["metrics"], r["status"]) for r in rows] == reference
