@@ -21,6 +21,7 @@ drake / numpy / python versions, the host and its CPU model.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import signal
@@ -94,6 +95,7 @@ def run_case(case: dict) -> dict:
     row = {"case": case["id"], "scenario": case["scenario"], "overrides": case["overrides"]}
     row.update(sample=case.get("sample", 0), parameters=case.get("parameters", {}))
     row.update(status="ok", error="", wall_time=None, realtime_factor=None, metrics={})
+    row.update(success=False, unmet=[])
     timeout = float(case.get("timeout") or 0.0)
     alarm = timeout > 0 and threading.current_thread() is threading.main_thread()
 
@@ -110,6 +112,13 @@ def run_case(case: dict) -> dict:
         )
         row["metrics"] = _scalar_metrics(metrics)
         row["realtime_factor"] = metrics.get("realtime_factor")
+        failed = [
+            c["metric"]
+            for c in case.get("success", [])
+            if not (c["min"] <= row["metrics"].get(c["metric"], math.nan) <= c["max"])
+        ]
+        row["success"] = not failed
+        row["unmet"] = failed
     except CaseTimeout as error:
         row.update(status="timeout", error=str(error))
     except SimulationError as error:
@@ -231,4 +240,36 @@ def _run_dict(run: Run) -> dict:
         "timeout": run.case.timeout,
         "sample": run.sample,
         "parameters": dict(run.parameters),
+        "success": [{"metric": c.metric, "min": c.min, "max": c.max} for c in run.case.success],
+    }
+
+
+def study(rows: list[dict], case_id: str) -> dict:
+    """Success rate of a sampled case's runs with its 95 % Wilson interval, and the worst run.
+
+    A run succeeds when its status is ``ok`` and every criterion holds. ``first_failure``: the
+    first failed run's id, drawn parameters, status and unmet criteria (None if all succeed).
+    """
+    from analysis.metrics import wilson_interval
+
+    runs = [r for r in rows if r["case"].split("/")[0] == case_id]
+    successes = sum(bool(r.get("success")) and r["status"] == "ok" for r in runs)
+    low, high = wilson_interval(successes, len(runs))
+    failures = [r for r in runs if not (r.get("success") and r["status"] == "ok")]
+    return {
+        "case": case_id,
+        "runs": len(runs),
+        "successes": successes,
+        "rate": successes / len(runs) if runs else math.nan,
+        "wilson95": (low, high),
+        "first_failure": (
+            {
+                "run": failures[0]["case"],
+                "parameters": failures[0].get("parameters", {}),
+                "status": failures[0]["status"],
+                "unmet": failures[0].get("unmet", []),
+            }
+            if failures
+            else None
+        ),  # fmt: skip
     }

@@ -37,6 +37,15 @@ SUITES = Path(__file__).resolve().parent / "suites"
 
 
 @dataclass
+class Criterion:
+    """A success condition on one metric of a run: ``min <= metric <= max``."""
+
+    metric: str = ""
+    min: float = -math.inf
+    max: float = math.inf
+
+
+@dataclass
 class BatchCase:
     """One simulation of a suite.
 
@@ -50,6 +59,8 @@ class BatchCase:
             ``samples`` runs draws them from a ``RandomGenerator(seed)`` (:func:`expand_cases`).
         samples: runs of a case with parameters (ids ``<id>/000`` …).
         seed: the generator's seed (the same seed gives the same draws on any machine).
+        success: conditions a run must meet to count as a success (besides status ``ok``);
+            a study reports the success rate over its samples (:func:`analysis.batch_run.study`).
     """
 
     id: str = ""
@@ -60,6 +71,7 @@ class BatchCase:
     parameters: typing.Dict[str, Distribution] = field(default_factory=dict)
     samples: int = 1
     seed: int = 0
+    success: typing.List[Criterion] = field(default_factory=list)
 
 
 @dataclass

@@ -122,9 +122,22 @@ def _cmd_batch(args) -> int:
         print(f"  wrote {out / batch_run.RESULTS}, {out / batch_run.PARQUET}")
         return 0
     if args.action == "show":
-        for row in batch_run.read_rows(Path(args.results)):
+        rows = batch_run.read_rows(Path(args.results))
+        for row in rows:
             wall = f"{row['wall_time']:.2f} s" if row.get("wall_time") is not None else "-"
             print(f"{row['case']:<28} {row['status']:<9} {wall:>9}  {row.get('error', '')}")
+        for case in sorted({r["case"].split("/")[0] for r in rows if "/" in r["case"]}):
+            s = batch_run.study(rows, case)
+            low, high = s["wilson95"]
+            rate = f"{100 * s['rate']:.1f} %"
+            interval = f"{100 * low:.1f}–{100 * high:.1f} %"
+            print(
+                f"study {case}: {s['successes']}/{s['runs']} succeeded ({rate}, 95 % Wilson {interval})"
+            )
+            if s["first_failure"]:
+                f = s["first_failure"]
+                print(f"  first failure {f['run']}: {f['status']}, unmet {f['unmet']}")
+                print(f"    parameters {f['parameters']}")
         return 0
     if args.action == "bless":
         rows = batch_run.read_rows(Path(args.results))

@@ -235,3 +235,38 @@ def test_same_suite_same_seed_same_numbers_on_1_2_workers_and_dask(tmp_path):
     assert all(r[3] == "ok" for r in reference) and len(reference) == 3
     for rows in results[1:]:
         assert [(r["case"], r["parameters"], r["metrics"], r["status"]) for r in rows] == reference
+
+
+def test_wilson_interval_equals_scipys():
+    """The 95 % Wilson score interval against scipy's binomtest(...).proportion_ci (1e-12)."""
+    from scipy.stats import binomtest
+
+    from analysis.metrics import wilson_interval
+
+    for k, n in ((45, 50), (50, 50), (0, 50), (7, 13), (1, 1)):
+        expected = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        low, high = wilson_interval(k, n)
+        assert low == pytest.approx(expected.low, abs=1e-12)
+        assert high == pytest.approx(expected.high, abs=1e-12)
+
+
+def test_success_criteria_and_the_study_summary(tmp_path):
+    """Criteria on metrics decide each run's success; the study counts them.
+
+    With the Wilson interval, and the first failure named with its drawn parameters and unmet
+    criterion.
+    """
+    path = tmp_path / "study.yaml"
+    path.write_text(
+        SAMPLED_YAML
+        + "  success:\n  - {metric: final_error, max: 1.0e+9}\n  - {metric: duration, min: 0.31}\n"
+    )
+    rows = batch_run.RunBatch(load_suite(path), tmp_path / "out")
+    assert all(r["status"] == "ok" and not r["success"] for r in rows)  # duration 0.3 < 0.31
+    assert rows[0]["unmet"] == ["duration"]
+    summary = batch_run.study(rows, "segment")
+    assert (summary["runs"], summary["successes"], summary["rate"]) == (3, 0, 0.0)
+    assert summary["wilson95"][1] == pytest.approx(0.5614970317550454, rel=1e-9)  # 0/3
+    first = summary["first_failure"]
+    assert first["run"] == "segment/000" and first["unmet"] == ["duration"]
+    assert first["parameters"] == rows[0]["parameters"]
