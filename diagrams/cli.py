@@ -131,9 +131,8 @@ def _cmd_batch(args) -> int:
             low, high = s["wilson95"]
             rate = f"{100 * s['rate']:.1f} %"
             interval = f"{100 * low:.1f}–{100 * high:.1f} %"
-            print(
-                f"study {case}: {s['successes']}/{s['runs']} succeeded ({rate}, 95 % Wilson {interval})"
-            )
+            count = f"{s['successes']}/{s['runs']}"
+            print(f"study {case}: {count} succeeded ({rate}, 95 % Wilson {interval})")
             if s["first_failure"]:
                 f = s["first_failure"]
                 print(f"  first failure {f['run']}: {f['status']}, unmet {f['unmet']}")
