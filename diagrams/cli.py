@@ -103,7 +103,7 @@ def _cmd_batch(args) -> int:
 
     if args.action == "run":
         suite = load_suite(args.suite)
-        out = Path(args.out or f"out/batch/{suite.name}")
+        out = Path(_batch_out(args))
         rows = batch_run.RunBatch(
             suite,
             out,
@@ -325,7 +325,27 @@ def _interrupted(args) -> str:
             f"primo: interrupted; {done} finished roll-outs are kept in {results}; continue "
             f"with: primo learn {args.experiment} --resume --out {out}"
         )
+    if getattr(args, "command", None) == "batch" and getattr(args, "action", None) == "run":
+        out = _batch_out(args)
+        results = os.path.join(out, "results.jsonl")
+        done = 0
+        if os.path.exists(results):
+            with open(results) as handle:
+                done = sum(1 for line in handle if line.strip())
+        return (
+            f"primo: interrupted; {done} finished cases are kept in {results}; continue "
+            f"with: primo batch run {args.suite} --resume --out {out}"
+        )
     return "primo: interrupted"
+
+
+def _batch_out(args) -> str:
+    """The results folder of ``primo batch run``: --out, else out/batch/<suite name>."""
+    if args.out:
+        return str(args.out)
+    from analysis.batch_suite import load_suite
+
+    return f"out/batch/{load_suite(args.suite).name}"
 
 
 def main(argv=None) -> int:

@@ -270,3 +270,49 @@ def test_success_criteria_and_the_study_summary(tmp_path):
     first = summary["first_failure"]
     assert first["run"] == "segment/000" and first["unmet"] == ["duration"]
     assert first["parameters"] == rows[0]["parameters"]
+
+
+def test_ctrl_c_keeps_the_finished_cases_and_resume_finishes(tmp_path):
+    """SIGINT to `primo batch run` after its first case: exit 130 and how to continue.
+
+    One line says how many cases are kept and gives the command; that command runs the rest.
+    """
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    suite = tmp_path / "three.yaml"
+    suite.write_text(
+        "name: three\ncases:\n"
+        + "".join(
+            f"- {{id: c{k}, scenario: lwr_joint_motion, duration: {d}}}\n"
+            for k, d in enumerate((0.2, 6.0, 0.2))
+        )
+    )
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "diagrams", "batch", "run", str(suite), "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(repo), "OPENBLAS_NUM_THREADS": "1"}
+    child = subprocess.Popen(
+        command + ["--no-progress"], cwd=repo, env=env, stderr=subprocess.PIPE, text=True
+    )
+    journal = out / batch_run.RESULTS
+    deadline = time.monotonic() + 300  # a hang guard, no speed claim
+    while time.monotonic() < deadline and child.poll() is None:
+        if journal.exists() and len(journal.read_text().splitlines()) >= 1:
+            break
+        time.sleep(0.05)
+    time.sleep(0.5)  # now inside the 6 s case
+    child.send_signal(signal.SIGINT)
+    _, err = child.communicate(timeout=120)
+    assert child.returncode == 130, err
+    assert "1 finished cases are kept" in err and "--resume" in err
+    assert [r["case"] for r in batch_run.read_rows(out)] == ["c0"]
+    resumed = subprocess.run(
+        command + ["--resume", "--no-progress"], cwd=repo, env=env, capture_output=True, text=True
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert sorted(r["case"] for r in batch_run.read_rows(out)) == ["c0", "c1", "c2"]
