@@ -26,12 +26,32 @@ from pydrake.common.yaml import yaml_load_typed
 
 from systems.errors import ConfigError
 
-#: A random (or fixed) scalar parameter: Drake's stochastic schema types, e.g. in YAML
+#: A random (or fixed) parameter: Drake's stochastic schema types, e.g. in YAML
 #: ``!Uniform {min: 0.8, max: 1.2}``, ``!Gaussian {mean: 0, stddev: 0.1}``,
-#: ``!UniformDiscrete {values: [1, 2]}``, ``!Deterministic {value: 3}`` or a plain number.
+#: ``!UniformDiscrete {values: [1, 2]}``, ``!Deterministic {value: 3}``, a plain number, or a
+#: vector: ``!UniformVector {min: [-1, -1, 0], max: [1, 1, 0]}``, ``!GaussianVector``,
+#: ``!DeterministicVector`` (the override then sets a list).
 Distribution = typing.Union[
-    float, schema.Deterministic, schema.Gaussian, schema.Uniform, schema.UniformDiscrete
+    float,
+    schema.Deterministic,
+    schema.Gaussian,
+    schema.Uniform,
+    schema.UniformDiscrete,
+    schema.UniformVectorX,
+    schema.GaussianVectorX,
+    schema.DeterministicVectorX,
 ]
+
+
+def _draw(value, generator):
+    """One draw of a parameter: a float, or a list of floats for a vector distribution."""
+    if isinstance(value, (int, float)):
+        return float(value)
+    sample = value.Sample(generator)
+    if hasattr(sample, "shape") and getattr(sample, "ndim", 0) > 0:
+        return [float(x) for x in sample]
+    return float(sample)
+
 
 SUITES = Path(__file__).resolve().parent / "suites"
 
@@ -180,12 +200,7 @@ def expand_cases(suite: BatchSuite) -> list[Run]:
             continue
         generator = RandomGenerator(case.seed)
         for k in range(case.samples):
-            drawn = {
-                key: float(value)
-                if isinstance(value, (int, float))
-                else float(value.Sample(generator))
-                for key, value in case.parameters.items()
-            }
+            drawn = {key: _draw(value, generator) for key, value in case.parameters.items()}
             overrides = list(case.overrides) + [f"{key}={value!r}" for key, value in drawn.items()]
             runs.append(Run(f"{case.id}/{k:03d}", case, overrides, drawn, k))
     return runs
