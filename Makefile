@@ -25,7 +25,7 @@ NUMERICS_TESTS := tests/test_contact.py tests/test_contact_qp.py tests/test_proj
 	tests/test_dynghc.py tests/test_pidc.py tests/test_pidc_fast.py tests/test_linalg.py \
 	tests/test_kinematic_forest.py tests/test_linearization.py tests/test_objectives.py
 
-.PHONY: demo test test-slow test-cpus bench lint lock mutation clean
+.PHONY: demo test test-slow test-cpus bench lint lock mutation regress-full clean
 
 $(VENV)/.installed: pyproject.toml requirements.lock
 	@test -n "$(PYTHON312)" || (echo "error: python3.12 not found (drake 1.58 needs Python >= 3.12)" >&2; exit 1)
@@ -59,6 +59,11 @@ test-cpus: $(VENV)/.installed
 		echo "primo: OPENBLAS_CORETYPE=$$kernel"; \
 		OPENBLAS_CORETYPE=$$kernel OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider $(NUMERICS_TESTS); \
 	done
+
+# The full-length suite against its golden metrics (the regression suite runs in `make test`).
+regress-full: $(VENV)/.installed
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/primo batch run full --workers 2 --out out/batch/full
+	$(VENV)/bin/primo batch compare analysis/golden/full.yaml out/batch/full
 
 bench: $(VENV)/.installed
 	$(VENV)/bin/primo bench

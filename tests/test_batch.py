@@ -21,11 +21,14 @@ MINI = BatchSuite(
 )
 
 
-def test_regression_suite_has_every_registered_scenario():
-    """A scenario registered but missing from `regression` fails here (and vice versa)."""
+def test_regression_and_full_suites_have_every_registered_scenario():
+    """A scenario registered but missing from `regression` or `full` fails here (and vice versa)."""
     suite = load_suite("regression")
     assert sorted(c.scenario for c in suite.cases) == sorted(scenario_names())
     assert all(0 < c.duration <= 1.0 for c in suite.cases)  # short: inside make test's budget
+    full = load_suite("full")
+    assert sorted(c.scenario for c in full.cases) == sorted(scenario_names())
+    assert all(c.duration == 0.0 for c in full.cases)  # each scenario's own (full) length
 
 
 @pytest.mark.parametrize(
