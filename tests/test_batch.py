@@ -319,3 +319,93 @@ def test_ctrl_c_keeps_the_finished_cases_and_resume_finishes(tmp_path):
     )
     assert resumed.returncode == 0, resumed.stderr
     assert sorted(r["case"] for r in batch_run.read_rows(out)) == ["c0", "c1", "c2"]
+
+
+def test_a_killed_dask_worker_loses_no_case(tmp_path):
+    """A real loopback cluster loses no case when a worker is killed mid-batch.
+
+    `dask scheduler` and two `dask worker` processes; one worker is killed (SIGKILL, by its
+    PID, with its nanny) after the first finished case. Dask reruns its cases on the other,
+    and every case ends in the journal exactly once, ok.
+    """
+    pytest.importorskip("distributed")
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    dask = str(Path(sys.executable).with_name("dask"))
+    repo = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(repo), "OPENBLAS_NUM_THREADS": "1"}
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=tmp_path)
+    scheduler = subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet
+    )
+    workers = [
+        subprocess.Popen(
+            [dask, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+            **quiet,
+        )
+        for _ in range(2)
+    ]
+    suite = BatchSuite(
+        name="cluster",
+        cases=[BatchCase(id=f"c{k}", scenario="lwr_joint_motion", duration=1.5) for k in range(6)],
+    )
+    journal = tmp_path / "out" / batch_run.RESULTS
+    import threading
+
+    killed = {}
+
+    def kill_one_worker():
+        deadline = time.monotonic() + 300  # a hang guard only
+        while time.monotonic() < deadline and not (journal.exists() and journal.read_text()):
+            time.sleep(0.05)
+        children = _children(workers[0].pid)  # the nanny's worker process
+        os.kill(workers[0].pid, signal.SIGKILL)
+        for child in children:
+            os.kill(child, signal.SIGKILL)
+        killed["rows_done"] = len(journal.read_text().splitlines())
+        killed["dead"] = workers[0].wait(timeout=30) is not None
+
+    try:
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+            killer = threading.Thread(target=kill_one_worker)
+            killer.start()
+            rows = batch_run.RunBatch(suite, tmp_path / "out", scheduler=client)
+            killer.join()
+    finally:
+        for process in [*workers, scheduler]:
+            if process.poll() is None:
+                process.kill()
+            process.wait(timeout=30)
+    assert killed["dead"] and 0 < killed["rows_done"] < 6  # killed while cases were left
+    journaled = [r["case"] for r in batch_run.read_rows(tmp_path / "out")]
+    assert sorted(journaled) == [f"c{k}" for k in range(6)]  # each case once, none lost
+    assert [r["status"] for r in rows] == ["ok"] * 6
+
+
+def _children(pid: int) -> list[int]:
+    """The PIDs of a process's children (Linux /proc), for killing a nanny's worker."""
+    import os
+
+    children = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as handle:
+                    if int(handle.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        children.append(int(entry))
+            except (OSError, ValueError, IndexError):
+                continue
+    return children
