@@ -37,6 +37,10 @@ PARQUET = "results.parquet"
 REPO = Path(__file__).resolve().parents[1]
 
 
+#: Per-run timings, kept in the row's own columns (not metrics: they are not compared).
+TIMINGS = ("wall_time", "build_time", "realtime_factor")
+
+
 class CaseTimeout(Exception):
     """A case ran over its wall-time limit."""
 
@@ -82,7 +86,7 @@ def _scalar_metrics(metrics: dict) -> dict:
     for key, value in metrics.items():
         if isinstance(value, bool):
             out[key] = float(value)
-        elif isinstance(value, (int, float)) and key not in ("wall_time", "realtime_factor"):
+        elif isinstance(value, (int, float)) and key not in TIMINGS:
             out[key] = float(value)
     return out
 
@@ -112,6 +116,8 @@ def run_case(case: dict) -> dict:
         )
         row["metrics"] = _scalar_metrics(metrics)
         row["realtime_factor"] = metrics.get("realtime_factor")
+        row["build_time"] = metrics.get("build_time")  # [s]
+        row["simulate_time"] = metrics.get("wall_time")  # [s]
         failed = [
             c["metric"]
             for c in case.get("success", [])

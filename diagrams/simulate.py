@@ -136,7 +136,8 @@ def SimulateScenarioMetrics(
 
     Returns:
         (entry, built, scenario, context, metrics): metrics is a plain dict with
-        ``wall_time`` [s], ``realtime_factor`` and, for metrics the run could not compute,
+        ``wall_time`` [s] (simulating), ``build_time`` [s], ``realtime_factor`` and, for metrics the
+        run could not compute,
         ``missing`` {key: why}.
 
     Raises:
@@ -149,8 +150,10 @@ def SimulateScenarioMetrics(
     if duration is not None:
         scenario.duration = duration
         ValidateScenario(scenario, allow_unstable=allow_unstable)
+    start = time.perf_counter()
     built = _build(entry, name, scenario, rerun_path=str(rerun_path) if rerun_path else None)
     CheckInitialPositions(built, allow_unstable=allow_unstable)
+    build_time = time.perf_counter() - start  # [s] building the diagram (the batch overhead)
     simulator, wall = SimulateBuilt(built, scenario.duration, progress=progress)
     if "rerun" in built.loggers:
         built.loggers["rerun"].close()
@@ -161,7 +164,8 @@ def SimulateScenarioMetrics(
     metrics = dict(metrics)
     if missing:
         metrics["missing"] = missing
-    metrics["wall_time"] = wall  # [s]
+    metrics["wall_time"] = wall  # [s] simulating
+    metrics["build_time"] = build_time  # [s]
     metrics["realtime_factor"] = context.get_time() / wall if wall > 0 else None
     return entry, built, scenario, context, metrics
 
