@@ -41,6 +41,15 @@ REPO = Path(__file__).resolve().parents[1]
 TIMINGS = ("wall_time", "build_time", "realtime_factor")
 
 
+_INTERRUPTED = False  # set by the batch's SIGINT handler (in-process cases re-raise it)
+
+
+def _on_sigint(signum, frame):
+    global _INTERRUPTED
+    _INTERRUPTED = True
+    raise KeyboardInterrupt
+
+
 class CaseTimeout(Exception):
     """A case ran over its wall-time limit."""
 
@@ -103,7 +112,13 @@ def run_case(case: dict) -> dict:
     timeout = float(case.get("timeout") or 0.0)
     alarm = timeout > 0 and threading.current_thread() is threading.main_thread()
 
+    expired_flag = []
+
     def expired(signum, frame):
+        # A signal handler's exception can surface as another one when it interrupts an
+        # extension call (nanobind reports "incompatible arguments", an import an ImportError):
+        # the flag says what really happened.
+        expired_flag.append(True)
         raise CaseTimeout(f"over the case's {timeout:g} s wall-time limit")
 
     start = time.perf_counter()
@@ -130,11 +145,19 @@ def run_case(case: dict) -> dict:
     except SimulationError as error:
         row.update(status="diverged", error=" ".join(str(error).split()))
     except Exception as error:  # one bad case never stops the batch: it is reported
-        row.update(status="failed", error=f"{type(error).__name__}: {' '.join(str(error).split())}")
+        if _INTERRUPTED:  # Ctrl-C inside an extension call, re-labelled by it
+            raise KeyboardInterrupt from None
+        if expired_flag:
+            row.update(status="timeout", error=f"over the case's {timeout:g} s wall-time limit")
+        else:
+            message = " ".join(str(error).split())
+            row.update(status="failed", error=f"{type(error).__name__}: {message}")
     finally:
         if alarm:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
+    if _INTERRUPTED:  # Ctrl-C that an extension swallowed: the case is not trusted, rerun it
+        raise KeyboardInterrupt
     row["wall_time"] = time.perf_counter() - start
     return row
 
@@ -217,23 +240,43 @@ def RunBatch(
         from tqdm import tqdm
 
         bar = tqdm(total=len(tasks), desc=f"batch {suite.name}", unit="case", disable=None)
-    failures = 0
-    with open(journal, "a") as handle, make_evaluator(workers=workers, scheduler=scheduler) as ev:
-        for _, row in ev.imap_unordered(run_case, tasks):
-            row.update(suite=suite.name, provenance=origin)
-            handle.write(json.dumps(row, allow_nan=True) + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-            done[row["case"]] = row
-            failures += row["status"] != "ok"
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(failures=failures)
+    global _INTERRUPTED
+    _INTERRUPTED = False
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, _on_sigint)
+    try:
+        with (
+            open(journal, "a") as handle,
+            make_evaluator(workers=workers, scheduler=scheduler) as ev,
+        ):
+            _collect(ev, tasks, handle, done, suite, origin, bar)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     if bar is not None:
         bar.close()
     rows = [done[run.id] for run in runs if run.id in done]
     write_parquet(rows, out / PARQUET)
     return rows
+
+
+def _collect(ev, tasks, handle, done, suite, origin, bar) -> int:
+    """Journal each row as it arrives; returns the number of rows that are not ok."""
+    failures = 0
+    for _, row in ev.imap_unordered(run_case, tasks):
+        row.update(suite=suite.name, provenance=origin)
+        handle.write(json.dumps(row, allow_nan=True) + "\n")
+        handle.flush()
+        os.fsync(handle.fileno())
+        done[row["case"]] = row
+        failures += row["status"] != "ok"
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(failures=failures)
+        if _INTERRUPTED:
+            raise KeyboardInterrupt
+    return failures
 
 
 def _run_dict(run: Run) -> dict:
