@@ -146,7 +146,9 @@ def _cmd_batch(args) -> int:
         return 0
     golden = batch_compare.load_golden(args.golden)
     rows = batch_run.read_rows(Path(args.results))
-    comparisons = batch_compare.compare_rows(golden, rows, rtol=args.rtol, atol=args.atol)
+    rtol = batch_compare.RTOL if args.rtol is None else args.rtol
+    atol = batch_compare.ATOL if args.atol is None else args.atol
+    comparisons = batch_compare.compare_rows(golden, rows, rtol=rtol, atol=atol)
     print(batch_compare.format_comparison(comparisons, only_failures=not args.all))
     report = Path(args.results)
     report = (report if report.is_dir() else report.parent) / "report.md"
@@ -240,8 +242,8 @@ def make_parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("golden")
     compare.add_argument("results")
-    compare.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance")
-    compare.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance")
+    compare.add_argument("--rtol", type=float, default=None, help="relative tolerance")
+    compare.add_argument("--atol", type=float, default=None, help="absolute tolerance")
     compare.add_argument(
         "--all", action="store_true", help="print every quantity, not only failures"
     )
@@ -312,31 +314,28 @@ def _settings(args, error: PrimoError) -> str:
 
 def _interrupted(args) -> str:
     """The one line printed on Ctrl-C: what is kept and how to continue."""
-    if getattr(args, "command", None) == "learn":
+    command = getattr(args, "command", None)
+    if command == "learn":
         from analysis.learning import default_out_dir
 
         out = args.out or str(default_out_dir(args.experiment))
-        results = os.path.join(out, "results.jsonl")
-        done = 0
-        if os.path.exists(results):
-            with open(results) as handle:
-                done = sum(1 for line in handle if line.strip())
-        return (
-            f"primo: interrupted; {done} finished roll-outs are kept in {results}; continue "
-            f"with: primo learn {args.experiment} --resume --out {out}"
-        )
-    if getattr(args, "command", None) == "batch" and getattr(args, "action", None) == "run":
-        out = _batch_out(args)
-        results = os.path.join(out, "results.jsonl")
-        done = 0
-        if os.path.exists(results):
-            with open(results) as handle:
-                done = sum(1 for line in handle if line.strip())
-        return (
-            f"primo: interrupted; {done} finished cases are kept in {results}; continue "
-            f"with: primo batch run {args.suite} --resume --out {out}"
-        )
+        return _kept_line(out, "roll-outs", f"primo learn {args.experiment}")
+    if command == "batch" and getattr(args, "action", None) == "run":
+        return _kept_line(_batch_out(args), "cases", f"primo batch run {args.suite}")
     return "primo: interrupted"
+
+
+def _kept_line(out: str, what: str, rerun: str) -> str:
+    """'N finished <what> are kept in <out>/results.jsonl; continue with: <rerun> --resume'."""
+    results = os.path.join(out, "results.jsonl")
+    done = 0
+    if os.path.exists(results):
+        with open(results) as handle:
+            done = sum(1 for line in handle if line.strip())
+    return (
+        f"primo: interrupted; {done} finished {what} are kept in {results}; continue "
+        f"with: {rerun} --resume --out {out}"
+    )
 
 
 def _batch_out(args) -> str:

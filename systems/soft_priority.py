@@ -90,7 +90,7 @@ def soft_priority_mix(priorities: np.ndarray, torques: Sequence[np.ndarray]):
     total = weighted[0]
     for tau in weighted[1:]:
         total = total + tau
-    regularization = 0.0 * total[0] if total.dtype == object else 0.0
+    regularization = 0.0 * total[0]  # an object zero: some torque is AutoDiffXd here
     for lam, tau in zip(priorities, torques[1:]):
         regularization = regularization + lam * linalg.norm(tau)
     return total, np.array(weighted), regularization

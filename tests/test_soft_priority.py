@@ -288,11 +288,15 @@ def test_controller_falls_back_to_the_classes_where_the_kernel_refuses(rng):
 
 def test_zero_priorities_are_allowed_on_the_port(rng):
     """λ_i = 0 switches an objective off (≥ 0 is the rule): the torque is then GC alone."""
-    _, controller = _controller()
+    plant, controller = _controller()
     context = controller.CreateDefaultContext()
-    _fix(controller, context, _state(rng), np.zeros(len(LAMBDA)))
+    x = _state(rng)
+    _fix(controller, context, x, np.zeros(len(LAMBDA)))
     tau = controller.get_torque_output_port().Eval(context)
-    assert np.all(np.isfinite(tau))
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(plant_context, x)
+    gravity = -plant.CalcGravityGeneralizedForces(plant_context)  # GC: τ = g(q)
+    np.testing.assert_allclose(tau, gravity, rtol=1e-12, atol=1e-12)
 
 
 def test_sigmoid_steepness_rule_and_default():

@@ -415,7 +415,7 @@ def summarize(target: Target, db_path: Path, equivalent: dict) -> dict:
     }
 
 
-def rerun_survivors(db_path: Path, equivalent: dict, target: Target) -> int:
+def rerun_survivors(db_path: Path) -> int:
     """Forget the results of surviving mutants so that ``exec`` runs them again."""
     import sqlite3
 
@@ -495,7 +495,7 @@ def main(argv=None) -> int:
                             f"mutation: {name}: {target.path} changed since the session was "
                             "made: its mutants are not the file's any more (run it afresh)"
                         )
-                    n = rerun_survivors(db_path, equivalent, target)
+                    n = rerun_survivors(db_path)
                     print(f"mutation: {name}: running {n} survivors again", flush=True)
                 else:
                     db_path.unlink(missing_ok=True)
