@@ -204,3 +204,41 @@ class DmpForceSource(LeafSystem):
 
     def _calc_force(self, context, output) -> None:
         output.SetFromVector(self.force_at(context.get_time()))
+
+
+def PushForce(force_W, magnitude: float = 0.0, *, key: str = "push") -> np.ndarray:
+    """The constant push F_W [N] of a scenario's ``push.force`` and ``push.magnitude``.
+
+    With ``magnitude`` = 0 the push is ``force_W`` as given. With ``magnitude`` > 0 only the
+    direction of ``force_W`` counts: F_W = magnitude · force_W / ‖force_W‖. A batch draws the
+    direction from an isotropic Gaussian (``!GaussianVector`` with equal standard deviations,
+    zero in z for a horizontal push), whose normalized samples are uniform on the sphere (the
+    circle); the magnitude is drawn on its own.
+
+    Raises:
+        ConfigError: a force that is not a finite 3-vector, a negative or non-finite magnitude,
+            or a zero direction with a magnitude > 0 (named by ``key``).
+    """
+    force = np.asarray(force_W, dtype=float).reshape(-1)
+    if force.shape != (3,) or not np.all(np.isfinite(force)):
+        raise ConfigError(
+            f"{key}.force must be a finite 3-vector [N], got {force_W!r}",
+            key=f"{key}.force",
+            value=force_W,
+        )
+    if not (np.isfinite(magnitude) and magnitude >= 0):
+        raise ConfigError(
+            f"{key}.magnitude must be ≥ 0 [N], got {magnitude}",
+            key=f"{key}.magnitude",
+            value=magnitude,
+        )
+    if magnitude == 0:
+        return force
+    norm = float(np.linalg.norm(force))
+    if norm == 0:
+        raise ConfigError(
+            f"{key}.magnitude = {magnitude} needs a direction: {key}.force is zero",
+            key=f"{key}.force",
+            value=force_W,
+        )
+    return force * (magnitude / norm)
