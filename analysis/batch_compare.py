@@ -33,6 +33,10 @@ class Comparison:
     now: object
     tolerance: float | None
     ok: bool
+    unit: str = ""  # the metric's unit (MetricSpec), "" for the status
+    regression: str = "both"  # which change counts as a regression: higher / lower / both
+    verdict: str = ""  # "ok", "improved" (beyond the tolerance, the good way) or "REGRESSION"
+    declared: bool = True  # False: no MetricSpec covers the metric (defaults used)
 
     @property
     def delta(self):

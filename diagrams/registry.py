@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from diagrams.config import load_config
@@ -23,6 +23,8 @@ class ScenarioEntry:
         metrics: ``metrics(built, scenario, root_context) -> dict`` from the recorded signals.
         plots: ``plots(built, scenario, root_context, out_dir) -> list[Path]`` (PNG figures).
         description: one line for ``primo list``.
+        metric_specs: the :class:`~diagrams.metric_spec.MetricSpec` of every metric ``metrics``
+            computes (unit, tolerance, regression direction), declared next to it.
     """
 
     schema: type
@@ -31,6 +33,7 @@ class ScenarioEntry:
     metrics: Callable
     plots: Callable
     description: str
+    metric_specs: tuple = field(default=())
 
 
 # Each scenario module exposes ``SCENARIOS: dict[str, ScenarioEntry]``; add one line per module.
