@@ -235,8 +235,9 @@ def RunBatch(
     origin = provenance()
     runs = expand_cases(suite)
     tasks = [(_run_dict(run),) for run in runs if run.id not in done]
+    searches = [case for case in suite.cases if case.is_search]
     bar = None
-    if progress and tasks:
+    if progress and (tasks or searches):
         from tqdm import tqdm
 
         bar = tqdm(total=len(tasks), desc=f"batch {suite.name}", unit="case", disable=None)
@@ -251,14 +252,33 @@ def RunBatch(
             make_evaluator(workers=workers, scheduler=scheduler) as ev,
         ):
             _collect(ev, tasks, handle, done, suite, origin, bar)
+            searched = _search_rounds(ev, searches, handle, done, suite, origin, bar)
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
     if bar is not None:
         bar.close()
     rows = [done[run.id] for run in runs if run.id in done]
+    rows += [done[run_id] for run_id in searched if run_id in done]
     write_parquet(rows, out / PARQUET)
     return rows
+
+
+def _search_rounds(ev, searches, handle, done, suite, origin, bar) -> list[str]:
+    """Runs the breaking-point searches round by round (all searches' points of a round at
+    once); returns the ids of every search run, in search and round order."""
+    from analysis.batch_bisect import next_runs
+
+    while True:
+        pending = [run for case in searches for run in next_runs(case, done)]
+        if not pending:
+            break
+        if bar is not None:
+            bar.total += len(pending)
+            bar.refresh()
+        _collect(ev, [(_run_dict(run),) for run in pending], handle, done, suite, origin, bar)
+    prefixes = tuple(f"{case.id}/bisect/" for case in searches)
+    return sorted(run_id for run_id in done if run_id.startswith(prefixes))
 
 
 def _collect(ev, tasks, handle, done, suite, origin, bar) -> int:

@@ -66,6 +66,29 @@ class Criterion:
 
 
 @dataclass
+class BreakingPoint:
+    """A bisection search of one scenario key (:mod:`analysis.batch_bisect`).
+
+    Attributes:
+        parameter: the dotted scenario key searched (a float).
+        survives: a value where the case succeeds (e.g. no fault).
+        fails: a value where it fails (the far end of the search).
+        tolerance: stop when the bracket is no wider than this [the key's unit].
+        points_per_round: interior points run at once per round (the bracket shrinks by this
+            + 1 per round); fixed by the suite, not by the workers, so results never depend
+            on them.
+        max_rounds: at most this many rounds after the ends.
+    """
+
+    parameter: str = ""
+    survives: float = math.nan
+    fails: float = math.nan
+    tolerance: float = 0.0
+    points_per_round: int = 2
+    max_rounds: int = 4
+
+
+@dataclass
 class BatchCase:
     """One simulation of a suite.
 
@@ -81,6 +104,8 @@ class BatchCase:
         seed: the generator's seed (the same seed gives the same draws on any machine).
         success: conditions a run must meet to count as a success (besides status ``ok``);
             a study reports the success rate over its samples (:func:`analysis.batch_run.study`).
+        breaking_point: with a ``parameter``, the case is a bisection search of that key
+            between ``survives`` and ``fails`` (:mod:`analysis.batch_bisect`) instead of one run.
     """
 
     id: str = ""
@@ -92,6 +117,12 @@ class BatchCase:
     samples: int = 1
     seed: int = 0
     success: typing.List[Criterion] = field(default_factory=list)
+    breaking_point: BreakingPoint = field(default_factory=BreakingPoint)
+
+    @property
+    def is_search(self) -> bool:
+        """Whether the case is a breaking-point search (rounds decided as it runs)."""
+        return bool(self.breaking_point.parameter)
 
 
 @dataclass
@@ -164,6 +195,15 @@ def check_suite(suite: BatchSuite) -> BatchSuite:
                 key=f"{where}.samples",
                 value=case.samples,
             )
+        if case.is_search:
+            from analysis.batch_bisect import check_breaking_point
+
+            check_breaking_point(case, where)
+            if not case.success:
+                raise ConfigError(
+                    f"case {case.id!r}: a breaking_point search needs success criteria",
+                    key=f"{where}.success",
+                )
         for key in ("duration", "timeout"):
             value = getattr(case, key)
             if not (math.isfinite(value) and value >= 0):
@@ -187,14 +227,17 @@ class Run:
 
 
 def expand_cases(suite: BatchSuite) -> list[Run]:
-    """The runs of the suite: one per case, ``samples`` per case with parameters.
+    """The runs of the suite known before it runs: one per case, ``samples`` per random case.
 
     The draws come from ``RandomGenerator(case.seed)``, parameter by parameter in the YAML's
     order, sample after sample, before anything runs: the same suite gives the same runs on
-    one worker, several, or a cluster.
+    one worker, several, or a cluster. Breaking-point searches are not here: their rounds
+    depend on earlier outcomes (:func:`analysis.batch_bisect.next_runs`).
     """
     runs = []
     for case in suite.cases:
+        if case.is_search:
+            continue
         if not case.parameters:
             runs.append(Run(case.id, case, list(case.overrides), {}, 0))
             continue

@@ -6,6 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from diagrams.metric_spec import MetricSpec
+
 
 class Metrics(dict):
     """The metrics of one run, plus why each metric it could not compute is missing.
@@ -98,6 +100,15 @@ def joint_motion_metrics(built, scenario, root_context) -> dict:
         }
     )
     return metrics
+
+
+#: How :func:`joint_motion_metrics` are compared (diagrams.metric_spec).
+JOINT_MOTION_METRIC_SPECS = (
+    MetricSpec("duration", "s", "both", "simulated time"),
+    MetricSpec("tracking_error_*", "rad", "higher", "‖q_des − q‖∞ (ruckig reference)"),
+    MetricSpec("settled_error_max", "rad", "higher", "|q − q_target| after each segment"),
+    MetricSpec("final_error", "rad", "higher", "‖q(T) − last target‖∞"),
+)
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054) -> tuple:

@@ -242,6 +242,7 @@ def _scenarios():
             filename="lwr_joint_motion.yaml",
             build=MakeJointMotionDiagram,
             metrics=metrics.joint_motion_metrics,
+            metric_specs=metrics.JOINT_MOTION_METRIC_SPECS,
             plots=plots.plot_joint_motion,
             description="LWR follows ruckig joint motion through posture targets (eq. 2.12 PD)",
         ),

@@ -46,6 +46,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
+from diagrams.metric_spec import Exact, MetricSpec
 from systems.errors import ConfigError, PrimoError, UnknownNameError
 from systems.objectives import ObjectiveParameters
 from systems.ports import Connect
@@ -1187,6 +1188,23 @@ def soft_priority_metrics(built, scenario, root_context) -> dict:
     return result
 
 
+#: How the chapter-3 metrics are compared (diagrams.metric_spec). The goal costs of eqs. 3.5
+#: and 3.6 and their terms are higher-is-worse, the score of eq. 3.4 lower-is-worse.
+SOFT_PRIORITY_METRIC_SPECS = (
+    Exact("failed", "bool", "higher", "a limit violated or a non-finite state"),
+    Exact("converged", "bool", "lower", "at rest within converged_distance"),
+    Exact("at_rest", "bool", "lower", "the monitor saw the arm at rest"),
+    MetricSpec("t_end", "s", "both", "end of the goal run"),
+    MetricSpec("d_end", "m", "higher", "‖x_ee(t_end) − target‖"),
+    MetricSpec("b", "N·m·s", "higher", "∫ Σ_j |τ_j| dt / D"),
+    MetricSpec("score", "1", "lower", "eq. 3.4 goal score (higher is better)"),
+    MetricSpec("cost", "1", "higher", "eq. 3.5 / 3.6 goal cost"),
+    MetricSpec("*_term", "1", "higher", "a term of the eq. 3.5 / 3.6 cost"),
+    MetricSpec("peak_torque_rate_*", "N·m/s", "higher", "peak |τ̇| around the switch"),
+    MetricSpec("tracking_error_*", "m", "higher", "end-effector tracking error"),
+)
+
+
 def _plot_reaching(built, scenario, root_context, out_dir: Path, plt) -> Path:
     t, x = _log(built, "state", root_context)
     _, w = _log(built, "weighted_torques", root_context)
@@ -1351,6 +1369,7 @@ def _scenarios():
             build=MakeSoftPriorityDiagram,
             metrics=soft_priority_metrics,
             plots=soft_priority_plots,
+            metric_specs=SOFT_PRIORITY_METRIC_SPECS,
             description=text,
         )
         for name, text in description.items()

@@ -68,6 +68,7 @@ from pydrake.trajectories import PiecewisePolynomial
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import JointPdConfig, LoggerConfig
+from diagrams.metric_spec import MetricSpec
 from systems.dynghc import DynGhcController, TaskSpec
 from systems.errors import ConfigError
 from systems.joint_pd import InverseDynamicsPdController
@@ -851,6 +852,26 @@ def toppra_metrics(built, scenario: ToppraMotionScenario, root_context) -> dict:
     return metrics
 
 
+#: How the toppra/ruckig metrics are compared (diagrams.metric_spec): planned durations and the
+#: ratios that define the experiment two-sided; errors and peaks higher-is-worse.
+TOPPRA_METRIC_SPECS = (
+    MetricSpec("*.duration", "s", "both", "planned motion duration"),
+    MetricSpec("*.duration_without_torque_limit", "s", "both", "toppra without τ limits"),
+    MetricSpec("*.torque_limit_slowdown", "1", "both", "toppra duration with / without τ"),
+    MetricSpec("*duration_ratio*", "1", "both", "executed or planned duration ratio"),
+    MetricSpec("*.executed_duration", "s", "higher", "until settled at the last waypoint"),
+    MetricSpec("*.saturation", "1", "both", "max of the plan's peak ratios (≈ 1: optimal)"),
+    MetricSpec("toppra.peak_*_ratio", "1", "both", "planned peak / limit"),
+    MetricSpec("ruckig.peak_*_ratio", "1", "both", "planned peak / limit"),
+    MetricSpec("*.peak_*_ratio", "1", "higher", "executed peak / limit"),
+    MetricSpec("peak_torque_ruckig_over_toppra", "1", "both", "executed peak τ ratio"),
+    MetricSpec("*.tracking_error_*", "rad", "higher", "‖q_ref − q‖∞"),
+    MetricSpec("*.velocity_error_max", "rad/s", "higher", "‖q̇_ref − q̇‖∞"),
+    MetricSpec("toppra_dynghc.ee_error_max", "m", "higher", "DynGHC end-effector error"),
+    MetricSpec("toppra_dynghc.posture_error_max", "rad", "higher", "DynGHC posture error"),
+)
+
+
 def _pyplot():
     import matplotlib
 
@@ -923,6 +944,7 @@ def _scenarios():
             build=MakeToppraMotionDiagram,
             metrics=toppra_metrics,
             plots=toppra_plots,
+            metric_specs=TOPPRA_METRIC_SPECS,
             description="toppra time-optimal LWR motion under v/a/τ limits: eq. 2.12, DynGHC, "
             "vs ruckig",
         ),
