@@ -9,7 +9,9 @@ Each case runs :func:`run_case` in a worker: the scenario's metrics without plot
 - ``diverged``: the integrator or the plant failed (SimulationError); a metric may be ∞ in an
   ``ok`` row (e.g. a settle time of a run too short to settle), compared as such;
 - ``failed``: any other exception (its type and message in ``error``, e.g. a bad override);
-- ``timeout``: over its ``timeout`` [s] of wall time (local runs: SIGALRM in the worker).
+- ``timeout``: over its ``timeout`` [s] of wall time: the simulation stops at its next step
+  (:mod:`diagrams.wall_time`, in any thread: Dask workers too); a worker's main thread also
+  arms SIGALRM, which interrupts a diagram build as well.
 
 Rows go to ``<out>/results.jsonl`` as they finish (one JSON line each, flushed): a killed batch
 keeps every finished case and ``resume=True`` runs only the others. At the end the rows are
@@ -103,7 +105,8 @@ def _scalar_metrics(metrics: dict) -> dict:
 def run_case(case: dict) -> dict:
     """Simulates one case (a :class:`BatchCase` as a dict) and returns its row (never raises)."""
     from diagrams.simulate import SimulateScenarioMetrics
-    from systems.errors import SimulationError
+    from diagrams.wall_time import WallTimeLimit
+    from systems.errors import SimulationError, WallTimeExceeded
 
     row = {"case": case["id"], "scenario": case["scenario"], "overrides": case["overrides"]}
     row.update(sample=case.get("sample", 0), parameters=case.get("parameters", {}))
@@ -126,9 +129,10 @@ def run_case(case: dict) -> dict:
     if alarm:
         signal.setitimer(signal.ITIMER_REAL, timeout)
     try:
-        *_, metrics = SimulateScenarioMetrics(
-            case["scenario"], overrides=case["overrides"], duration=case["duration"] or None
-        )
+        with WallTimeLimit(timeout):  # any thread (Dask workers): stops the simulation steps
+            *_, metrics = SimulateScenarioMetrics(
+                case["scenario"], overrides=case["overrides"], duration=case["duration"] or None
+            )
         row["metrics"] = _scalar_metrics(metrics)
         row["realtime_factor"] = metrics.get("realtime_factor")
         row["build_time"] = metrics.get("build_time")  # [s]
@@ -140,7 +144,7 @@ def run_case(case: dict) -> dict:
         ]
         row["success"] = not failed
         row["unmet"] = failed
-    except CaseTimeout as error:
+    except (CaseTimeout, WallTimeExceeded) as error:
         row.update(status="timeout", error=str(error))
     except SimulationError as error:
         row.update(status="diverged", error=" ".join(str(error).split()))
@@ -265,8 +269,10 @@ def RunBatch(
 
 
 def _search_rounds(ev, searches, handle, done, suite, origin, bar) -> list[str]:
-    """Runs the breaking-point searches round by round (all searches' points of a round at
-    once); returns the ids of every search run, in search and round order."""
+    """Runs the breaking-point searches round by round; the ids of every search run.
+
+    All searches' points of a round run at once; the ids are in search and round order.
+    """
     from analysis.batch_bisect import next_runs
 
     while True:
@@ -313,32 +319,62 @@ def _run_dict(run: Run) -> dict:
     }
 
 
-def study(rows: list[dict], case_id: str) -> dict:
+def violation(row: dict, criteria: list[dict]) -> float:
+    """How far a run misses its success criteria (0 for a success).
+
+    Σ over the criteria of the distance outside [min, max] relative to the bound's size
+    (max(|bound|, 1e-12)); ∞ for a run that is not ``ok`` or lacks a criterion's metric.
+    """
+    if row["status"] != "ok":
+        return math.inf
+    total = 0.0
+    for c in criteria:
+        value = row.get("metrics", {}).get(c["metric"])
+        if value is None or math.isnan(value):
+            return math.inf
+        if value < c["min"]:
+            total += (c["min"] - value) / max(abs(c["min"]), 1e-12)
+        elif value > c["max"]:
+            total += (value - c["max"]) / max(abs(c["max"]), 1e-12)
+    return total
+
+
+def study(rows: list[dict], case_id: str, criteria: list[dict] | None = None) -> dict:
     """Success rate of a sampled case's runs with its 95 % Wilson interval, and the worst run.
 
-    A run succeeds when its status is ``ok`` and every criterion holds. ``first_failure``: the
-    first failed run's id, drawn parameters, status and unmet criteria (None if all succeed).
+    A run succeeds when its status is ``ok`` and every criterion holds. ``worst``: the run
+    that misses its criteria by the most (:func:`violation`; a failed, diverged or timed-out
+    run first), with its drawn parameters, status, unmet criteria and their metric values
+    (None if every run succeeds). ``criteria`` are the case's success criteria as dicts
+    (``metric``, ``min``, ``max``); without them the unmet metrics' count ranks the runs.
     """
     from analysis.metrics import wilson_interval
 
-    runs = [r for r in rows if r["case"].split("/")[0] == case_id]
+    runs = [r for r in rows if r["case"].split("/")[0] == case_id and "/bisect/" not in r["case"]]
     successes = sum(bool(r.get("success")) and r["status"] == "ok" for r in runs)
     low, high = wilson_interval(successes, len(runs))
     failures = [r for r in runs if not (r.get("success") and r["status"] == "ok")]
+    worst = None
+    if failures:
+        if criteria is not None:
+            ranked = max(failures, key=lambda r: violation(r, criteria))
+        else:
+            ranked = max(
+                failures, key=lambda r: math.inf if r["status"] != "ok" else len(r["unmet"])
+            )
+        worst = {
+            "run": ranked["case"],
+            "parameters": ranked.get("parameters", {}),
+            "status": ranked["status"],
+            "unmet": ranked.get("unmet", []),
+            "values": {m: ranked.get("metrics", {}).get(m) for m in ranked.get("unmet", [])},
+            "violation": violation(ranked, criteria) if criteria is not None else None,
+        }
     return {
         "case": case_id,
         "runs": len(runs),
         "successes": successes,
         "rate": successes / len(runs) if runs else math.nan,
         "wilson95": (low, high),
-        "first_failure": (
-            {
-                "run": failures[0]["case"],
-                "parameters": failures[0].get("parameters", {}),
-                "status": failures[0]["status"],
-                "unmet": failures[0].get("unmet", []),
-            }
-            if failures
-            else None
-        ),  # fmt: skip
+        "worst": worst,
     }

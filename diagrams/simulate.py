@@ -11,6 +11,7 @@ from pydrake.systems.analysis import Simulator
 
 from diagrams.registry import get_scenario, load_scenario
 from diagrams.validation import CheckInitialPositions, ValidateScenario
+from diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
 from systems.errors import ConfigError, SimulationError
 
 
@@ -87,10 +88,12 @@ def SimulateBuilt(built, duration: float, *, progress: bool = False, realtime_re
     simulator = Simulator(built.diagram)
     built.configure_integrator(simulator)
     built.set_initial_state(simulator.get_mutable_context())
+    AttachWallTimeLimit(simulator, built.diagram)
     try:
         return _advance(simulator, duration, progress)
     except RuntimeError as error:  # Drake's integrator / solver failures
         time_reached = simulator.get_context().get_time()
+        CheckWallTimeLimit(time_reached)  # the monitor of a batch case's timeout stopped it
         raise SimulationError(time_reached, str(error).splitlines()[0]) from None
 
 

@@ -47,6 +47,7 @@ import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
 from diagrams.metric_spec import Exact, MetricSpec
+from diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
 from systems.errors import ConfigError, PrimoError, UnknownNameError
 from systems.objectives import ObjectiveParameters
 from systems.ports import Connect
@@ -815,10 +816,12 @@ def run_built_in(built: BuiltDiagram, scenario: SoftPriorityScenario, context):
     if stop_rules is not None:
         stop_rules.reset()
     error = ""
+    AttachWallTimeLimit(simulator, built.diagram)
     try:
         simulator.Initialize()
         simulator.AdvanceTo(scenario.duration)
     except (PrimoError, RuntimeError, ArithmeticError, ValueError) as exc:
+        CheckWallTimeLimit(simulator.get_context().get_time())  # a batch timeout, not a failure
         error = f"{type(exc).__name__}: {exc}"
     built.info["error"] = error
     return simulator, error

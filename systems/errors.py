@@ -125,3 +125,17 @@ class SimulationError(PrimoError):
     def __init__(self, time: float, reason: str):
         self.time, self.reason = time, reason
         super().__init__(f"the simulation stopped at t = {time:.6g} s: {reason}")
+
+
+class WallTimeExceeded(PrimoError):
+    """A run went over its wall-time limit (a batch case's ``timeout``).
+
+    Attributes:
+        limit: the limit [s].
+        time: the simulated time reached when it was noticed [s] (None: outside a simulation).
+    """
+
+    def __init__(self, limit: float, time: float | None = None):
+        self.limit, self.time = limit, time
+        where = "" if time is None else f" (stopped at t = {time:.6g} s)"
+        super().__init__(f"over the case's {limit:g} s wall-time limit{where}")

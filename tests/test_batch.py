@@ -24,7 +24,7 @@ MINI = BatchSuite(
 def test_regression_and_full_suites_have_every_registered_scenario():
     """A scenario registered but missing from `regression` or `full` fails here (and vice versa)."""
     suite = load_suite("regression")
-    assert sorted(c.scenario for c in suite.cases) == sorted(scenario_names())
+    assert sorted({c.scenario for c in suite.cases}) == sorted(scenario_names())
     assert all(0 < c.duration <= 1.0 for c in suite.cases)  # short: inside make test's budget
     full = load_suite("full")
     assert sorted(c.scenario for c in full.cases) == sorted(scenario_names())
@@ -117,18 +117,58 @@ def test_a_case_over_its_time_limit_is_a_timeout():
     assert row["status"] == "timeout" and "0.05 s" in row["error"]
 
 
+def test_a_case_over_its_time_limit_is_a_timeout_in_a_worker_thread_too():
+    """A timeout in a thread (as on Dask, where SIGALRM cannot be armed) is a timeout.
+
+    The simulator's wall-time monitor stops a 3 s simulation with a 0.5 s limit, status
+    'timeout', within a few steps of the limit (build ≈ 0.1 s: it stops mid-simulation).
+    """
+    import threading
+    import time
+
+    slow = BatchCase(id="slow", scenario="lwr_joint_motion", duration=3.0, timeout=0.5)
+    task = batch_run._run_dict(expand_cases(BatchSuite(cases=[slow]))[0])
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(batch_run.run_case(task)))
+    start = time.perf_counter()
+    thread.start()
+    thread.join(timeout=60)
+    assert not thread.is_alive()
+    assert result["status"] == "timeout" and "0.5 s wall-time limit" in result["error"]
+    assert "stopped at t = " in result["error"]  # the monitor, not SIGALRM, ended it
+    assert time.perf_counter() - start < 30  # not the whole 3 s simulation's worth of steps
+
+
+def test_a_wall_time_limit_applies_to_its_own_thread_only():
+    """A limit set in one thread leaves another thread's simulations alone, and ends."""
+    import threading
+
+    from diagrams.wall_time import CheckWallTimeLimit, WallTimeLimit
+    from systems.errors import WallTimeExceeded
+
+    seen = []
+    with WallTimeLimit(1e-9):
+        with pytest.raises(WallTimeExceeded, match="1e-09 s wall-time limit"):
+            CheckWallTimeLimit()
+        other = threading.Thread(target=lambda: seen.append(CheckWallTimeLimit()))
+        other.start()
+        other.join()
+    assert seen == [None]
+    CheckWallTimeLimit()  # the limit ended with its block
+
+
 def test_bless_then_compare_passes_and_a_moved_metric_fails(mini_run, tmp_path, capsys):
     """Bless → compare is clean (exit 0); a moved golden value or a missing case is not.
 
-    A golden value moved by 1e-4 relative is a regression (exit 1), shown in the table and
-    report.md; so is a golden case missing from the results.
+    A golden error lowered by 1e-4 relative (so the run's is higher: worse) is a regression
+    (exit 1), shown in the table and report.md; so is a golden case missing from the results.
     """
     out, _ = mini_run
     golden = tmp_path / "golden.yaml"
     assert main(["batch", "bless", str(out), "--to", str(golden)]) == 0
     assert main(["batch", "compare", str(golden), str(out)]) == 0
     data = yaml.safe_load(golden.read_text())
-    data["cases"]["lwr"]["metrics"]["final_error"] *= 1 + 1e-4
+    data["cases"]["lwr"]["metrics"]["final_error"] *= 1 - 1e-4
     data["cases"]["ghost"] = {"scenario": "planar4_ghc", "status": "ok", "metrics": {}}
     golden.write_text(yaml.safe_dump(data))
     capsys.readouterr()
@@ -151,6 +191,66 @@ def test_compare_tolerance_is_atol_plus_rtol_times_the_golden_value():
     assert [c.ok for c in batch_compare.compare_rows(golden, [row], rtol=1e-6, atol=0.0)] == [
         True, False, False
     ]  # fmt: skip
+
+
+def _one_metric(golden_value, now, scenario="lwr_joint_motion", metric="final_error"):
+    golden = {"cases": {"c": {"scenario": scenario, "status": "ok",
+                              "metrics": {metric: golden_value}}}}  # fmt: skip
+    row = {"case": "c", "status": "ok", "metrics": {metric: now}}
+    return batch_compare.compare_rows(golden, [row])[1]
+
+
+def test_compare_reads_a_change_by_the_declared_direction_and_tolerance():
+    """final_error (rad, higher is worse, rtol 1e-6 + atol 1e-9): its declared spec decides.
+
+    Within the tolerance: ok; lower by more: improved (not a failure); higher: REGRESSION.
+    `kept_contact` (exact, lower is worse): any drop fails, a rise is an improvement.
+    A metric no spec covers is compared two-sided and marked undeclared.
+    """
+    from diagrams.metric_spec import FindMetricSpec
+    from diagrams.registry import get_scenario
+
+    spec = FindMetricSpec(get_scenario("lwr_joint_motion").metric_specs, "final_error")
+    assert (spec.unit, spec.regression, spec.rtol, spec.atol) == ("rad", "higher", 1e-6, 1e-9)
+    tolerance = 1e-9 + 1e-6 * 0.01
+    inside = _one_metric(0.01, 0.01 + 0.9 * tolerance)
+    assert (inside.verdict, inside.ok, inside.unit) == ("ok", True, "rad")
+    assert inside.tolerance == pytest.approx(tolerance, rel=1e-15)
+    better = _one_metric(0.01, 0.01 - 1.1 * tolerance)
+    assert (better.verdict, better.ok) == ("improved", True)
+    worse = _one_metric(0.01, 0.01 + 1.1 * tolerance)
+    assert (worse.verdict, worse.ok) == ("REGRESSION", False)
+    assert _one_metric(0.01, None).verdict == "REGRESSION"
+    assert _one_metric(0.01, float("nan")).verdict == "REGRESSION"
+    dropped = _one_metric(1.0, 0.0, "anymal_circle", "kept_contact")
+    assert (dropped.verdict, dropped.tolerance, dropped.unit) == ("REGRESSION", 0.0, "bool")
+    assert _one_metric(0.0, 1.0, "anymal_circle", "kept_contact").verdict == "improved"
+    ghost = _one_metric(1.0, 1.0 - 1e-3, metric="ghost_metric")
+    assert (ghost.verdict, ghost.declared, ghost.regression) == ("REGRESSION", False, "both")
+    # --rtol / --atol replace the declared tolerance for every metric.
+    golden = {"cases": {"c": {"scenario": "lwr_joint_motion", "status": "ok",
+                              "metrics": {"final_error": 0.01}}}}  # fmt: skip
+    row = {"case": "c", "status": "ok", "metrics": {"final_error": 0.0101}}
+    assert batch_compare.compare_rows(golden, [row], rtol=0.02)[1].verdict == "ok"
+
+
+@pytest.mark.parametrize("golden_name", ["regression", "full"])
+def test_every_golden_metric_is_declared_by_its_scenario(golden_name):
+    """Each metric the committed golden files hold is covered by its scenario's MetricSpec."""
+    from pathlib import Path
+
+    from diagrams.metric_spec import FindMetricSpec
+    from diagrams.registry import get_scenario
+
+    path = Path(__file__).resolve().parents[1] / "analysis" / "golden" / f"{golden_name}.yaml"
+    golden = batch_compare.load_golden(path)
+    undeclared = [
+        f"{entry['scenario']}: {metric}"
+        for entry in golden["cases"].values()
+        for metric in entry.get("metrics", {})
+        if FindMetricSpec(get_scenario(entry["scenario"]).metric_specs, metric) is None
+    ]
+    assert undeclared == []
 
 
 def test_regression_suite_matches_its_golden_metrics(tmp_path):
@@ -218,13 +318,16 @@ def test_random_parameters_are_drawn_from_the_seed_before_running(tmp_path):
 def test_same_suite_same_seed_same_numbers_on_1_2_workers_and_dask(tmp_path):
     """1 worker, 2 local workers, a 2-worker Dask LocalCluster: the same rows.
 
-    The same parameters and bit-identical metrics (wall-time columns aside).
+    The same parameters and bit-identical metrics (wall-time columns aside); a case over its
+    time limit is a timeout everywhere (on Dask by the simulator's monitor: no SIGALRM there).
     """
     pytest.importorskip("distributed")
     from analysis.parallel import local_cluster
 
     path = tmp_path / "sampled.yaml"
-    path.write_text(SAMPLED_YAML)
+    path.write_text(
+        SAMPLED_YAML + "- {id: slow, scenario: lwr_joint_motion, duration: 3.0, timeout: 0.5}\n"
+    )
     suite = load_suite(path)
     results = [
         batch_run.RunBatch(suite, tmp_path / "one", workers=1),
@@ -235,7 +338,7 @@ def test_same_suite_same_seed_same_numbers_on_1_2_workers_and_dask(tmp_path):
             batch_run.RunBatch(suite, tmp_path / "dask", scheduler=cluster.scheduler_address)
         )
     reference = [(r["case"], r["parameters"], r["metrics"], r["status"]) for r in results[0]]
-    assert all(r[3] == "ok" for r in reference) and len(reference) == 3
+    assert [r[3] for r in reference] == ["ok", "ok", "ok", "timeout"]
     for rows in results[1:]:
         assert [(r["case"], r["parameters"], r["metrics"], r["status"]) for r in rows] == reference
 
@@ -256,8 +359,8 @@ def test_wilson_interval_equals_scipys():
 def test_success_criteria_and_the_study_summary(tmp_path):
     """Criteria on metrics decide each run's success; the study counts them.
 
-    With the Wilson interval, and the first failure named with its drawn parameters and unmet
-    criterion.
+    With the Wilson interval, and the worst run named with its drawn parameters, unmet
+    criterion and its value; the violation is the relative distance outside the bound.
     """
     path = tmp_path / "study.yaml"
     path.write_text(
@@ -270,9 +373,17 @@ def test_success_criteria_and_the_study_summary(tmp_path):
     summary = batch_run.study(rows, "segment")
     assert (summary["runs"], summary["successes"], summary["rate"]) == (3, 0, 0.0)
     assert summary["wilson95"][1] == pytest.approx(0.5614970317550454, rel=1e-9)  # 0/3
-    first = summary["first_failure"]
-    assert first["run"] == "segment/000" and first["unmet"] == ["duration"]
-    assert first["parameters"] == rows[0]["parameters"]
+    worst = summary["worst"]
+    assert worst["unmet"] == ["duration"] and worst["values"] == {"duration": 0.3}
+    by_run = {r["case"]: r for r in rows}
+    assert worst["parameters"] == by_run[worst["run"]]["parameters"]
+    criteria = [{"metric": "duration", "min": 0.31, "max": float("inf")}]
+    ranked = batch_run.study(rows, "segment", criteria)["worst"]
+    assert ranked["violation"] == pytest.approx((0.31 - 0.3) / 0.31, rel=1e-12)
+    # A run that did not finish is worse than any run that missed a bound.
+    rows[2] = dict(rows[2], status="diverged", success=False)
+    assert batch_run.study(rows, "segment", criteria)["worst"]["run"] == "segment/002"
+    assert batch_run.violation(rows[2], criteria) == float("inf")
 
 
 def test_ctrl_c_keeps_the_finished_cases_and_resume_finishes(tmp_path):

@@ -65,7 +65,10 @@ def test_search_brackets_a_threshold_to_the_tolerance(tmp_path, monkeypatch):
 
 
 def test_search_runs_towards_a_negative_fault_and_stops_after_max_rounds(tmp_path, monkeypatch):
-    """survives 0, fails −1.84 (a mass underestimate): the bracket moves down; 2 rounds max."""
+    """From survives 0 to fails −1.84 (a mass underestimate): the bracket moves down.
+
+    Three points a round, two rounds at most: the bracket is 1.84 / 16 wide.
+    """
     calls = []
     monkeypatch.setattr(batch_run, "run_case", _fake(lambda v: v > -0.97, calls))
     case = _case(survives=0.0, fails=-1.84, tolerance=0.0, points=3, rounds=2)
@@ -117,8 +120,10 @@ def test_a_bracket_whose_ends_do_not_bracket_runs_no_search(tmp_path, monkeypatc
 
 
 def test_search_points_do_not_depend_on_the_workers(tmp_path, monkeypatch):
-    """The same search on 1 and 2 local workers (real runs of lwr_joint_motion, 0.1 s) gives
-    the same run ids, values and outcomes: points come from the suite, not the pool."""
+    """The same search on 1 and 2 local workers: the same run ids, values and outcomes.
+
+    Real runs of lwr_joint_motion (0.1 s): the points come from the suite, not the pool.
+    """
     case = BatchCase(
         id="segment",
         scenario="lwr_joint_motion",
@@ -147,6 +152,7 @@ def test_search_points_do_not_depend_on_the_workers(tmp_path, monkeypatch):
     ],
 )
 def test_bad_breaking_points_are_refused_naming_the_case(change, match):
+    """Equal or non-finite ends, a negative tolerance, no points: ConfigError naming the case."""
     case = _case()
     for key, value in change.items():
         setattr(case.breaking_point, key, value)
@@ -156,6 +162,7 @@ def test_bad_breaking_points_are_refused_naming_the_case(change, match):
 
 
 def test_a_search_with_random_parameters_or_without_criteria_is_refused():
+    """A search varies one key and needs success criteria to decide each point."""
     from pydrake.common.schema import Uniform
 
     case = _case(parameters={"motion.segment_duration": Uniform(0.5, 1.0)})
