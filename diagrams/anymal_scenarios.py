@@ -11,6 +11,17 @@
   same push makes the robot slip or lose contact (thesis: "commanding zero contact forces ...
   the robot fails to maintain contact on the ramp").
 
+Fault-study keys (their defaults change nothing):
+
+- ``push.magnitude`` [N]: > 0 makes the push F_W = magnitude · force/‖force‖
+  (:func:`systems.disturbances.PushForce`), so a batch can draw ``push.force`` from an isotropic
+  Gaussian (a uniform direction) and the magnitude on its own; 0 applies ``push.force`` as given.
+- ``controller.base_mass_error`` e [-], > −1: the controller's model (its own plant, a second
+  ``models.load`` of the same model, never the simulated one) has the torso mass and inertia
+  (1 + e) times the URDF's (``models.anymal`` ``base_mass_scale``, set before Finalize, so the
+  controller's default context and its kinematic forest see it: M, h and gravity); the simulated
+  robot keeps the true mass.
+
 The controller is :data:`systems.pidc.ProjectedInverseDynamicsController` in its underactuated
 form (eq. 5.7, S of eq. 5.15 = the 12 leg joints): the feet are point contacts of the absolute
 constraint J_c = J_ee (sec. 5.5.1), the motion task is the 6-D torso pose (the thesis's
@@ -57,7 +68,9 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ze
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
+from diagrams.metric_spec import Exact, MetricSpec
 from diagrams.validation import DISCRETE_CONTACT_STEP
+from systems.disturbances import PushForce
 from systems.errors import ConfigError
 from systems.ports import Connect
 
@@ -81,6 +94,10 @@ class AnymalControllerConfig:
     contact_force: float = 50.0  # desired force of each foot into its surface, along −n [N]
     delta: float = 0.0  # joint velocity damping δ of τ_0 = −δ q̇ (eq. 5.16) [N·m·s/rad]
     period: float = 0.0  # control period (zero-order hold on the torque) [s]; 0: every step
+    # Relative error of the torso (base) mass in the controller's model, m_ctrl = (1 + e)·m [-],
+    # > −1 (mass and inertia scaled, CoM kept; models.anymal base_mass_scale); the simulated
+    # robot keeps its true mass.
+    base_mass_error: float = 0.0
 
 
 @dataclass
@@ -96,9 +113,15 @@ class TorsoReferenceConfig:
 
 @dataclass
 class PushConfig:
-    """A constant force on the torso (base frame origin) during a window."""
+    """A constant force on the torso (base frame origin) during a window.
+
+    F_W = :func:`systems.disturbances.PushForce` (``force``, ``magnitude``): ``force`` as given
+    for ``magnitude`` = 0, else ``magnitude`` along the direction of ``force`` (a batch draws
+    the direction from an isotropic Gaussian and the magnitude on its own).
+    """
 
     force: list[float] = field(default_factory=lambda: [0.0, 40.0, 0.0])  # F_W [N]
+    magnitude: float = 0.0  # ‖F_W‖ [N], ≥ 0; 0: F_W = force
     start: float = 18.0  # [s]
     duration: float = 0.2  # [s]; 0 disables the push
 
@@ -438,6 +461,13 @@ def _check(scenario: AnymalScenario) -> None:
         )
     if not (np.isfinite(c.period) and c.period >= 0):
         raise ConfigError("controller.period must be ≥ 0 [s]", key="controller.period")
+    if not (np.isfinite(c.base_mass_error) and c.base_mass_error > -1.0):
+        raise ConfigError(
+            f"controller.base_mass_error must be a finite number > −1 (m_ctrl = (1 + e)·m > 0), "
+            f"got {c.base_mass_error}",
+            key="controller.base_mass_error",
+            value=c.base_mass_error,
+        )
     if r.kind not in ("circle", "hold"):
         raise ConfigError(
             f"reference.kind must be 'circle' or 'hold', got {r.kind!r}",
@@ -485,7 +515,14 @@ def MakeAnymalDiagram(
         mu=scenario.mu,
         visuals=scenario.visuals,
     )
-    ctrl_model = models.load(scenario.model, mu=scenario.mu)
+    # The controller's own model plant: the same robot, its torso mass off by base_mass_error
+    # (set in the URDF before Finalize, so it is the plant's default: the controller's own
+    # context and its kinematic forest are made from the defaults, not from our context).
+    ctrl_model = models.load(
+        scenario.model,
+        mu=scenario.mu,
+        base_mass_scale=1.0 + scenario.controller.base_mass_error,
+    )
     plant = sim.plant
     nu = plant.num_actuators()
 
@@ -574,11 +611,12 @@ def MakeAnymalDiagram(
     forces.set_name("contact_force_desired")
     Connect(builder, forces.get_output_port(), controller.get_contact_force_desired_input_port())
 
+    push_force_W = PushForce(scenario.push.force, scenario.push.magnitude, key="push")  # [N]
     push = builder.AddSystem(
         PushForceSource(
             plant,
             sim.frame("base"),
-            scenario.push.force,
+            push_force_W,
             scenario.push.start,
             scenario.push.duration,
         )
@@ -644,6 +682,7 @@ def MakeAnymalDiagram(
             "p0": p0,
             "normals": normals,
             "push_window": push.window,
+            "push_force_W": push_force_W,
             "foot_frames": [sim.frame(f"{leg}_FOOT") for leg in LEGS],
             "base_frame": sim.frame("base"),
         },
@@ -802,7 +841,7 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
         metrics["final_deviation"] = deviation[:, -1].tolist()
         metrics["max_stiff_axes_deviation"] = float(np.abs(deviation[1:3]).max())
         if pushed:
-            force = _vector3(scenario.push.force, "push.force")
+            force = built.info["push_force_W"]  # [N]
             kp = np.asarray(scenario.controller.kp, dtype=float).reshape(-1)
             kp = np.full(6, kp[0]) if kp.size == 1 else kp
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -881,7 +920,7 @@ def plot_anymal(built, scenario: AnymalScenario, root_context, out_dir: Path) ->
         ax.plot(t, p[axis], color="blue", linewidth=0.9, label="measured")
         ax.set_ylabel(f"torso {label} [m]")
     if not circle and push_end > push_start and scenario.controller.law == "impedance":
-        force = _vector3(scenario.push.force, "push.force")
+        force = built.info["push_force_W"]  # [N]
         kp = np.asarray(scenario.controller.kp, dtype=float).reshape(-1)
         kp = np.full(6, kp[0]) if kp.size == 1 else kp
         for axis in range(3):
@@ -931,6 +970,28 @@ def plot_anymal(built, scenario: AnymalScenario, root_context, out_dir: Path) ->
     return paths
 
 
+#: How :func:`anymal_metrics` are compared (diagrams.metric_spec). Times found by a threshold
+#: crossing on the logged signal are compared to one logger period (5 ms): a last-bit change
+#: of the error can move the crossing by one sample.
+ANYMAL_METRIC_SPECS = (
+    Exact("all_feet_in_contact", "bool", "lower", "every foot's normal force > 0 throughout"),
+    Exact("feet_slipped", "bool", "higher", "a foot slid more than metrics.slip_tolerance"),
+    Exact("fell", "bool", "higher", "the torso dropped more than metrics.fall_height"),
+    Exact("kept_contact", "bool", "lower", "all feet in contact, no slip, no fall"),
+    MetricSpec("duration", "s", "both", "simulated time"),
+    MetricSpec("tracking_error_*", "m", "higher", "horizontal torso error before the push"),
+    MetricSpec("push_peak_error", "m", "higher", "max torso error after the push onset"),
+    MetricSpec("recovery_time", "s", "higher", "push onset until the error stays low", atol=5e-3),
+    MetricSpec("error_after_recovery_max", "m", "higher", "torso error once recovered"),
+    MetricSpec("torso_height_error_max", "m", "higher", "|z_des − z| of the torso"),
+    MetricSpec("max_stiff_axes_deviation", "m", "higher", "max |Δy|, |Δz| on the ramp"),
+    MetricSpec("deflection_ratio", "1", "both", "static deflection / (F/K), eq. 5.17"),
+    MetricSpec("overshoot", "m", "higher", "excursion past p0 after the release"),
+    MetricSpec("spring_damper_mass", "kg", "both", "mass of the fitted m ẍ + D ẋ + K x = 0"),
+    MetricSpec("spring_damper_fit_error", "1", "higher", "relative rms of that fit"),
+)
+
+
 def _scenarios():
     from diagrams.registry import ScenarioEntry
 
@@ -939,6 +1000,7 @@ def _scenarios():
         build=MakeAnymalDiagram,
         metrics=anymal_metrics,
         plots=plot_anymal,
+        metric_specs=ANYMAL_METRIC_SPECS,
     )
     return {
         "anymal_circle": ScenarioEntry(

@@ -23,6 +23,13 @@ copy in the repo), edited in memory and parsed with ``Parser.AddModelsFromString
   ``example-robot-data`` package registered in the parser's ``PackageMap``; Drake loads
   them without a warning). ``visuals="primitive"`` replaces them by the URDF's original
   collision primitives, for viewers that cannot read COLLADA.
+- **Torso mass scale** (``base_mass_scale``, default 1: the URDF as shipped). The torso is the
+  two welded links ``base`` (the 1e-6 kg placeholder) and ``base_inertia`` (16.79 kg); both get
+  their ``<mass>`` and ``<inertia>`` (about their CoM, which is kept) multiplied by the scale,
+  i.e. a uniformly denser torso, as Drake's ``RigidBody.SetMass`` does (it keeps the unit
+  inertia). It is applied to the URDF text, so it is the plant's *default* mass and every
+  context the plant creates sees it (a controller's model with a torso mass error, e.g.
+  ``diagrams.anymal_scenarios``' ``controller.base_mass_error``).
 - **Actuators.** The URDF has no ``<transmission>``, so Drake makes no actuators; one
   :class:`JointActuator` per revolute joint is added here, in the URDF (= Drake ``q``) order
   LF, RF, LH, RH × HAA, HFE, KFE, with the URDF's ``effort`` limit (80 N·m; the URDF's
@@ -85,6 +92,7 @@ FOOT_SPHERE_RADIUS = 0.031  # [m] URDF <LEG>_FOOT collision sphere
 FOOT_SPHERE_OFFSET = (0.0, 0.0, 0.02325)  # [m] sphere centre in the <LEG>_FOOT link frame
 TORSO_BOX_SIZE = (0.531, 0.27, 0.24)  # [m] URDF base "Main Body" collision box
 TORSO_BOX_OFFSET = (0.0, 0.0, 0.08)  # [m] its centre in the base frame
+TORSO_LINKS = ("base", "base_inertia")  # welded: the torso (its mass sits on base_inertia)
 DEFAULT_MU = 0.8  # URDF Gazebo <mu1>/<mu2> of the feet
 RAMP_ANGLE = np.pi / 4  # [rad] thesis sec. 5.5.3, "inclined contact surfaces of 45 degrees each"
 
@@ -215,8 +223,19 @@ def _friction_collision(name: str, geometry: ET.Element, xyz, mu: float) -> ET.E
     return element
 
 
+def _scale_inertial(link: ET.Element, scale: float) -> None:
+    """Multiplies a link's ``<mass>`` and ``<inertia>`` by ``scale`` (CoM ``<origin>`` kept)."""
+    mass = link.find("inertial/mass")
+    mass.set("value", f"{float(mass.get('value')) * scale:.17g}")
+    inertia = link.find("inertial/inertia")
+    for key in _INERTIA_KEYS:
+        inertia.set(key, f"{float(inertia.get(key)) * scale:.17g}")
+
+
 @functools.lru_cache(maxsize=8)
-def _edited_urdf(mu: float, visuals: str) -> tuple[str, tuple[tuple[str, tuple, tuple], ...]]:
+def _edited_urdf(
+    mu: float, visuals: str, base_mass_scale: float = 1.0
+) -> tuple[str, tuple[tuple[str, tuple, tuple], ...]]:
     tree = ET.parse(urdf_path())
     robot = tree.getroot()
     repaired = []
@@ -231,6 +250,8 @@ def _edited_urdf(mu: float, visuals: str) -> tuple[str, tuple[tuple[str, tuple, 
                 for key, (i, j) in zip(_INERTIA_KEYS, entries):
                     inertia.set(key, f"{new[i, j]:.17g}")
                 repaired.append((name, tuple(old.ravel()), tuple(new.ravel())))
+        if name in TORSO_LINKS and base_mass_scale != 1.0:  # 1: the shipped text, untouched
+            _scale_inertial(link, base_mass_scale)
         collisions = link.findall("collision")
         for element in collisions:
             link.remove(element)
@@ -268,9 +289,11 @@ def _edited_urdf(mu: float, visuals: str) -> tuple[str, tuple[tuple[str, tuple, 
     return ET.tostring(robot, encoding="unicode"), tuple(repaired)
 
 
-def anymal_urdf_text(mu: float = DEFAULT_MU, visuals: str = "mesh") -> str:
+def anymal_urdf_text(
+    mu: float = DEFAULT_MU, visuals: str = "mesh", base_mass_scale: float = 1.0
+) -> str:
     """The package's ANYmal B URDF with the edits described in the module docstring."""
-    return _edited_urdf(float(mu), visuals)[0]
+    return _edited_urdf(float(mu), visuals, float(base_mass_scale))[0]
 
 
 def repaired_inertias() -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -291,12 +314,13 @@ def urdf_effort_limits() -> dict[str, float]:
     return limits
 
 
-def _parse_robot(plant: MultibodyPlant, mu: float, visuals: str):
+def _parse_robot(plant: MultibodyPlant, mu: float, visuals: str, base_mass_scale: float = 1.0):
     parser = Parser(plant)
     package_map = parser.package_map()
     if not package_map.Contains(PACKAGE_NAME):
         package_map.Add(PACKAGE_NAME, str(package_path()))
-    (instance,) = parser.AddModelsFromString(anymal_urdf_text(mu, visuals), "urdf")
+    urdf = anymal_urdf_text(mu, visuals, base_mass_scale)
+    (instance,) = parser.AddModelsFromString(urdf, "urdf")
     efforts = urdf_effort_limits()
     if sorted(efforts) != sorted(JOINT_NAMES):
         raise ModelError(
@@ -404,6 +428,7 @@ def add_anymal(
     ramp_split: str = "lateral",
     mu: float = DEFAULT_MU,
     visuals: str = "mesh",
+    base_mass_scale: float = 1.0,
 ) -> ModelParts:
     """Adds ANYmal B and its contact scene to ``plant`` (see the module docstring).
 
@@ -415,9 +440,12 @@ def add_anymal(
         mu: Coulomb friction coefficient of feet, torso and scene (Drake combines two equal
             coefficients to the same value).
         visuals: ``"mesh"`` (package ``.dae`` meshes) or ``"primitive"`` (URDF primitives).
+        base_mass_scale: factor on the torso's mass and inertia (module docstring) [-], > 0;
+            1 keeps the URDF's.
 
     Raises:
-        ConfigError: an unknown ``scene``, ``ramp_split`` or ``visuals``, or ``mu`` ≤ 0.
+        ConfigError: an unknown ``scene``, ``ramp_split`` or ``visuals``, ``mu`` ≤ 0 or
+            ``base_mass_scale`` ≤ 0.
         ModelError: the package is not installed or its URDF is not the expected ANYmal.
     """
     if visuals not in ("mesh", "primitive"):
@@ -430,8 +458,14 @@ def add_anymal(
         raise ConfigError(
             f"anymal: friction coefficient mu must be > 0, got {mu!r}", key="mu", value=mu
         )
+    if not (np.isfinite(base_mass_scale) and base_mass_scale > 0):
+        raise ConfigError(
+            f"anymal: base_mass_scale must be > 0, got {base_mass_scale!r}",
+            key="base_mass_scale",
+            value=base_mass_scale,
+        )
     surfaces = contact_surfaces(scene, ramp_split)
-    instance = _parse_robot(plant, float(mu), visuals)
+    instance = _parse_robot(plant, float(mu), visuals, float(base_mass_scale))
     scene_name = "ground" if scene == "flat" else "ramp"
     scene_text = _scene_sdf(scene_name, surfaces, mu)
     (scene_instance,) = Parser(plant).AddModelsFromString(scene_text, "sdf")

@@ -5,6 +5,7 @@ experiments of the scenario YAMLs are marked ``slow``.
 """
 
 import json
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from diagrams.anymal_scenarios import (
 )
 from diagrams.registry import get_scenario, load_scenario, scenario_names
 from diagrams.simulate import RunSimulation, SimulateBuilt
+from models import anymal
 from systems.errors import ConfigError
 
 GRAVITY = 9.81  # [m/s²]
@@ -221,6 +223,142 @@ def test_foot_contact_forces_carry_the_robot_weight(circle_short):
     quiet = (t > 0.5) & (t < scenario.push.start)
     vertical = F.reshape(len(LEGS), 3, -1)[:, 2, quiet].sum(axis=0)
     np.testing.assert_allclose(vertical, mass * GRAVITY, rtol=0.02)
+
+
+# -- fault-study keys: push.magnitude, controller.base_mass_error -------------------------------
+
+STANDING_SHORT = [
+    "duration=1.5",
+    "reference.kind=hold",
+    "push.duration=0.0",
+    "logger.rerun=false",
+]
+
+
+def _torso_mass(plant, context) -> float:
+    """The torso's mass [kg]: the welded links base and base_inertia."""
+    return sum(plant.GetBodyByName(name).get_mass(context) for name in anymal.TORSO_LINKS)
+
+
+def _urdf_torso_mass() -> float:
+    """The torso mass [kg] the installed URDF publishes (base + base_inertia <mass>)."""
+    robot = ET.parse(anymal.urdf_path()).getroot()
+    links = {link.get("name"): link for link in robot.findall("link")}
+    return sum(float(links[name].find("inertial/mass").get("value")) for name in anymal.TORSO_LINKS)
+
+
+@pytest.mark.parametrize(
+    "magnitude, expected",
+    [(100.0, [60.0, 80.0, 0.0]), (0.0, [3.0, 4.0, 0.0])],
+)
+def test_push_magnitude_scales_the_push_along_its_direction(magnitude, expected):
+    """A push.magnitude > 0 logs a push of that norm along push.force (1e-12 N); 0 keeps it."""
+    from analysis.metrics import log_arrays
+
+    overrides = [
+        "duration=0.2",
+        "push.start=0.05",
+        "push.duration=0.1",
+        "push.force=[3.0, 4.0, 0.0]",
+        f"push.magnitude={magnitude}",
+        "logger.rerun=false",
+        "logger.signal_period=0.0025",
+    ]
+    built, _, context, _ = _run("anymal_circle", overrides)
+    t, F = log_arrays(built, "push_force", context)
+    inside = (t >= 0.05 + 1e-9) & (t < 0.15 - 1e-9)
+    assert inside.sum() > 10
+    np.testing.assert_allclose(F[:, inside], np.tile(np.c_[expected], inside.sum()), atol=1e-12)
+    np.testing.assert_array_equal(F[:, (t < 0.05 - 1e-9) | (t >= 0.15 + 1e-9)], 0.0)
+    push = built.diagram.GetSubsystemByName("push")
+    np.testing.assert_allclose(push.force_at(0.1), expected, atol=1e-12)
+    if magnitude > 0:
+        assert np.linalg.norm(F[:, inside], axis=0) == pytest.approx(magnitude, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def standing_runs():
+    """1.5 s standing runs (hold reference, no push) with base_mass_error 0 and 0.2."""
+    return {
+        error: _run("anymal_circle", STANDING_SHORT + [f"controller.base_mass_error={error}"])
+        for error in (0.0, 0.2)
+    }
+
+
+def test_base_mass_error_scales_only_the_controllers_torso_mass(standing_runs):
+    """With e = 0.2 the controller's torso model is 1.2 × the URDF's (1e-12 kg), the sim's is not.
+
+    Read from the contexts the systems compute with: the simulated plant's in the diagram's
+    context, and the controller's model plant's default context (the one the controller makes for
+    itself and builds its kinematic forest from); the whole spatial inertia scales, the CoM stays.
+    """
+    published = _urdf_torso_mass()  # [kg]
+    for error, (built, _, root_context, _) in standing_runs.items():
+        plant = built.plant
+        sim_context = plant.GetMyContextFromRoot(root_context)
+        model = built.controller.float_plant()
+        assert model is not plant
+        model_context = model.CreateDefaultContext()
+        assert _torso_mass(plant, sim_context) == pytest.approx(published, abs=1e-12)
+        assert _torso_mass(model, model_context) == pytest.approx(
+            (1.0 + error) * published, abs=1e-12
+        )
+        body = "base_inertia"
+        true = plant.GetBodyByName(body).CalcSpatialInertiaInBodyFrame(sim_context)
+        wrong = model.GetBodyByName(body).CalcSpatialInertiaInBodyFrame(model_context)
+        np.testing.assert_allclose(wrong.get_com(), true.get_com(), atol=1e-15)
+        np.testing.assert_allclose(
+            wrong.CalcRotationalInertia().CopyToFullMatrix3(),
+            (1.0 + error) * true.CalcRotationalInertia().CopyToFullMatrix3(),
+            atol=1e-12,
+        )
+
+
+def test_base_mass_error_lifts_the_standing_torso_by_the_weight_error_over_k(standing_runs):
+    """A 20 % too heavy torso model over-compensates gravity: the torso rises by Δm g / K_z (±10 %).
+
+    The extra model weight Δm g = e m_torso g is pushed up through the contacts and only the
+    torso spring K_z holds it (the model's leg masses are right). Measured: the mean height over
+    the last 0.2 s of a 1.5 s stand minus the error-free run's (≈ 1.3 mm of its own).
+    """
+    from analysis.metrics import log_arrays
+
+    def settled_height_error(run):
+        built, _, context, _ = run
+        t, x = log_arrays(built, "state", context)
+        return float(np.mean(x[6, t >= 1.3] - built.info["p0"][2]))  # [m]
+
+    exact, wrong = (settled_height_error(standing_runs[error]) for error in (0.0, 0.2))
+    _, scenario, _, metrics = standing_runs[0.2]
+    expected = 0.2 * _urdf_torso_mass() * GRAVITY / scenario.controller.kp[2]  # [m]
+    assert abs(wrong) > abs(exact) + 0.02
+    assert wrong - exact == pytest.approx(expected, rel=0.10)
+    assert not metrics["fell"] and metrics["all_feet_in_contact"]
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("controller.base_mass_error=-1.0", "controller.base_mass_error"),
+        ("controller.base_mass_error=-2.5", "controller.base_mass_error"),
+        ("controller.base_mass_error=.nan", "controller.base_mass_error"),
+        ("controller.base_mass_error=.inf", "controller.base_mass_error"),
+        ("push.magnitude=-5.0", "push.magnitude"),
+        ("push.magnitude=.inf", "push.magnitude"),
+    ],
+)
+def test_bad_fault_study_values_raise_config_error_naming_the_key(override, key):
+    """base_mass_error ≤ −1 or non-finite, a negative or infinite push.magnitude: ConfigError."""
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as raised:
+        get_scenario("anymal_circle").build(load_scenario("anymal_circle", [override]))
+    assert raised.value.key == key
+
+
+def test_push_magnitude_without_a_direction_raises_config_error():
+    """push.magnitude > 0 with a zero push.force has no direction: ConfigError naming push.force."""
+    scenario = load_scenario("anymal_circle", ["push.magnitude=50.0", "push.force=[0, 0, 0]"])
+    with pytest.raises(ConfigError, match=r"push\.force"):
+        get_scenario("anymal_circle").build(scenario)
 
 
 # -- anymal_ramp (sec. 5.5.3), short -----------------------------------------------------------
