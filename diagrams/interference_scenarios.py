@@ -53,6 +53,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
+from diagrams.metric_spec import Exact, MetricSpec
 from systems.dynghc import DynGhcController, ExtendedStackOfTasks, TaskSpec
 from systems.errors import ConfigError, PrimoError
 from systems.ports import Connect
@@ -397,6 +398,9 @@ class Planar4GhcScenario:
     arm_spacing: float = 0.6  # the runs' arms stand this far apart along x in the plant [m]
     effort_limit: float = 1e4  # planar4's effort limit in the simulated plant [N·m] (no clamping)
     settle_tolerance: float = 1e-3  # a task has settled once ‖e‖ stays below this [m]
+    # e_i of the controller's model masses m_ctrl,i = (1 + e_i) m_i, one per link or one for
+    # all links; the simulated plant keeps the true m_i; [] = no error [-]
+    controller_mass_error: list[float] = field(default_factory=list)
     linearize_weighting: str = "dynghc"  # the loop `primo linearize` builds
     linearize_alpha: float = 0.0  # its α_AB
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -463,13 +467,62 @@ def planar4_target_equilibrium(scenario: Planar4GhcScenario) -> np.ndarray:
     return result.x
 
 
+def planar4_controller_masses(
+    scenario: Planar4GhcScenario, true_masses: np.ndarray
+) -> np.ndarray | None:
+    """The controller model's link masses m_ctrl,i = (1 + e_i) m_i [kg], None without an error.
+
+    ``e = controller_mass_error``: one value per link, or one value for every link.
+
+    Raises:
+        ConfigError: (naming ``controller_mass_error``) a wrong number of values, or a value
+            that is not finite or is ≤ −1 (a mass ≤ 0).
+    """
+    key = "controller_mass_error"
+    errors = np.asarray(scenario.controller_mass_error, dtype=float).reshape(-1)
+    if errors.size == 0:
+        return None
+    n = true_masses.size
+    if errors.size not in (1, n):
+        raise ConfigError(
+            f"{key} must hold 1 or {n} relative errors (one per link) [-], got {errors.size}",
+            key=key,
+            value=scenario.controller_mass_error,
+        )
+    if not np.all(np.isfinite(errors) & (errors > -1.0)):
+        raise ConfigError(
+            f"{key} values must be finite and > −1 (m_ctrl = (1 + e) m > 0) [-], "
+            f"got {scenario.controller_mass_error}",
+            key=key,
+            value=scenario.controller_mass_error,
+        )
+    return (1.0 + np.broadcast_to(errors, (n,))) * true_masses
+
+
+def _link_masses(plant, instance) -> np.ndarray:
+    """The default masses of ``link1`` … ``link<nv>`` of one planar arm instance [kg]."""
+    return np.array(
+        [
+            plant.GetBodyByName(f"link{i + 1}", instance).default_mass()
+            for i in range(plant.num_velocities(instance))
+        ]
+    )
+
+
 def MakePlanar4GhcDiagram(
     scenario: Planar4GhcScenario, *, rerun_path: str | None = None, linearization: bool = False
 ) -> BuiltDiagram:
     """Six (``alphas`` × ``weightings``) planar4 loops in one plant, or one loop to linearize.
 
+    With ``controller_mass_error`` the controllers' own model (one plant shared by all runs) is
+    built with the masses of planar4_controller_masses, so every M, h, g they evaluate is the
+    erroneous one; the simulated plant keeps the true masses. The task errors are unaffected
+    (kinematics do not depend on the masses).
+
     Raises:
-        ConfigError: bad values (weighting labels, α outside [0, 1], sizes).
+        ConfigError: bad values (weighting labels, α outside [0, 1], sizes, mass errors); a
+            non-zero mass error in the linearization build (the target is then no equilibrium:
+            the controller's gravity compensation is off).
     """
     from models.planar import add_planar4
 
@@ -498,7 +551,20 @@ def MakePlanar4GhcDiagram(
         )
         instances[label] = parts.instances[label]
     plant.Finalize()
-    ctrl_model = models.load(scenario.model)
+    ctrl_masses = planar4_controller_masses(scenario, _link_masses(plant, instances[label]))
+    if ctrl_masses is None:
+        ctrl_model = models.load(scenario.model)
+    else:
+        if linearization and np.any(np.asarray(scenario.controller_mass_error) != 0.0):
+            raise ConfigError(
+                "controller_mass_error: the linearization build needs the target equilibrium, "
+                "which a controller mass error moves (its gravity compensation is off)",
+                key="controller_mass_error",
+                value=scenario.controller_mass_error,
+            )
+        # The controllers evaluate their model in their own default contexts (and Linearize in
+        # converted copies of the plant), so the error goes into the model's default masses.
+        ctrl_model = models.load(scenario.model, link_masses=tuple(ctrl_masses))
     q0 = _vector(scenario.initial_q, plant.num_positions(instances[label]), "initial_q")
     loggers, controllers, psi_sources = {}, {}, {}
     for weighting, alpha in runs:
@@ -564,6 +630,7 @@ def MakePlanar4GhcDiagram(
             "controllers": controllers,
             "priority_sources": psi_sources,
             "task_dims": (2, 2),
+            "controller_masses": ctrl_masses,  # [kg]; None: the true masses
         },
     )
 
@@ -1330,6 +1397,44 @@ def lwr11_plots(built, scenario: Lwr11ExtendedSotScenario, root_context, out_dir
 # =============================================================================================
 
 
+#: How the chapter-4 metrics are compared (diagrams.metric_spec). Projector residuals (≈ 1e-16)
+#: are covered by the absolute 1e-9; settle times are threshold crossings on the 1 ms log,
+#: compared to one logger sample.
+PLANAR2_METRIC_SPECS = (
+    MetricSpec("beta_star", "1", "both", "β of W_β nearest the oblique projector (eq. 4.23)"),
+    MetricSpec("idempotence_defect_mid", "1", "both", "max |H H − H| for 0 < α < 1 (expected ≠ 0)"),
+    MetricSpec("obl_asymmetry_mid", "1", "both", "max |H − Hᵀ| of H_α,∠, 0 < α < 1 (≠ 0)"),
+    MetricSpec("*", "1", "higher", "a residual of eqs. 4.18–4.23 (≈ 0)"),
+)
+PLANAR4_METRIC_SPECS = (
+    Exact("*.hits_joint_limits", "bool", "higher", "some |q| reached the ±π limit"),
+    Exact("*.torque_clamped", "bool", "higher", "the plant clamped a torque"),
+    MetricSpec("*coupling*", "m/s²", "higher", "‖J_j M⁻¹ N'_i τ_i‖ of one task on another"),
+    MetricSpec("*.own_*_max", "m/s²", "both", "a task's own acceleration peak"),
+    MetricSpec("*.settle_time*", "s", "higher", "‖e‖ stays below settle_tolerance", atol=1e-3),
+    MetricSpec("*.final_error_*", "m", "higher", "‖e‖ at the end"),
+    MetricSpec("*.max_abs_q", "rad", "both", "max |q|"),
+    MetricSpec("*.joint_limit_margin", "rad", "lower", "π − max |q|"),
+    MetricSpec("*.peak_joint_speed", "rad/s", "higher", "max ‖q̇‖"),
+    MetricSpec("*.peak_torque", "N·m", "higher", "max |τ| commanded"),
+)
+LWR_SWAP_METRIC_SPECS = (
+    MetricSpec("*.C.error_*", "rad", "higher", "posture task error ‖e_C‖"),
+    MetricSpec("*.error_*", "m", "higher", "end-effector (A) or elbow (B) error ‖e‖"),
+    MetricSpec("*joint_speed", "rad/s", "higher", "‖q̇‖ (peak, final)"),
+    MetricSpec("*.peak_torque_rate", "N·m/s", "higher", "max |τ̇| through the swap"),
+)
+LWR11_METRIC_SPECS = (
+    MetricSpec("phase*_rms", "m", "higher", "a task axis' RMS error over a constant phase"),
+    MetricSpec("handover.*", "1", "both", "error RMS after / before a deactivation"),
+    MetricSpec("peak_torque", "N·m", "higher", "max |τ|"),
+    MetricSpec("peak_torque_over_effort_limit", "1", "higher", "max |τ_j| / τ_max,j"),
+    MetricSpec("time_of_peak_torque", "s", "both", "when the peak |τ|/τ_max occurs", atol=1e-3),
+    MetricSpec("torque_rate_max*", "N·m/s", "higher", "peak |Δu|/Δt (in / outside ramps)"),
+    MetricSpec("torque_step_max", "N·m", "higher", "peak |Δu| between samples"),
+)
+
+
 def _scenarios():
     from diagrams.registry import ScenarioEntry
 
@@ -1339,6 +1444,7 @@ def _scenarios():
             filename="planar2_shaping.yaml",
             build=MakePlanar2ShapingDiagram,
             metrics=planar2_metrics,
+            metric_specs=PLANAR2_METRIC_SPECS,
             plots=planar2_plots,
             description="projection shaping H_α,⊥, H_α,∠, H^W_β on planar2 (sec. 4.2, Fig. 4.1)",
         ),
@@ -1347,6 +1453,7 @@ def _scenarios():
             filename="planar4_ghc.yaml",
             build=MakePlanar4GhcDiagram,
             metrics=planar4_metrics,
+            metric_specs=PLANAR4_METRIC_SPECS,
             plots=planar4_plots,
             description="GHC vs DynGHC, α_AB ∈ {0, 0.5, 1}, planar4 (sec. 4.4.4, Fig. 4.7)",
         ),
@@ -1355,6 +1462,7 @@ def _scenarios():
             filename="lwr_priority_swap.yaml",
             build=MakeLwrPrioritySwapDiagram,
             metrics=lwr_metrics,
+            metric_specs=LWR_SWAP_METRIC_SPECS,
             plots=lwr_plots,
             description="LWR swaps A ▷ B → B ▷ A in 0.1/1/4 s, DynGHC vs GHC (Fig. 4.8)",
         ),
@@ -1363,6 +1471,7 @@ def _scenarios():
             filename="lwr11_extended_sot.yaml",
             build=MakeLwr11ExtendedSotDiagram,
             metrics=lwr11_metrics,
+            metric_specs=LWR11_METRIC_SPECS,
             plots=lwr11_plots,
             description="extended SoT with per-dimension deactivation on lwr11 (Figs. 4.3-4.4)",
         ),

@@ -51,7 +51,9 @@ Models:
   choice (not in the thesis); the effort limit is overridable with the ``effort_limit``
   option. Note that the PD tasks of Sec. 4.4.3 (K = 200 1/s² on errors of ~1 m, scaled by the
   task inertia) command ~1500 N·m in the first instants from q0, which a 1000 N·m limit clamps
-  in a discrete plant; the ``planar4_ghc`` scenario therefore raises the limit.
+  in a discrete plant; the ``planar4_ghc`` scenario therefore raises the limit. The
+  ``link_masses`` option [kg] replaces the four 3 kg masses (a controller's model with a
+  mass error, ``planar4_ghc``'s ``controller_mass_error``).
 """
 
 from __future__ import annotations
@@ -252,15 +254,22 @@ _PLANAR4_LINK = 0.5  # [m]
 
 
 PLANAR4_EFFORT_LIMIT = 1000.0  # [N·m], our choice (see the module docstring)
+PLANAR4_LINK_MASS = 3.0  # each link's point mass (thesis sec. 4.4.3) [kg]
 
 
 def planar4_chain(
-    position_limit: float = np.pi, effort_limit: float = PLANAR4_EFFORT_LIMIT
+    position_limit: float = np.pi,
+    effort_limit: float = PLANAR4_EFFORT_LIMIT,
+    link_masses: tuple[float, ...] | None = None,
 ) -> PlanarChain:
     """The planar4 description with joint limits ±``position_limit`` [rad], ``effort_limit`` [N·m].
 
+    ``link_masses`` [kg] (4 values; default :data:`PLANAR4_LINK_MASS` each) replaces the point
+    masses, e.g. for a controller's model with a mass error; each sphere's inertia 2/5 m r²
+    scales with its mass.
+
     Raises:
-        ConfigError: a limit that is not positive and finite.
+        ConfigError: a limit or a mass that is not positive and finite, or not 4 masses.
     """
     if not (np.isfinite(position_limit) and position_limit > 0):
         raise ConfigError(
@@ -275,10 +284,17 @@ def planar4_chain(
             key="effort_limit",
             value=effort_limit,
         )
+    masses = (PLANAR4_LINK_MASS,) * 4 if link_masses is None else tuple(map(float, link_masses))
+    if len(masses) != 4 or not all(np.isfinite(m) and m > 0 for m in masses):
+        raise ConfigError(
+            f"planar4: link_masses must be 4 positive finite masses [kg], got {link_masses!r}",
+            key="link_masses",
+            value=link_masses,
+        )
     return PlanarChain(
         name="planar4",
         lengths=(_PLANAR4_LINK,) * 4,
-        masses=(3.0,) * 4,
+        masses=masses,
         com_fractions=(0.5,) * 4,
         body="point",
         radius=0.01,
@@ -308,14 +324,16 @@ def add_planar4(
     *,
     position_limit: float = np.pi,
     effort_limit: float = PLANAR4_EFFORT_LIMIT,
+    link_masses: tuple[float, ...] | None = None,
     **options,
 ) -> ModelParts:
     """Adds ``planar4`` with joint limits ±``position_limit`` [rad] and ±``effort_limit`` [N·m].
 
-    Discrete (SAP) plants clamp the actuation to the effort limit; see add_planar_chain for the
-    other options.
+    Discrete (SAP) plants clamp the actuation to the effort limit; ``link_masses`` [kg] as in
+    planar4_chain; see add_planar_chain for the other options.
     """
-    return add_planar_chain(plant, planar4_chain(position_limit, effort_limit), **options)
+    chain = planar4_chain(position_limit, effort_limit, link_masses)
+    return add_planar_chain(plant, chain, **options)
 
 
 register("planar2", add_planar2, PLANAR2.description)

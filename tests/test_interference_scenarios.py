@@ -198,3 +198,151 @@ def test_static_scenarios_have_no_linearization():
     for name in ("planar2_shaping", "lwr11_extended_sot"):
         with pytest.raises(ConfigError, match="linearization"):
             get_scenario(name).build(load_scenario(name), linearization=True)
+
+
+# -- planar4_ghc: a mass error in the controller's model ------------------------------------
+
+_PLANAR4_ONE_RUN = ["alphas=[0.0]", "weightings=[dynghc]", "logger.rerun=false"]
+_LINK = 0.5  # planar4 link length [m]
+_SPHERE_RADIUS = 0.01  # planar4 point-mass sphere radius [m]
+_G = 9.81  # [m/s²]
+
+
+def _planar4_com_jacobians(q: np.ndarray) -> np.ndarray:
+    """∂p_i/∂q (y, z rows) of the 4 link midpoints, closed form (module models.planar) [m]."""
+    phi = np.cumsum(q)
+    d_dphi = np.stack([-np.cos(phi), -np.sin(phi)])  # d/dφ of the direction (−sin φ, cos φ)
+    J = np.zeros((4, 2, 4))
+    for i in range(4):
+        for j in range(i + 1):
+            J[i, :, j] = _LINK * (d_dphi[:, j:i].sum(axis=1) + 0.5 * d_dphi[:, i])
+    return J
+
+
+def _planar4_mass_matrix(q: np.ndarray, masses) -> np.ndarray:
+    """M(q) of point masses m_i at the link midpoints plus their spheres' 2/5 m r² [kg·m²]."""
+    J = _planar4_com_jacobians(q)
+    M = np.zeros((4, 4))
+    for i, m in enumerate(masses):
+        a = (np.arange(4) <= i).astype(float)  # link i turns at q̇_1 + … + q̇_i
+        M += m * J[i].T @ J[i] + 0.4 * m * _SPHERE_RADIUS**2 * np.outer(a, a)
+    return M
+
+
+def _planar4_gravity_compensation(q: np.ndarray, masses) -> np.ndarray:
+    """−τ_g(q) = Σ_i m_i g ∂z_i/∂q, the torque that holds the point masses [N·m]."""
+    J = _planar4_com_jacobians(q)
+    return sum(m * _G * J[i, 1] for i, m in enumerate(masses))
+
+
+def _planar4_built(errors):
+    scenario = load_scenario("planar4_ghc", [*_PLANAR4_ONE_RUN, f"controller_mass_error={errors}"])
+    return get_scenario("planar4_ghc").build(scenario), scenario
+
+
+def test_planar4_controller_mass_error_scales_only_the_controller_model():
+    """m_ctrl,i = (1 + e_i) m_i in the controller's model; the simulated plant keeps m_i = 3 kg."""
+    errors = [0.2, -0.2, 0.1, -0.05]
+    built, _ = _planar4_built(errors)
+    (controller,) = built.info["controllers"].values()
+    ctrl_plant = controller.float_plant()
+    ctrl_context = ctrl_plant.CreateDefaultContext()  # as the controller makes its own
+    root = built.diagram.CreateDefaultContext()
+    plant_context = built.plant.GetMyContextFromRoot(root)
+    (instance,) = built.info["instances"].values()
+    for i, e in enumerate(errors):
+        body = ctrl_plant.GetBodyByName(f"link{i + 1}")
+        assert body.default_mass() == pytest.approx((1 + e) * 3.0, abs=1e-12)
+        assert body.get_mass(ctrl_context) == pytest.approx((1 + e) * 3.0, abs=1e-12)
+        true_body = built.plant.GetBodyByName(f"link{i + 1}", instance)
+        assert true_body.get_mass(plant_context) == pytest.approx(3.0, abs=1e-12)
+    np.testing.assert_allclose(
+        built.info["controller_masses"], 3.0 * (1 + np.array(errors)), atol=1e-12
+    )
+    # one value: every link
+    built, _ = _planar4_built([0.2])
+    (controller,) = built.info["controllers"].values()
+    masses = [
+        controller.float_plant().GetBodyByName(f"link{i}").default_mass() for i in (1, 2, 3, 4)
+    ]
+    np.testing.assert_allclose(masses, [3.6] * 4, atol=1e-12)
+
+
+def test_planar4_controller_mass_matrix_with_and_without_error():
+    """The controller's M(q): the plant's at e = 0, the point-mass M(q) of (1 + e) m at e ≠ 0."""
+    q = np.array([0.3, -0.7, 1.1, 0.4])  # [rad]
+    for errors in ([], [0.0], [0.2, -0.2, 0.2, -0.2]):
+        built, _ = _planar4_built(errors)
+        (controller,) = built.info["controllers"].values()
+        (instance,) = built.info["instances"].values()
+        ctrl_plant = controller.float_plant()
+        ctrl_context = ctrl_plant.CreateDefaultContext()
+        ctrl_plant.SetPositions(ctrl_context, q)
+        M_ctrl = ctrl_plant.CalcMassMatrix(ctrl_context)
+        plant_context = built.plant.CreateDefaultContext()
+        built.plant.SetPositions(plant_context, instance, q)
+        M_true = built.plant.CalcMassMatrix(plant_context)[:4, :4]
+        masses = 3.0 * (1 + np.broadcast_to(np.asarray(errors or [0.0]), (4,)))
+        np.testing.assert_allclose(M_ctrl, _planar4_mass_matrix(q, masses), rtol=0, atol=1e-12)
+        if not any(errors):
+            np.testing.assert_allclose(M_ctrl, M_true, rtol=0, atol=1e-12)
+        else:
+            assert np.abs(M_ctrl - M_true).max() > 0.1
+
+
+def test_planar4_controller_holds_its_model_gravity_at_the_target():
+    """At rest on both targets the commanded torque is the erroneous model's g(q) (1e-12 rel.)."""
+    from diagrams.interference_scenarios import planar4_target_equilibrium
+
+    errors = [0.2, -0.2, 0.2, -0.2]
+    built, scenario = _planar4_built(errors)
+    q_star = planar4_target_equilibrium(scenario)
+    (controller,) = built.info["controllers"].values()
+    (instance,) = built.info["instances"].values()
+    root = built.diagram.CreateDefaultContext()
+    built.plant.SetPositions(built.plant.GetMyContextFromRoot(root), instance, q_star)
+    tau = controller.get_torque_output_port().Eval(controller.GetMyContextFromRoot(root))
+    expected = _planar4_gravity_compensation(q_star, 3.0 * (1 + np.array(errors)))
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    true = _planar4_gravity_compensation(q_star, [3.0] * 4)
+    assert np.abs(tau - true).max() > 1.0  # [N·m]: the error reaches the torque
+
+
+def test_planar4_controller_mass_error_changes_the_final_error():
+    """A +20 % controller mass error leaves a different final task error than the true model."""
+    finals = {}
+    for errors in ([], [0.2]):
+        metrics, *_ = _run(
+            "planar4_ghc", [*_PLANAR4_ONE_RUN, f"controller_mass_error={errors}"], duration=0.5
+        )
+        finals[str(errors)] = (
+            metrics["dynghc_a000.final_error_A"],
+            metrics["dynghc_a000.final_error_B"],
+        )
+    nominal, perturbed = finals["[]"], finals["[0.2]"]
+    assert np.all(np.isfinite(perturbed))
+    assert max(abs(a - b) for a, b in zip(nominal, perturbed)) > 1e-3  # [m] (measured 1e-2)
+
+
+@pytest.mark.parametrize(
+    "errors", [[-1.0], [0.1, -1.5, 0.0, 0.0], [0.1, 0.2], [0.1] * 5, [float("nan")], [float("inf")]]
+)
+def test_planar4_bad_controller_mass_error_raises(errors):
+    """Values ≤ −1, non-finite values or a length other than 1 or 4 raise ConfigError naming it."""
+    scenario = load_scenario("planar4_ghc", _PLANAR4_ONE_RUN)
+    scenario.controller_mass_error = errors
+    with pytest.raises(ConfigError, match="controller_mass_error") as raised:
+        get_scenario("planar4_ghc").build(scenario)
+    assert raised.value.key == "controller_mass_error"
+    if not np.all(np.isfinite(errors)):  # the scenario check refuses it before any build
+        from diagrams.validation import ValidateScenario
+
+        with pytest.raises(ConfigError, match="controller_mass_error"):
+            ValidateScenario(scenario)
+
+
+def test_planar4_controller_mass_error_has_no_linearization():
+    """A non-zero mass error refuses the linearization build (the target is no equilibrium)."""
+    scenario = load_scenario("planar4_ghc", ["controller_mass_error=[0.2]"])
+    with pytest.raises(ConfigError, match="controller_mass_error"):
+        get_scenario("planar4_ghc").build(scenario, linearization=True)
