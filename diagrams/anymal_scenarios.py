@@ -16,6 +16,9 @@ Fault-study keys (their defaults change nothing):
 - ``push.magnitude`` [N]: > 0 makes the push F_W = magnitude · force/‖force‖
   (:func:`systems.disturbances.PushForce`), so a batch can draw ``push.force`` from an isotropic
   Gaussian (a uniform direction) and the magnitude on its own; 0 applies ``push.force`` as given.
+- ``push.horizontal_direction`` (d_x, d_y): when given, the push's direction is (d_x, d_y, 0)
+  instead of ``push.force``'s (a batch draws it from a 2-D isotropic Gaussian: a uniform
+  horizontal heading; Drake's Gaussian refuses a zero standard deviation for z).
 - ``controller.base_mass_error`` e [-], > −1: the controller's model (its own plant, a second
   ``models.load`` of the same model, never the simulated one) has the torso mass and inertia
   (1 + e) times the URDF's (``models.anymal`` ``base_mass_scale``, set before Finalize, so the
@@ -122,6 +125,9 @@ class PushConfig:
 
     force: list[float] = field(default_factory=lambda: [0.0, 40.0, 0.0])  # F_W [N]
     magnitude: float = 0.0  # ‖F_W‖ [N], ≥ 0; 0: F_W = force
+    # (d_x, d_y): the push's direction is (d_x, d_y, 0) instead of force's (needs magnitude > 0)
+    # [-]; [] = force's direction
+    horizontal_direction: list[float] = field(default_factory=list)
     start: float = 18.0  # [s]
     duration: float = 0.2  # [s]; 0 disables the push
 
@@ -166,6 +172,20 @@ def _vector3(value, key: str) -> np.ndarray:
     if array.shape != (3,) or not np.all(np.isfinite(array)):
         raise ConfigError(f"{key} must be a finite 3-vector, got {value!r}", key=key, value=value)
     return array
+
+
+def _push_direction(push: PushConfig):
+    """``push.force``, or (d_x, d_y, 0) of ``push.horizontal_direction`` (with a magnitude)."""
+    if not push.horizontal_direction:
+        return push.force
+    if len(push.horizontal_direction) != 2 or push.magnitude <= 0:
+        raise ConfigError(
+            "push.horizontal_direction must be (d_x, d_y) and needs push.magnitude > 0, got "
+            f"{push.horizontal_direction!r} with magnitude {push.magnitude!r}",
+            key="push.horizontal_direction",
+            value=push.horizontal_direction,
+        )
+    return [float(push.horizontal_direction[0]), float(push.horizontal_direction[1]), 0.0]
 
 
 class PushForceSource(LeafSystem):
@@ -611,7 +631,7 @@ def MakeAnymalDiagram(
     forces.set_name("contact_force_desired")
     Connect(builder, forces.get_output_port(), controller.get_contact_force_desired_input_port())
 
-    push_force_W = PushForce(scenario.push.force, scenario.push.magnitude, key="push")  # [N]
+    push_force_W = PushForce(_push_direction(scenario.push), scenario.push.magnitude, key="push")
     push = builder.AddSystem(
         PushForceSource(
             plant,

@@ -452,3 +452,49 @@ def test_ramp_full_with_and_without_contact_forces(contact_force, holds):
     if holds:
         assert metrics["deflection_ratio"] == pytest.approx(1.0, abs=0.05)
         assert metrics["max_stiff_axes_deviation"] < 2e-3
+
+
+@pytest.mark.parametrize(
+    "direction, magnitude, expected",
+    [([0.6, -0.8], 50.0, [30.0, -40.0, 0.0]), ([-2.0, 0.0], 20.0, [-20.0, 0.0, 0.0])],
+)
+def test_push_horizontal_direction_sets_a_horizontal_push(direction, magnitude, expected):
+    """push.horizontal_direction (d_x, d_y) with a magnitude: F_W = m (d_x, d_y, 0)/‖d‖ (1e-12).
+
+    push.force's own direction (here vertical) no longer counts.
+    """
+    from diagrams.anymal_scenarios import MakeAnymalDiagram
+    from diagrams.registry import load_scenario
+
+    scenario = load_scenario(
+        "anymal_circle",
+        [
+            "logger.rerun=false",
+            "push.force=[0.0, 0.0, 1.0]",
+            f"push.horizontal_direction={direction}",
+            f"push.magnitude={magnitude}",
+        ],
+    )
+    built = MakeAnymalDiagram(scenario)
+    push = built.diagram.GetSubsystemByName("push")
+    np.testing.assert_allclose(push.force_at(scenario.push.start + 0.1), expected, atol=1e-12)
+    np.testing.assert_allclose(built.info["push_force_W"], expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["push.horizontal_direction=[1.0, 0.0]"],  # no magnitude
+        ["push.horizontal_direction=[1.0, 0.0, 0.0]", "push.magnitude=10.0"],
+        ["push.horizontal_direction=[0.0, 0.0]", "push.magnitude=10.0"],  # no direction
+    ],
+)
+def test_bad_push_horizontal_direction_raises_naming_the_key(overrides):
+    """A direction without a magnitude, of the wrong length, or zero: ConfigError."""
+    from diagrams.anymal_scenarios import MakeAnymalDiagram
+    from diagrams.registry import load_scenario
+
+    scenario = load_scenario("anymal_circle", ["logger.rerun=false", *overrides])
+    with pytest.raises(ConfigError, match="push") as error:
+        MakeAnymalDiagram(scenario)
+    assert error.value.key in ("push.horizontal_direction", "push.force")
