@@ -32,7 +32,8 @@ def _run_id(case: BatchCase, round_: int, k: int) -> str:
 
 def _run(case: BatchCase, round_: int, k: int, value: float) -> Run:
     key = case.breaking_point.parameter
-    overrides = list(case.overrides) + [f"{key}={value!r}"]
+    setting = f"[{value!r}]" if case.breaking_point.as_list else repr(value)
+    overrides = list(case.overrides) + [f"{key}={setting}"]
     return Run(_run_id(case, round_, k), case, overrides, {key: value}, round_)
 
 

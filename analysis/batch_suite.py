@@ -78,6 +78,8 @@ class BreakingPoint:
             + 1 per round); fixed by the suite, not by the workers, so results never depend
             on them.
         max_rounds: at most this many rounds after the ends.
+        as_list: the key is a list set to ``[value]`` (a value for every element, e.g.
+            ``controller_mass_error`` of planar4_ghc).
     """
 
     parameter: str = ""
@@ -86,6 +88,7 @@ class BreakingPoint:
     tolerance: float = 0.0
     points_per_round: int = 2
     max_rounds: int = 4
+    as_list: bool = False
 
 
 @dataclass

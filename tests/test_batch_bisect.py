@@ -34,6 +34,7 @@ def _fake(succeeds, calls):
         ok = succeeds(value)
         return {
             "case": case["id"], "scenario": case["scenario"], "status": "ok", "error": "",
+            "overrides": case["overrides"],
             "parameters": case["parameters"], "metrics": {"final_error": 0.0 if ok else 2.0},
             "success": ok, "unmet": [] if ok else ["final_error"], "wall_time": 0.0,
         }  # fmt: skip
@@ -61,6 +62,7 @@ def test_search_brackets_a_threshold_to_the_tolerance(tmp_path, monkeypatch):
         "search/bisect/r00p0", "search/bisect/r00p1", "search/bisect/r01p0", "search/bisect/r01p1"
     ]  # fmt: skip
     assert [c[1] for c in calls[2:4]] == pytest.approx([1 / 3, 2 / 3], rel=1e-15)
+    assert rows[2]["overrides"] == ["joint_pd.kp_scale=0.3333333333333333"]
     assert len(rows) == 12 and {r["case"] for r in rows} == {c[0] for c in calls}
 
 
@@ -172,3 +174,13 @@ def test_a_search_with_random_parameters_or_without_criteria_is_refused():
     case.success = []
     with pytest.raises(ConfigError, match="needs success criteria"):
         check_suite(BatchSuite(name="s", cases=[case]))
+
+
+def test_a_list_key_is_searched_as_one_value_for_every_element(tmp_path, monkeypatch):
+    """as_list: the override sets ``key=[value]`` (planar4_ghc's controller_mass_error)."""
+    calls = []
+    monkeypatch.setattr(batch_run, "run_case", _fake(lambda v: v < 0.5, calls))
+    case = _case(rounds=1)
+    case.breaking_point.as_list = True
+    rows = batch_run.RunBatch(BatchSuite(name="s", cases=[case]), tmp_path)
+    assert rows[1]["overrides"] == ["joint_pd.kp_scale=[1.0]"]

@@ -16,20 +16,58 @@ cases:
   success:
   - {metric: object_drop_max, max: 0.005}
   - {metric: circle_rms_error, max: 0.005}
-# ANYmal tracking its torso circle (anymal_circle, 24 s) with a random ground friction
-# μ ∈ [0.4, 1.0] and a 0.2 s lateral push on the torso, components uniform in ±120 N
-# (a box, not a fixed magnitude), starting between 14 and 19 s. Success: every foot keeps
-# contact, the robot does not fall, and the torso is back within 5 mm of the circle in ≤ 2 s.
+# ANYmal tracking its torso circle (anymal_circle, 24 s) with a 0.2 s push on the torso of
+# 20…120 N in a uniformly random horizontal direction (push.horizontal_direction: a 2-D
+# isotropic Gaussian, normalized; push.magnitude on its own), starting between 14 and 19 s, the controller's torso mass
+# wrong by ±20 % (controller.base_mass_error) and the ground friction μ ∈ [0.4, 1.0].
+# Success: every foot keeps contact (no lift-off, slip < 5 mm), the robot does not fall, and
+# the torso is back within 10 mm of the circle in ≤ 2 s.
 - id: anymal_push
   scenario: anymal_circle
   overrides: [logger.rerun=false]
   parameters:
     mu: !Uniform {min: 0.4, max: 1.0}
-    push.force: !UniformVector {min: [-120.0, -120.0, 0.0], max: [120.0, 120.0, 0.0]}
+    push.horizontal_direction: !GaussianVector {mean: [0.0, 0.0], stddev: [1.0, 1.0]}
+    push.magnitude: !Uniform {min: 20.0, max: 120.0}
     push.start: !Uniform {min: 14.0, max: 19.0}
+    controller.base_mass_error: !Uniform {min: -0.2, max: 0.2}
   samples: 50
   seed: 2
   success:
   - {metric: kept_contact, min: 1.0}
   - {metric: fell, max: 0.0}
   - {metric: recovery_time, max: 2.0}
+# Its breaking point: the largest lateral push (+y, at 18 s, nominal mass and μ = 0.8) that
+# ANYmal survives by the same criteria, bisected between 20 N and 120 N to 1 N.
+- id: anymal_push_breaking_point
+  scenario: anymal_circle
+  overrides: [logger.rerun=false, 'push.force=[0.0, 1.0, 0.0]']
+  breaking_point: {parameter: push.magnitude, survives: 20.0, fails: 120.0, tolerance: 1.0,
+                   points_per_round: 2, max_rounds: 5}
+  success:
+  - {metric: kept_contact, min: 1.0}
+  - {metric: fell, max: 0.0}
+  - {metric: recovery_time, max: 2.0}
+# planar4 (planar4_ghc, 3 s, the DynGHC loop with A ▷ B: alphas=[0], weightings=[dynghc]) with
+# each link mass of the controller's model wrong by up to ±20 % (controller_mass_error, one
+# per link). Success: both tasks settle to 1 mm (settle_tolerance) within the 3 s. Without an
+# integral term a gravity-model error leaves a steady task error of e·g/K-like size, so the
+# success rate says how much model error "settles to 1 mm" tolerates.
+- id: planar4_mass_error
+  scenario: planar4_ghc
+  overrides: [logger.rerun=false, 'alphas=[0.0]', 'weightings=[dynghc]']
+  parameters:
+    controller_mass_error: !UniformVector {min: [-0.2, -0.2, -0.2, -0.2], max: [0.2, 0.2, 0.2, 0.2]}
+  samples: 50
+  seed: 4
+  success:
+  - {metric: dynghc_a000.settle_time, max: 3.0}
+# Its breaking point: the largest error of all four masses at once (too heavy) that still
+# settles to 1 mm, bisected between 0 and +20 % to 0.05 %.
+- id: planar4_mass_error_breaking_point
+  scenario: planar4_ghc
+  overrides: [logger.rerun=false, 'alphas=[0.0]', 'weightings=[dynghc]']
+  breaking_point: {parameter: controller_mass_error, as_list: true, survives: 0.0, fails: 0.2,
+                   tolerance: 0.0005, points_per_round: 2, max_rounds: 6}
+  success:
+  - {metric: dynghc_a000.settle_time, max: 3.0}
