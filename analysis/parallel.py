@@ -280,21 +280,26 @@ def make_evaluator(
 
 
 @contextmanager
-def local_cluster(n_workers: int = 2):
-    """A Dask ``LocalCluster`` of ``n_workers`` single-threaded worker processes.
+def local_cluster(n_workers: int = 2, *, security=None):
+    """A Dask ``LocalCluster`` of ``n_workers`` single-threaded worker processes on loopback.
 
     Yields the cluster; ``cluster.scheduler_address`` is what ``scheduler=`` takes. Workers get
     ``OPENBLAS_NUM_THREADS=1`` explicitly (and this project's import path through the spawn
-    preparation data, like local pool workers).
+    preparation data, like local pool workers). With ``security`` (a
+    ``distributed.security.Security``) every connection is TLS with those credentials
+    (``tls://`` addresses): a client needs them too.
     """
     from distributed import LocalCluster
 
+    options = {} if security is None else {"protocol": "tls", "security": security}
     cluster = LocalCluster(
         n_workers=n_workers,
         threads_per_worker=1,
         processes=True,
+        host="127.0.0.1",  # loopback only: a scheduler runs whatever it is sent
         dashboard_address=":0",  # a free port: None still binds the HTTP server to 8787
         env={_BLAS_ENV: "1"},
+        **options,
     )
     try:
         yield cluster
