@@ -122,21 +122,35 @@ def _cmd_batch(args) -> int:
         print(f"  wrote {out / batch_run.RESULTS}, {out / batch_run.PARQUET}")
         return 0
     if args.action == "show":
+        from analysis import batch_report
+
         rows = batch_run.read_rows(Path(args.results))
+        suite = batch_report.suite_of_rows(rows, args.suite)
         for row in rows:
             wall = f"{row['wall_time']:.2f} s" if row.get("wall_time") is not None else "-"
             print(f"{row['case']:<28} {row['status']:<9} {wall:>9}  {row.get('error', '')}")
-        for case in sorted({r["case"].split("/")[0] for r in rows if "/" in r["case"]}):
-            s = batch_run.study(rows, case)
+        sampled = {r["case"] for r in rows if "/" in r["case"] and "/bisect/" not in r["case"]}
+        for case in sorted({name.split("/")[0] for name in sampled}):
+            s = batch_run.study(rows, case, batch_report.suite_criteria(suite, case))
             low, high = s["wilson95"]
             rate = f"{100 * s['rate']:.1f} %"
             interval = f"{100 * low:.1f}–{100 * high:.1f} %"
             count = f"{s['successes']}/{s['runs']}"
             print(f"study {case}: {count} succeeded ({rate}, 95 % Wilson {interval})")
-            if s["first_failure"]:
-                f = s["first_failure"]
-                print(f"  first failure {f['run']}: {f['status']}, unmet {f['unmet']}")
-                print(f"    parameters {f['parameters']}")
+            if s["worst"]:
+                w = s["worst"]
+                print(f"  worst run {w['run']}: {w['status']}, unmet {w['unmet']} {w['values']}")
+                print(f"    parameters {w['parameters']}")
+        if args.report:
+            page = batch_report.WriteBatchReport(
+                args.report,
+                rows,
+                title=f"Batch results: {args.results}",
+                results_path=args.results,
+                suite=suite,
+                unit_of=batch_report.registry_unit,
+            )
+            print(f"wrote {page}")
         return 0
     if args.action == "bless":
         rows = batch_run.read_rows(Path(args.results))
@@ -146,15 +160,27 @@ def _cmd_batch(args) -> int:
         return 0
     golden = batch_compare.load_golden(args.golden)
     rows = batch_run.read_rows(Path(args.results))
-    rtol = batch_compare.RTOL if args.rtol is None else args.rtol
-    atol = batch_compare.ATOL if args.atol is None else args.atol
-    comparisons = batch_compare.compare_rows(golden, rows, rtol=rtol, atol=atol)
+    comparisons = batch_compare.compare_rows(golden, rows, rtol=args.rtol, atol=args.atol)
     print(batch_compare.format_comparison(comparisons, only_failures=not args.all))
     report = Path(args.results)
     report = (report if report.is_dir() else report.parent) / "report.md"
     report.write_text(batch_compare.comparison_markdown(comparisons, args.golden, args.results))
     failed = sum(not c.ok for c in comparisons)
-    print(f"{len(comparisons)} quantities checked, {failed} regression(s); wrote {report}")
+    print(f"{batch_compare.summary(comparisons)}; wrote {report}")
+    from analysis import batch_report
+
+    page = batch_report.WriteBatchReport(
+        report.with_name("report.html"),
+        rows,
+        comparisons,
+        title=f"Batch comparison: {golden.get('suite', args.golden)}",
+        golden_path=args.golden,
+        results_path=args.results,
+        golden=golden,
+        suite=batch_report.suite_of_rows(rows),
+        unit_of=batch_report.registry_unit,
+    )
+    print(f"wrote {page}")
     return 1 if failed else 0
 
 
@@ -235,15 +261,27 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="results folder (default out/batch/SUITE)")
     run.add_argument("--resume", action="store_true", help="run only the cases not yet in --out")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    show = actions.add_parser("show", help="print a results table")
+    show = actions.add_parser("show", help="print a results table (and write an HTML report)")
     show.add_argument("results")
+    show.add_argument("--report", default=None, metavar="PATH", help="write report.html here")
+    show.add_argument("--suite", default=None, help="the suite (criteria) if not a built-in one")
     compare = actions.add_parser(
         "compare", help="compare results with golden metrics (exit 1 on a regression)"
     )
     compare.add_argument("golden")
     compare.add_argument("results")
-    compare.add_argument("--rtol", type=float, default=None, help="relative tolerance")
-    compare.add_argument("--atol", type=float, default=None, help="absolute tolerance")
+    compare.add_argument(
+        "--rtol",
+        type=float,
+        default=None,
+        help="relative tolerance of every metric (default: each metric's declared one)",
+    )
+    compare.add_argument(
+        "--atol",
+        type=float,
+        default=None,
+        help="absolute tolerance of every metric (default: declared)",
+    )
     compare.add_argument(
         "--all", action="store_true", help="print every quantity, not only failures"
     )
