@@ -181,21 +181,38 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def write_parquet(rows: list[dict], path: Path) -> None:
-    """The rows as one Parquet table: flat columns, ``metric.<name>`` per metric."""
+    """The rows as one Parquet table: flat columns, ``metric.<name>`` per metric.
+
+    ``param.<key>`` per drawn parameter (JSON text when cases draw it as a number and a vector).
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     names = sorted({k for r in rows for k in r.get("metrics", {})})
+    # A parameter drawn as a number in one case and a vector in another (two cases setting the
+    # same key) cannot share a typed column: such a column holds JSON text.
+    kinds: dict[str, set] = {}
+    for r in rows:
+        for k, v in r.get("parameters", {}).items():
+            kinds.setdefault(k, set()).add(isinstance(v, list))
+    mixed = {k for k, seen in kinds.items() if len(seen) > 1}
     flat = []
     for r in rows:
         skip = ("metrics", "overrides", "provenance", "parameters")
         item = {k: v for k, v in r.items() if k not in skip}
         item["overrides"] = json.dumps(r.get("overrides", []))
         item.update({f"provenance.{k}": v for k, v in r.get("provenance", {}).items()})
-        item.update({f"param.{k}": v for k, v in r.get("parameters", {}).items()})
+        item.update(
+            {
+                f"param.{k}": json.dumps(v) if k in mixed else v
+                for k, v in r.get("parameters", {}).items()
+            }
+        )
         item.update({f"metric.{n}": r.get("metrics", {}).get(n) for n in names})
         flat.append(item)
-    pq.write_table(pa.Table.from_pylist(flat), path)
+    # Table.from_pylist takes its columns from the first row: give every row every column.
+    columns = list(dict.fromkeys(k for item in flat for k in item))
+    pq.write_table(pa.Table.from_pylist([{k: i.get(k) for k in columns} for i in flat]), path)
 
 
 def RunBatch(

@@ -520,3 +520,20 @@ def _children(pid: int) -> list[int]:
             except (OSError, ValueError, IndexError):
                 continue
     return children
+
+
+def test_parquet_holds_a_parameter_drawn_as_a_number_and_as_a_vector(tmp_path):
+    """Two cases drawing one key as a float and as a list: a JSON text column, read back."""
+    import pyarrow.parquet as pq
+
+    rows = [
+        {"case": "a/000", "status": "ok", "parameters": {"k": 1.5}, "metrics": {"m": 1.0}},
+        {"case": "b/000", "status": "ok", "parameters": {"k": [1.0, 2.0]}, "metrics": {}},
+        {"case": "c", "status": "ok", "parameters": {"j": [3.0]}, "metrics": {"m": 2.0}},
+    ]
+    batch_run.write_parquet(rows, tmp_path / "r.parquet")
+    table = pq.read_table(tmp_path / "r.parquet").to_pylist()
+    assert [json.loads(t["param.k"]) if t["param.k"] else None for t in table] == [
+        1.5, [1.0, 2.0], None
+    ]  # fmt: skip
+    assert table[2]["param.j"] == [3.0] and [t["metric.m"] for t in table] == [1.0, None, 2.0]
