@@ -101,6 +101,7 @@ def WriteBatchReport(
     studies = sorted({r["case"].split("/")[0] for r in rows if _is_sample(r["case"])})
     if studies:
         body += _studies_section(rows, studies, suite, unit_of)
+    body += _breaking_points_section(rows, suite)
     body += _problem_section(rows)
     body += _cases_section(rows)
     page = (
@@ -692,6 +693,63 @@ def _studies_section(rows, studies, suite, unit_of) -> list[str]:
     for s, (runs, criteria, from_suite) in zip(summaries, details):
         out += _study_detail(s, runs, criteria, from_suite, unit_of)
     return out
+
+
+def _breaking_points_section(rows, suite) -> list[str]:
+    """The suite's breaking-point searches: the bracket per search and its evaluated points."""
+    from analysis.batch_bisect import breaking_point
+
+    searches = [c for c in (suite.cases if suite is not None else []) if c.is_search]
+    results = [breaking_point(case, rows) for case in searches]
+    results = [r for r in results if r["evaluations"] or r["bracket_ok"] is not None]
+    if not results:
+        return []
+    out = ["<h2>Breaking points</h2>"]
+    out.append(
+        '<p class="note">Each search bisects one key between a value that succeeds and one that '
+        "fails (the case's success criteria), several points a round; the breaking point lies "
+        "between the last success and the first failure.</p>"
+    )
+    table = []
+    for r in results:
+        if r["bracket_ok"] is False:
+            verdict = "the ends did not bracket a failure"
+        elif not r["finished"]:
+            verdict = "unfinished"
+        else:
+            verdict = "ok" if r["monotone"] else "not monotone: first crossing kept"
+        table.append(
+            [r["case"], r["parameter"], r["survives"], r["fails"], r["width"], r["rounds"],
+             r["evaluations"], verdict]
+        )  # fmt: skip
+    header = ["search", "parameter", "survives", "fails", "width", "rounds", "runs", "verdict"]
+    out.append(_table(header, table))
+    out.append(_breaking_points_figure(results))
+    return out
+
+
+def _breaking_points_figure(results) -> str:
+    """Per search, the evaluated values (green: succeeded, red: failed) by round."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(results), 1, figsize=(9, 1.6 + 1.1 * len(results)), squeeze=False)
+    for ax, r in zip(axes[:, 0], results):
+        for k, point in enumerate(r["points"]):
+            round_ = int(point["run"].split("/r")[-1].split("p")[0])
+            ax.plot(
+                point["value"], round_, "o" if point["succeeded"] else "X",
+                color="#2ca02c" if point["succeeded"] else "#d62728", markersize=7,
+            )  # fmt: skip
+        if r["bracket_ok"]:
+            ax.axvspan(min(r["survives"], r["fails"]), max(r["survives"], r["fails"]),
+                       color="#ff7f0e", alpha=0.3, lw=0)  # fmt: skip
+        ax.set_title(f"{r['case']}: {r['parameter']}", fontsize=9)
+        ax.set_ylabel("round")
+        ax.invert_yaxis()
+        ax.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("searched value (o succeeded, x failed; band: the final bracket)")
+    fig.tight_layout()
+    return _png(fig)
 
 
 def _rate_figure(summaries) -> str:

@@ -141,6 +141,21 @@ def _cmd_batch(args) -> int:
                 w = s["worst"]
                 print(f"  worst run {w['run']}: {w['status']}, unmet {w['unmet']} {w['values']}")
                 print(f"    parameters {w['parameters']}")
+        for case in suite.cases if suite is not None else []:
+            if case.is_search:
+                from analysis.batch_bisect import breaking_point
+
+                b = breaking_point(case, rows)
+                state = "" if b["finished"] else " (unfinished)"
+                if b["bracket_ok"] is False:
+                    state = " (the ends do not bracket a failure)"
+                elif not b["monotone"]:
+                    state += " (not monotone: the first crossing is kept)"
+                print(
+                    f"breaking point {case.id}: {b['parameter']} survives {b['survives']:.6g}, "
+                    f"fails {b['fails']:.6g} ({b['evaluations']} runs, {b['rounds']} rounds)"
+                    + state
+                )
         if args.report:
             page = batch_report.WriteBatchReport(
                 args.report,

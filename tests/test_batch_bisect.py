@@ -184,3 +184,43 @@ def test_a_list_key_is_searched_as_one_value_for_every_element(tmp_path, monkeyp
     case.breaking_point.as_list = True
     rows = batch_run.RunBatch(BatchSuite(name="s", cases=[case]), tmp_path)
     assert rows[1]["overrides"] == ["joint_pd.kp_scale=[1.0]"]
+
+
+SEARCH_YAML = """
+name: search
+cases:
+- id: search
+  scenario: lwr_joint_motion
+  duration: 0.1
+  breaking_point: {parameter: motion.segment_duration, survives: 0.0, fails: 1.0,
+                   tolerance: 0.05, points_per_round: 2, max_rounds: 6}
+  success:
+  - {metric: final_error, max: 1.0}
+"""
+
+
+def test_show_prints_the_breaking_point_and_the_report_has_its_section(
+    tmp_path, monkeypatch, capsys
+):
+    """`primo batch show --suite … --report …`: the bracket in one line and in report.html."""
+    from analysis.batch_suite import load_suite
+    from diagrams.cli import main
+
+    monkeypatch.setattr(batch_run, "run_case", _fake(lambda v: v < 0.37, []))
+    path = tmp_path / "search.yaml"
+    path.write_text(SEARCH_YAML)
+    rows = batch_run.RunBatch(load_suite(path), tmp_path / "out")
+    expected = batch_bisect.breaking_point(load_suite(path).cases[0], rows)
+    assert expected["width"] <= 0.05 and expected["survives"] < 0.37 <= expected["fails"]
+    capsys.readouterr()
+    page = tmp_path / "report.html"
+    assert main(["batch", "show", str(tmp_path / "out"), "--suite", str(path),
+                 "--report", str(page)]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    line = (
+        f"breaking point search: motion.segment_duration survives {expected['survives']:.6g}, "
+        f"fails {expected['fails']:.6g} ({expected['evaluations']} runs, 3 rounds)"
+    )
+    assert line in printed
+    text = page.read_text()
+    assert "Breaking points" in text and f"{expected['survives']:.6g}" in text
