@@ -31,6 +31,34 @@ One schema (:class:`ContactScenario`, ``kind`` selects the experiment) and two b
 - ``hand_gravity_assist`` (sec. 5.4.4): impedance law with K = 0, zero desired velocity and
   damping only; an external push moves the object, which then stays where it was left.
 
+Fault-study keys (for Monte-Carlo batches; their defaults change no number):
+
+- ``push.magnitude`` [N] (hand): > 0 makes the push F_W = magnitude · force/‖force‖
+  (:func:`systems.disturbances.PushForce`), so a batch can draw ``push.force`` from an isotropic
+  Gaussian (a uniform direction) and the magnitude on its own; 0 applies ``push.force`` as given.
+- ``contact_mu`` [-] (hand): the *simulated* fingertip–object Coulomb friction (static =
+  dynamic). The plant's proximity properties of the object and of every fingertip geometry
+  (sphere or the plate's feet) are replaced by μ (SceneGraph ``RoleAssign.kReplace``, before a
+  context exists), so Drake's combined coefficient of a pair, 2 μ₁μ₂/(μ₁ + μ₂), is μ (the model's
+  own values are 1.0 and 1.0, the default). The object's μ also enters its friction with the
+  table (0.5 there; the held object never touches it). ``controller.mu`` is the controller's
+  *belief* and does not follow: a study of the real friction asks how the nominal controller
+  (μ = 1, the thesis' value) copes when the real contact is more slippery, and its
+  ``friction_margin`` / ``friction_violation`` outputs are computed with that belief (override
+  both keys for a controller that knows μ).
+- ``wiping.surface_height_error`` e [m] (wiping): the real table top is e higher (+) than the
+  controller believes. The controllers have no surface height of their own (PIDC and SoT
+  constrain the normal velocity and command the normal force; the circle is x-y only, and the
+  posture, whose target ``start_q`` has the tool on the nominal surface, acts in the contact's
+  nullspace): their nominal surface is where the tool tip is at ``start_q``, the initial state
+  of every run. So only the simulated table moves (its top at the start tool tip's height + e);
+  the controllers' models, references and the initial state stay. e > 0: the ball starts e
+  inside the table (+5 mm: a 59 N force in the first 1 ms sample); e < 0: it starts |e| above
+  it and the commanded force accelerates it down until it lands (−5 mm: at 0.115 s, a 45 N
+  impact). Either way the force error is below 0.2 N from 1.2 s on and 0.035 N from 1.5 s on
+  (the force integral unwinds), so a study of e wants ``wiping.skip`` ≥ 1.5 s: with the 1 s
+  default ``contact_force_error_max`` sees the tail (0.78 N at −5 mm, 0.55 N at +5 mm).
+
 Fingertips (``fingertip``, :mod:`models.lwr_hand`): ``"plate"`` (the YAMLs; the thesis'
 triangular plate with three rubber feet) or ``"sphere"`` (one contact sphere). The controller
 has one controlled contact point per finger either way (the plate centre in the feet's contact
@@ -96,8 +124,10 @@ from pydrake.trajectories import PiecewisePolynomial
 import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig, SensorNoiseConfig
+from diagrams.metric_spec import MetricSpec
 from diagrams.validation import DISCRETE_CONTACT_STEP
 from models.lwr_hand import FINGERTIP_CONTACT_OFFSET
+from systems.disturbances import PushForce
 from systems.errors import ConfigError, UnknownNameError
 from systems.pidc import (
     Contact,
@@ -140,6 +170,10 @@ class WipingConfig:
     posture_kp: float = 25.0  # nullspace posture K [1/s²]
     posture_kd: float = 10.0  # [1/s]
     table_mu: float = 0.2  # Coulomb friction table ↔ tool
+    # The real (simulated) table top is this much higher (+) than the controller believes [m]:
+    # the table moves, the controllers' nominal surface (the tool tip at start_q, the initial
+    # state) stays (module docstring).
+    surface_height_error: float = 0.0
     tool: str = "ball"  # LWR tool shape (models.lwr TOOL_SHAPES): "ball" or "disc"
     table_stiffness: float = 2e4  # point-contact stiffness of the table surface [N/m]
     table_dissipation: float = 20.0  # Hunt-Crossley dissipation [s/m] (lagged, similar)
@@ -208,8 +242,13 @@ class MassChangeConfig:
 class PushConfig:
     """Sec. 5.4.4: an external push on the object."""
 
+    # diagrams.validation: a push magnitude is ≥ 0 (PushForce checks it again at the build).
+    FIELD_RULES: ClassVar[dict] = {"magnitude": ("non_negative", "a push magnitude [N]")}
+
     enabled: bool = False
-    force: list[float] = field(default_factory=lambda: [20.0, 0.0, 0.0])  # [N], world
+    force: list[float] = field(default_factory=lambda: [20.0, 0.0, 0.0])  # F_W [N]
+    # ‖F_W‖ [N], ≥ 0; 0: F_W = force; > 0: magnitude along force/‖force‖ (PushForce).
+    magnitude: float = 0.0
     start: float = 1.0  # [s]
     duration: float = 1.0  # [s]
     drift_window: float = 1.0  # drift measured over this window after settling [s]
@@ -226,6 +265,9 @@ class ContactScenario:
     kind: str = "hand"  # "wiping" or "hand"
     obj: str = "box"  # hand object: "box" or "cylinder"
     fingertip: str = "plate"  # hand fingertips: "plate" (3 feet, models.lwr_hand) or "sphere"
+    # Hand only: the simulated fingertip–object Coulomb friction [-] (plant geometry, static =
+    # dynamic); controller.mu, the controller's belief, does not follow (module docstring).
+    contact_mu: float = 1.0
     duration: float = 10.0  # [s]
     time_step: float = 1e-3  # plant step [s]
     contact_approximation: str = "sap"  # Drake discrete contact approximation (sap, lagged, ...)
@@ -361,6 +403,44 @@ def hand_pidc_config(scenario: ContactScenario) -> PidcConfig:
         qp_margin=c.qp_margin,
         qp_force_min=c.qp_force_min,
     )
+
+
+def SetFingertipObjectFriction(plant, scene_graph, mu: float) -> list:
+    """Sets the simulated fingertip–object Coulomb friction of the hand to ``mu`` [-].
+
+    The proximity properties of the object's and of every fingertip's collision geometries get
+    ``material/coulomb_friction`` = (μ, μ) (static = dynamic), replaced in the SceneGraph model
+    (call it before a context is made), so the combined coefficient of a fingertip–object pair,
+    Drake's 2 μ₁μ₂/(μ₁ + μ₂), is μ. The object's friction with the table changes with it.
+
+    Returns:
+        The GeometryIds changed (the object's first).
+
+    Raises:
+        ConfigError: μ negative or not finite (key ``contact_mu``).
+    """
+    from pydrake.geometry import ProximityProperties, RoleAssign
+    from pydrake.multibody.plant import CoulombFriction
+
+    if not (math.isfinite(mu) and mu >= 0):
+        raise ConfigError(
+            f"contact_mu must be a finite friction coefficient ≥ 0, got {mu}",
+            key="contact_mu",
+            value=mu,
+        )
+    bodies = [plant.GetBodyByName("object")] + [
+        plant.GetBodyByName("fingertip", plant.GetModelInstanceByName(f"arm{i}"))
+        for i in range(len(FINGERTIPS))
+    ]
+    inspector = scene_graph.model_inspector()
+    changed = []
+    for body in bodies:
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            properties = ProximityProperties(inspector.GetProximityProperties(geometry))
+            properties.UpdateProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
+            scene_graph.AssignRole(plant.get_source_id(), geometry, properties, RoleAssign.kReplace)
+            changed.append(geometry)
+    return changed
 
 
 def _controller_object_model(scenario, true_model: np.ndarray) -> np.ndarray:
@@ -503,6 +583,7 @@ def MakeHandDiagram(
     from models.lwr_hand import filter_arm_link_collisions
 
     filter_arm_link_collisions(sim.plant, sim.scene_graph)  # fingertip/object pairs only
+    SetFingertipObjectFriction(sim.plant, sim.scene_graph, scenario.contact_mu)
     ctrl_model = models.load("lwr_hand", obj=scenario.obj, fingertip=scenario.fingertip)
     plant = sim.plant
     from systems.estimators import ObjectStateEstimator
@@ -582,9 +663,11 @@ def MakeHandDiagram(
     if scenario.mass_change.enabled:
         mc = scenario.mass_change
         pieces.append((mc.time, math.inf, [0.0, 0.0, -mc.mass * GRAVITY]))
+    push_force_W = None
     if scenario.push.enabled:
         pu = scenario.push
-        pieces.append((pu.start, pu.start + pu.duration, pu.force))
+        push_force_W = PushForce(pu.force, pu.magnitude, key="push")  # [N]
+        pieces.append((pu.start, pu.start + pu.duration, push_force_W))
     force_source = None
     if pieces:
         force_source = builder.AddSystem(ObjectForceSource(plant, object_body, pieces))
@@ -645,7 +728,14 @@ def MakeHandDiagram(
         controller=controller,
         loggers=loggers,
         initial_q=sim.default_q.copy(),
-        info={"p0": p0, "model": ctrl_model, "estimator": estimator, "force": force_source},
+        info={
+            "p0": p0,
+            "model": ctrl_model,
+            "estimator": estimator,
+            "force": force_source,
+            "push_force_W": push_force_W,  # [N] (None: no push)
+            "scene_graph": sim.scene_graph,
+        },
         hold=hold,
     )
 
@@ -992,8 +1082,16 @@ def MakeWipingDiagram(
     X_WE = ctrl_model.frame("tool_tip").CalcPoseInWorld(context)
     p_tool = X_WE.translation()
     center = p_tool + np.array([w.center_offset[0] + w.radius, w.center_offset[1], 0.0])
+    if not math.isfinite(w.surface_height_error):
+        raise ConfigError(
+            f"wiping.surface_height_error must be finite [m], got {w.surface_height_error}",
+            key="wiping.surface_height_error",
+            value=w.surface_height_error,
+        )
+    # Only the simulated table moves: the controllers' nominal surface is the start tool tip.
+    p_table_top = center + np.array([0.0, 0.0, w.surface_height_error])  # p_WT [m]
     plant, scene_graph = _lwr_with_table(
-        builder, scenario.time_step, scenario.contact_approximation, center, w
+        builder, scenario.time_step, scenario.contact_approximation, p_table_top, w
     )
     config = wiping_pidc_config(scenario)
     cls = ProjectedInverseDynamicsController if scheme == "pidc" else StackOfTasksContactController
@@ -1060,7 +1158,13 @@ def MakeWipingDiagram(
         controller=controller,
         loggers=loggers,
         initial_q=q0,
-        info={"scheme": scheme, "p_tool": p_tool},
+        info={
+            "scheme": scheme,
+            "p_tool": p_tool,  # the start tool tip: the controllers' nominal surface [m]
+            "p_table_top": p_table_top,  # p_WT: the simulated table top's centre [m]
+            "force_command": force,
+            "scene_graph": scene_graph,
+        },
     )
 
 
@@ -1173,6 +1277,12 @@ def _log(built, name, root_context):
 def wiping_signals(built, root_context, skip: float) -> dict:
     """Contact force, tracking error and mean |τ| of one wiping run (after ``skip`` s).
 
+    ``contact_force_error_max`` [N] is max |f_n − f_ref| over the samples after ``skip``, f_n
+    the simulated normal force (the meter's f_z) and f_ref(t) the desired force (its ramp,
+    :meth:`NormalForceCommand.reference`; ``wiping.force`` after the ramp), the success measure
+    of a fault study ("within ±0.5 N of 5 N after the transient"); ``_50ms`` is the same of the
+    50 ms running mean (the per-sample force carries the lagged contact's step-to-step noise).
+
     Returns a :class:`analysis.metrics.Metrics`: each number is None, with the reason, when the
     run ended before ``skip``.
     """
@@ -1187,10 +1297,19 @@ def wiping_signals(built, root_context, skip: float) -> dict:
     window = max(1, int(round(0.05 / max(t[1] - t[0], 1e-9)))) if t.size > 1 else 1
     smooth = np.convolve(fz, np.ones(window) / window, mode="valid") if fz.size >= window else fz
     tracking = np.linalg.norm(error[:2, keep], axis=0)
+    command = built.info["force_command"]
+    force_error = fz - np.array([command.reference(tk) for tk in t[keep]])  # f_n − f_ref [N]
+    smooth_error = (
+        np.convolve(force_error, np.ones(window) / window, mode="valid")
+        if force_error.size >= window
+        else force_error
+    )
     out = Metrics()
     out.window("contact_force_mean", fz, np.mean, needs)  # [N]
     out.window("contact_force_std", fz, np.std, needs)  # [N], per sample (signal_period)
     out.window("contact_force_std_50ms", smooth, np.std, needs)  # [N], of the 50 ms mean
+    out.window("contact_force_error_max", np.abs(force_error), np.max, needs)  # [N]
+    out.window("contact_force_error_max_50ms", np.abs(smooth_error), np.max, needs)  # [N]
     out.window("tracking_error_rms", tracking, rms, needs)  # [m]
     out.window("tracking_error_max", tracking, np.max, needs)  # [m]
     out.window("orientation_error_max", np.abs(error[2:, keep]).ravel(), np.max, needs)  # [rad]
@@ -1485,6 +1604,27 @@ def _plots(built, scenario, root_context, out_dir):
     return plot_hand(built, scenario, root_context, out_dir)
 
 
+#: How the chapter-5 contact metrics are compared (diagrams.metric_spec); one tuple for the
+#: four scenarios (wiping metrics carry the scheme's prefix ``pidc_`` / ``sot_``).
+CONTACT_METRIC_SPECS = (
+    MetricSpec("duration", "s", "both", "simulated time"),
+    MetricSpec("*_contact_force_mean", "N", "both", "mean normal force after the skip (5 N)"),
+    MetricSpec("*_contact_force_std*", "N", "higher", "normal force deviation (raw, 50 ms)"),
+    MetricSpec("*_contact_force_error_max*", "N", "higher", "max |f_n − f_ref| after the skip"),
+    MetricSpec("*_orientation_error_max", "rad", "higher", "tool tilt"),
+    MetricSpec("*_torque_abs_mean", "N·m", "higher", "mean |τ| (Fig. 5.3)"),
+    MetricSpec("*_tracking_error_*", "m", "higher", "x-y circle tracking error"),
+    MetricSpec("friction_margin_min", "N", "lower", "smallest distance to the friction cone"),
+    MetricSpec("*_fraction", "1", "higher", "share of samples slipping / outside the cone"),
+    MetricSpec("object_height_final", "m", "both", "object height at the end"),
+    MetricSpec("hold_error_z_mean", "m", "both", "mean signed height error while held (+: low)"),
+    MetricSpec("*_rotation_max", "rad", "higher", "fingertip rotation"),
+    MetricSpec("yaw_error_max", "rad", "higher", "object yaw error"),
+    MetricSpec("drift_speed", "m/s", "higher", "object drift under assisted gravity compensation"),
+    MetricSpec("*", "m", "higher", "an object position error, drop, drift or displacement"),
+)
+
+
 def _scenarios():
     from diagrams.registry import ScenarioEntry
 
@@ -1502,6 +1642,7 @@ def _scenarios():
             metrics=_metrics,
             plots=_plots,
             description=description,
+            metric_specs=CONTACT_METRIC_SPECS,
         )
         for name, description in descriptions.items()
     }

@@ -390,3 +390,214 @@ def test_hand_control_period_hold_starts_at_the_initial_torque():
     np.testing.assert_array_equal(applied, tau)
     with pytest.raises(ConfigError):
         MakeHandDiagram(load_scenario("hand_box_circle", ["controller.period=-0.001"]))
+
+
+# ----------------------------------------------------------------------------------------------
+# Fault-study keys: push.magnitude, contact_mu, wiping.surface_height_error, force-error metric
+# ----------------------------------------------------------------------------------------------
+
+
+def _hand_push(overrides=()):
+    return load_scenario(
+        "hand_box_circle",
+        [
+            "logger.rerun=false",
+            "duration=0.5",
+            "push.enabled=true",
+            "push.start=0.1",
+            "push.duration=0.2",
+            *overrides,
+        ],
+    )
+
+
+def test_hand_push_magnitude_sets_the_applied_force_norm_and_direction():
+    """push.magnitude > 0: F_W = magnitude · force/‖force‖ on the object; 0: force as given."""
+    built = MakeHandDiagram(_hand_push(["push.force=[1.0, -2.0, 2.0]", "push.magnitude=60.0"]))
+    source = built.info["force"]
+    expected = np.array([20.0, -40.0, 40.0])  # 60 N · [1, −2, 2] / 3
+    np.testing.assert_allclose(source.force_at(0.15), expected, rtol=0, atol=1e-12)
+    assert np.linalg.norm(source.force_at(0.15)) == pytest.approx(60.0, abs=1e-12)  # [N]
+    np.testing.assert_array_equal(built.info["push_force_W"], source.force_at(0.15))
+    for t in (0.0, 0.0999, 0.31, 0.4):  # outside [start, start + duration)
+        np.testing.assert_array_equal(source.force_at(t), np.zeros(3))
+    # The ports the plant reads: the logged force and the spatial force on the object's origin.
+    context = built.diagram.CreateDefaultContext()
+    context.SetTime(0.15)
+    source_context = source.GetMyContextFromRoot(context)
+    np.testing.assert_allclose(
+        source.GetOutputPort("force").Eval(source_context), expected, rtol=0, atol=1e-12
+    )
+    (applied,) = source.GetOutputPort("spatial_forces").Eval(source_context)
+    assert applied.body_index == built.plant.GetBodyByName("object").index()
+    np.testing.assert_allclose(applied.F_Bq_W.translational(), expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(applied.F_Bq_W.rotational(), np.zeros(3))
+    given = MakeHandDiagram(_hand_push(["push.force=[1.0, -2.0, 2.0]"]))  # magnitude 0
+    np.testing.assert_array_equal(given.info["force"].force_at(0.15), [1.0, -2.0, 2.0])
+
+
+def test_hand_push_bad_magnitude_raises_config_error_naming_the_key():
+    """A negative or non-finite push.magnitude, or a zero direction, is a ConfigError."""
+    for value in ("-1.0", ".nan"):
+        with pytest.raises(ConfigError) as error:
+            _hand_push([f"push.magnitude={value}"])
+        assert error.value.key == "push.magnitude"
+    scenario = _hand_push()
+    scenario.push.magnitude = -5.0  # past the loader's checks: the builder refuses it too
+    with pytest.raises(ConfigError) as error:
+        MakeHandDiagram(scenario)
+    assert error.value.key == "push.magnitude"
+    with pytest.raises(ConfigError) as error:
+        MakeHandDiagram(_hand_push(["push.force=[0.0, 0.0, 0.0]", "push.magnitude=30.0"]))
+    assert error.value.key == "push.force"
+
+
+def _friction_of(built, context, names=("object", "fingertip")):
+    """{geometry name: CoulombFriction} of the collision geometries of the bodies ``names``.
+
+    Read from the geometry state of the diagram context (what the plant reads every step).
+    """
+    from pydrake.multibody.tree import BodyIndex
+
+    scene_graph, plant = built.info["scene_graph"], built.plant
+    inspector = (
+        scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    ).inspector()
+    out = {}
+    for index in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(index))
+        if body.name() in names:
+            for geometry in plant.GetCollisionGeometriesForBody(body):
+                properties = inspector.GetProximityProperties(geometry)
+                out[inspector.GetName(geometry)] = properties.GetProperty(
+                    "material", "coulomb_friction"
+                )
+    return out
+
+
+def test_hand_contact_mu_reaches_the_plant_and_not_the_controller():
+    """contact_mu sets the simulated fingertip/object friction; controller.mu keeps its belief.
+
+    Every object and fingertip geometry (12 plate feet + the object) carries (μ, μ) exactly, the
+    combined fingertip–object μ of Drake's rule is μ, the table keeps its 0.5; the default is the
+    model's own 1.0. The plant reads it: μ = 0.2 lets the box slide out where μ = 1 holds it.
+    """
+    from pydrake.multibody.plant import CalcContactFrictionFromSurfaceProperties
+
+    from diagrams.contact_scenarios import SetFingertipObjectFriction, hand_pidc_config
+
+    common = ["duration=0.3", "motion.lift=0.0", "motion.circle_diameter=0.0"]
+    scenario = load_scenario("hand_box_circle", ["logger.rerun=false", *common, "contact_mu=0.6"])
+    built = MakeHandDiagram(scenario)
+    context = built.diagram.CreateDefaultContext()
+    friction = _friction_of(built, context)
+    assert len(friction) == 13
+    for value in friction.values():
+        assert (value.static_friction(), value.dynamic_friction()) == (0.6, 0.6)
+    foot = next(v for k, v in friction.items() if "fingertip_foot" in k)
+    obj = next(v for k, v in friction.items() if "object_collision" in k)
+    combined = CalcContactFrictionFromSurfaceProperties(foot, obj)
+    assert combined.static_friction() == pytest.approx(0.6, rel=1e-15)
+    (table,) = _friction_of(built, context, names=("table",)).values()
+    assert table.static_friction() == 0.5  # models.lwr_hand TABLE_MU, unchanged
+    assert hand_pidc_config(scenario).mu == 1.0 == scenario.controller.mu  # the belief stays
+    default = MakeHandDiagram(load_scenario("hand_box_circle", ["logger.rerun=false"]))
+    for value in _friction_of(default, default.diagram.CreateDefaultContext()).values():
+        assert (value.static_friction(), value.dynamic_friction()) == (1.0, 1.0)
+    held, slipping = (_run("hand_box_circle", [*common, f"contact_mu={mu}"]) for mu in (1.0, 0.2))
+    assert held["object_drop_max"] < 1e-4  # [m]
+    assert slipping["object_drop_max"] > 0.05  # [m] 4 × 100 N × 0.2 < m g = 90 N
+    with pytest.raises(ConfigError) as error:
+        load_scenario("hand_box_circle", ["contact_mu=-0.1"])
+    assert error.value.key == "contact_mu"
+    with pytest.raises(ConfigError) as error:
+        SetFingertipObjectFriction(built.plant, built.info["scene_graph"], float("nan"))
+    assert error.value.key == "contact_mu"
+
+
+def _wiping(overrides=()):
+    return load_scenario(
+        "lwr_wiping", ["logger.rerun=false", "duration=0.6", "wiping.compare_sot=false", *overrides]
+    )
+
+
+def _table_top(built) -> float:
+    """Height of the simulated table's top face [m] from its collision box in the SceneGraph."""
+    from pydrake.geometry import Role
+
+    from diagrams.contact_scenarios import TABLE_SIZE
+
+    inspector = built.info["scene_graph"].model_inspector()
+    (top,) = [
+        g
+        for g in inspector.GetAllGeometryIds(Role.kProximity)
+        if inspector.GetName(g) == "table::top"
+    ]
+    assert inspector.GetShape(top).height() == TABLE_SIZE[2]
+    # The table is static (welded to the world): its geometry pose is in the world frame.
+    return inspector.GetPoseInFrame(top).translation()[2] + TABLE_SIZE[2] / 2
+
+
+def test_wiping_surface_height_error_moves_the_simulated_table_not_the_controller():
+    """A 4 mm height error raises the simulated table top by 4 mm; the controller's side stays.
+
+    The controllers' nominal surface is the start tool tip (their own model at start_q, read
+    back from the controller): the same in both builds and at the nominal table top; the
+    controller's model has no table; q0 and the torque at t = 0 are identical.
+    """
+    nominal, raised = (
+        MakeContactDiagram(_wiping([f"wiping.surface_height_error={e}"])) for e in (0.0, 0.004)
+    )
+    assert _table_top(nominal) == pytest.approx(nominal.info["p_tool"][2], abs=1e-15)  # [m]
+    assert _table_top(raised) - _table_top(nominal) == pytest.approx(0.004, abs=1e-15)
+    np.testing.assert_allclose(
+        raised.info["p_table_top"] - nominal.info["p_table_top"], [0.0, 0.0, 0.004], atol=1e-15
+    )
+    torques, tool_tips = [], []
+    for built in (nominal, raised):
+        model = built.controller.model()  # the controller's own RobotModel
+        assert not model.plant.geometry_source_is_registered()  # no table in its model
+        model_context = model.plant.CreateDefaultContext()
+        model.plant.SetPositions(model_context, built.initial_q)
+        tool_tips.append(model.frame("tool_tip").CalcPoseInWorld(model_context).translation())
+        context = built.diagram.CreateDefaultContext()
+        built.set_initial_state(context)
+        controller_context = built.controller.GetMyContextFromRoot(context)
+        torques.append(built.controller.get_torque_output_port().Eval(controller_context).copy())
+    np.testing.assert_array_equal(raised.initial_q, nominal.initial_q)
+    np.testing.assert_array_equal(tool_tips[0], tool_tips[1])
+    np.testing.assert_array_equal(tool_tips[0], nominal.info["p_tool"])
+    np.testing.assert_array_equal(torques[0], torques[1])
+    with pytest.raises(ConfigError) as error:
+        _wiping(["wiping.surface_height_error=.inf"])
+    assert error.value.key == "wiping.surface_height_error"
+    scenario = _wiping()
+    scenario.wiping.surface_height_error = float("nan")  # past the loader: the builder refuses
+    with pytest.raises(ConfigError) as error:
+        MakeContactDiagram(scenario)
+    assert error.value.key == "wiping.surface_height_error"
+
+
+def test_wiping_force_error_metric_is_the_max_deviation_from_the_reference():
+    """pidc_contact_force_error_max[_50ms] = max |f_z − f_ref(t)| after skip, from the log.
+
+    skip = 0.1 s lies inside the 0.2 s force ramp, so the reference's ramp counts; the 50 ms
+    running mean is recomputed with a cumulative sum (1 ms samples, 50 per window).
+    """
+    scenario = _wiping(["wiping.skip=0.1", "logger.signal_period=0.001"])
+    built = MakeContactDiagram(scenario)
+    simulator, _ = SimulateBuilt(built, scenario.duration)
+    context = simulator.get_context()
+    m = wiping_metrics(built, scenario, context)
+    log = built.loggers["contact_force_sim"].FindLog(context)
+    t, f_z = log.sample_times(), log.data()[2]
+    keep = t >= 0.1
+    w = scenario.wiping
+    error = f_z[keep] - w.force * np.minimum(1.0, t[keep] / w.force_ramp)  # [N]
+    assert m["pidc_contact_force_error_max"] == pytest.approx(np.abs(error).max(), abs=1e-12)
+    c = np.r_[0.0, np.cumsum(error)]
+    mean_50ms = (c[50:] - c[:-50]) / 50
+    assert m["pidc_contact_force_error_max_50ms"] == pytest.approx(
+        np.abs(mean_50ms).max(), abs=1e-12
+    )
+    assert m["pidc_contact_force_error_max"] >= m["pidc_contact_force_error_max_50ms"] > 0
