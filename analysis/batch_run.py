@@ -238,7 +238,7 @@ def RunBatch(
     Raises:
         ConfigError: an existing journal without ``resume``, or bad evaluator options.
     """
-    from analysis.parallel import make_evaluator
+    from analysis.parallel import batch_worker_modules, make_evaluator
     from systems.errors import ConfigError
 
     out = Path(out)
@@ -270,7 +270,12 @@ def RunBatch(
     try:
         with (
             open(journal, "a") as handle,
-            make_evaluator(workers=workers, scheduler=scheduler) as ev,
+            make_evaluator(
+                workers=workers,
+                scheduler=scheduler,
+                start_method="forkserver",  # workers fork with Drake and the scenarios imported
+                preload=batch_worker_modules(),
+            ) as ev,
         ):
             _collect(ev, tasks, handle, done, suite, origin, bar)
             searched = _search_rounds(ev, searches, handle, done, suite, origin, bar)

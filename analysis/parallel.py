@@ -135,12 +135,15 @@ class ProcessPoolEvaluator(Evaluator):
     Args:
         workers: number of worker processes (≥ 1).
         start_method: ``"spawn"`` (default) or ``"forkserver"``.
+        preload: with ``"forkserver"``, modules the server imports once: workers fork from it
+            with them imported (a spawned worker imports Drake and the scenarios itself,
+            ≈ 2.8 s). See :func:`StartForkserver` to start it early.
 
     Raises:
         ConfigError: ``workers < 1`` or an unsupported start method.
     """
 
-    def __init__(self, workers: int, *, start_method: str = "spawn"):
+    def __init__(self, workers: int, *, start_method: str = "spawn", preload: Sequence[str] = ()):
         if int(workers) < 1:
             raise ConfigError(f"workers must be ≥ 1, got {workers!r}", key="workers", value=workers)
         if start_method not in ("spawn", "forkserver"):
@@ -153,6 +156,8 @@ class ProcessPoolEvaluator(Evaluator):
         self.description = f"process pool ({self.n_workers} workers, {start_method})"
         self._env = _blas_env_for_children()
         self._env.__enter__()  # kept while the pool may start workers, restored in close()
+        if start_method == "forkserver" and preload:
+            StartForkserver(preload)
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=self.n_workers,
             mp_context=multiprocessing.get_context(start_method),
@@ -254,8 +259,36 @@ class DaskEvaluator(Evaluator):
         self._client = None
 
 
+def StartForkserver(preload: Sequence[str]) -> None:
+    """Starts this process's multiprocessing forkserver, importing ``preload`` once.
+
+    The server is started with ``OPENBLAS_NUM_THREADS=1`` (it imports numpy: every worker
+    forked from it has one BLAS thread) and is single-threaded when it forks, so forking is
+    safe there. Called early (``primo batch run`` does it before loading the suite), the server
+    imports the modules while this process does its own start-up, on the other core. A
+    server already running is kept (its preload list cannot change).
+    """
+    import multiprocessing.forkserver as forkserver
+
+    multiprocessing.set_forkserver_preload(list(preload))
+    with _blas_env_for_children():
+        forkserver.ensure_running()
+
+
+def batch_worker_modules() -> tuple[str, ...]:
+    """The modules a batch case needs: the runner, the simulator and every scenario module."""
+    from diagrams.registry import SCENARIO_MODULES
+
+    return ("analysis.batch_run", "diagrams.simulate", *SCENARIO_MODULES)
+
+
 def make_evaluator(
-    *, workers: int | None = None, scheduler=None, connect_timeout: float = 10.0
+    *,
+    workers: int | None = None,
+    scheduler=None,
+    connect_timeout: float = 10.0,
+    start_method: str = "spawn",
+    preload: Sequence[str] = (),
 ) -> Evaluator:
     """The evaluator for the given options.
 
@@ -264,6 +297,8 @@ def make_evaluator(
             when ``scheduler`` is given.
         scheduler: a Dask scheduler address or ``distributed.Client``; ``None`` for local.
         connect_timeout: see :class:`DaskEvaluator` [s].
+        start_method: how local worker processes start (:class:`ProcessPoolEvaluator`).
+        preload: modules a ``"forkserver"`` imports once for its workers.
 
     Raises:
         ConfigError: ``workers < 1``.
@@ -276,7 +311,7 @@ def make_evaluator(
         raise ConfigError(f"workers must be ≥ 1, got {workers!r}", key="workers", value=workers)
     if workers == 1:
         return InProcessEvaluator()
-    return ProcessPoolEvaluator(workers)
+    return ProcessPoolEvaluator(workers, start_method=start_method, preload=preload)
 
 
 @contextmanager

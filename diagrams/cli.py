@@ -98,6 +98,12 @@ def _cmd_analyze(args) -> int:
 def _cmd_batch(args) -> int:
     from pathlib import Path
 
+    if args.action == "run" and args.scheduler is None and (args.workers or 0) > 1:
+        # Workers fork from a server that imports Drake and the scenarios now, on the other
+        # core, while this process loads the suite (README, "Batch regression").
+        from analysis.parallel import StartForkserver, batch_worker_modules
+
+        StartForkserver(batch_worker_modules())
     from analysis import batch_compare, batch_run
     from analysis.batch_suite import load_suite
 
