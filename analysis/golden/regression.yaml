@@ -1,8 +1,8 @@
 # Golden metrics of a batch suite (primo batch bless); compared by primo batch compare.
 suite: regression
 provenance:
-  commit: e31a02140bd7015508557f0b4468d4880541a54e
-  dirty: false
+  commit: 74f092301f482b16f2b1296754ba2611b14533ae
+  dirty: true
   drake: 1.58.0
   numpy: 2.5.5
   python: 3.12.1
@@ -138,7 +138,7 @@ cases:
       settled_error_max: 0.43670353248900584
       tracking_error_max: 9.907616519763685e-05
       tracking_error_rms: 6.69248471451039e-05
-  lwr_priority_swap:
+  lwr_priority_swap_dynghc:
     scenario: lwr_priority_swap
     status: ok
     metrics:
@@ -169,6 +169,10 @@ cases:
       dynghc_T4000ms.final_joint_speed: 0.06690205323648055
       dynghc_T4000ms.peak_joint_speed: 0.06690205323648055
       dynghc_T4000ms.peak_torque_rate: 350.8849080262732
+  lwr_priority_swap_ghc:
+    scenario: lwr_priority_swap
+    status: ok
+    metrics:
       ghc_T0100ms.A.error_before: 4.753243927721747e-06
       ghc_T0100ms.A.error_final: 0.1380961420707722
       ghc_T0100ms.B.error_before: 0.12061697985630512
@@ -238,6 +242,8 @@ cases:
     scenario: lwr_wiping
     status: ok
     metrics:
+      pidc_contact_force_error_max: 0.052843336698710885
+      pidc_contact_force_error_max_50ms: 0.052843336698710885
       pidc_contact_force_mean: 4.947156663301289
       pidc_contact_force_std: 0.0
       pidc_contact_force_std_50ms: 0.0
@@ -245,6 +251,8 @@ cases:
       pidc_torque_abs_mean: 6.626043996933314
       pidc_tracking_error_max: 0.0034869321218754944
       pidc_tracking_error_rms: 0.0034869321218754944
+      sot_contact_force_error_max: 0.052843336699934795
+      sot_contact_force_error_max_50ms: 0.052843336699934795
       sot_contact_force_mean: 4.947156663300065
       sot_contact_force_std: 0.0
       sot_contact_force_std_50ms: 0.0
