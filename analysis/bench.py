@@ -171,6 +171,12 @@ def _bench_forest(repeats: int) -> dict:
     return bench_forest.bench_forest(repeats=repeats)
 
 
+def _bench_batch(quick: bool = False) -> dict:
+    from analysis.bench_batch import run_bench_batch
+
+    return run_bench_batch(repeats=1 if quick else 3, quick=quick)
+
+
 def _bench_learn(quick: bool = False) -> dict:
     from analysis.bench_learn import run_bench_learn
 
@@ -191,6 +197,7 @@ TITLES = {
     "pidc": "PIDC projection, hand controller tick, hand / ANYmal real-time factors",
     "forest": "kinematic forest (one numba call) vs the pydrake calls it replaces",
     "learn": "goal simulations per second (planar3 reaching; --quick: the toy task)",
+    "batch": "primo batch run regression: wall time on 1 and 2 workers (medians of 3)",
 }
 
 #: How an integer key directly below a benchmark reads as a case (``learn``: worker counts).
@@ -384,7 +391,7 @@ def _stdout_to_stderr(file_descriptors: bool):
             os.close(saved)
 
 
-BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn")
+BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn", "batch")
 
 
 def run_bench(
@@ -441,8 +448,9 @@ def run_bench(
         "pidc": ("pidc", lambda: _bench_pidc(repeats, quick)),
         "forest": ("forest", lambda: _bench_forest(repeats)),
         "learn": ("learn", lambda: _bench_learn(quick)),
+        "batch": ("batch", lambda: _bench_batch(quick)),
     }
-    optional = ("dynghc", "pidc", "forest", "learn")
+    optional = ("dynghc", "pidc", "forest", "learn", "batch")
     for name, (key, function) in steps.items():
         if what not in ("all", name):
             continue

@@ -209,3 +209,22 @@ def test_bench_refuses_a_repeat_count_below_one(capsys):
     """``--repeats 0`` would time nothing (a NaN median): one line naming the option, exit 2."""
     assert main(["bench", "controller", "--repeats", "0"]) == 2
     assert "--repeats" in capsys.readouterr().err
+
+
+def test_bench_batch_quick_times_one_and_two_workers(capsys):
+    """``primo bench batch --quick``: a 3-case suite on 1 and 2 workers, the ratios consistent.
+
+    speedup = median 1-worker wall / median 2-worker wall; the overhead fraction is built +
+    metrics time over the cases' wall time (the journal's own columns).
+    """
+    assert main(["bench", "batch", "--quick", "--json"]) == 0
+    result = _strict_loads(capsys.readouterr().out)["batch"]
+    one, two = result["workers_1"]["wall_time_s"], result["workers_2"]["wall_time_s"]
+    assert _positive_finite([one, two]) and result["repeats"] == 1
+    assert result["speedup"] == pytest.approx(one / two, rel=1e-12)
+    case = result["per_case"]
+    work = case["build_s"] + case["simulate_s"] + case["metrics_s"]
+    assert case["overhead_fraction"] == pytest.approx(
+        (case["build_s"] + case["metrics_s"]) / work, rel=1e-9
+    )
+    assert result["startup_s"] == pytest.approx(one - work, rel=1e-9)

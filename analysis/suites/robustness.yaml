@@ -87,7 +87,8 @@ cases:
   - {metric: recovery_time, max: 2.0}
 # planar4 (planar4_ghc, 3 s, the DynGHC loop with A ▷ B: alphas=[0], weightings=[dynghc]) with
 # each link mass of the controller's model wrong by up to ±20 % (controller_mass_error, one
-# per link). Success: both tasks settle to 1 mm (settle_tolerance) within the 3 s. Without an
+# per link). Success: both tasks settle to 1 mm (settle_tolerance) within the 3 s (their final
+# errors below 1 mm, and staying there: a finite settle_time). Without an
 # integral term a gravity-model error leaves a steady task error of e·g/K-like size, so the
 # success rate says how much model error "settles to 1 mm" tolerates.
 - id: planar4_mass_error
@@ -98,6 +99,8 @@ cases:
   samples: 50
   seed: 4
   success:
+  - {metric: dynghc_a000.final_error_A, max: 0.001}
+  - {metric: dynghc_a000.final_error_B, max: 0.001}
   - {metric: dynghc_a000.settle_time, max: 3.0}
 # Its breaking point: the largest error of all four masses at once (too heavy) that still
 # settles to 1 mm, bisected between 0 and +20 % to 0.05 %.
@@ -107,6 +110,8 @@ cases:
   breaking_point: {parameter: controller_mass_error, as_list: true, survives: 0.0, fails: 0.2,
                    tolerance: 0.0005, points_per_round: 2, max_rounds: 6}
   success:
+  - {metric: dynghc_a000.final_error_A, max: 0.001}
+  - {metric: dynghc_a000.final_error_B, max: 0.001}
   - {metric: dynghc_a000.settle_time, max: 3.0}
 # LWR wiping (lwr_wiping, 8 s, PIDC only: compare_sot=false) on a table whose surface is up to
 # 5 mm higher or lower than the controller's nominal surface (wiping.surface_height_error; the
