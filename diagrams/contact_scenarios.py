@@ -66,9 +66,14 @@ plane, ``FINGERTIP_POINT``), so it treats the fingertip's rotation as free: a sp
 the object (box circle: flange rotation up to 73° relative to the box, 14 mm contact drift, an
 estimated yaw 0.017–0.023 rad off), the plates hold it (1.2°, 0.4 mm, 3e-5 rad). The plates
 resist only a limited moment (normal force × a few cm), so the nullspace posture gains are weak
-(5 / 10): a stiff posture (400 / 40, needed against the sphere's rolling) tips them during the
-lift (≈ 35°) and, in the mass-change experiment, carries the extra load through the plates'
-moments (the cylinder sinks 1 mm instead of the 27 mm the impedance predicts). Fast lifts tip
+(box: 0 / 10, damping only as eq. 5.16; cylinder 25 / 10): a stiff posture (400 / 40, needed
+against the sphere's rolling) tips them during the lift (≈ 35°) and, in the mass-change
+experiment, carries the extra load through the plates' moments (the cylinder sinks 1 mm instead
+of the 27 mm the impedance predicts). Any posture stiffness toward the fixed target default_q
+(the grasp before the lift) pushes a lifted box down: the torque the point-contact model spends
+on rotating the plates about their contact points is held by the plates' moments, and each
+arm's 6-D plate wrench then has a vertical force (K = 5 after the 0.1 m lift: 0.27 N·m and
+2.16 N down per finger, 8.6 N in all, a steady 2.2 mm height error; issue 17). Fast lifts tip
 the plates too (≈ 12° for a 0.8 s lift, the sphere ≈ 45°): the controller's inverse dynamics
 moves the flange in directions its point-contact model treats as free.
 
@@ -85,8 +90,12 @@ step (``controller.period: 0``: the torque from x(t_k) is held over the step), i
 signals are logged every 10 ms (a multiple of the step, so the loggers do not evaluate the
 controller between steps); the object reference is tabulated at the controller ticks
 (:func:`systems.trajectories.MakeTabulatedReference`). With the plate fingertips every claim
-holds at 5 ms; full runs 2.5 → 5 ms: box circle RMS 2.5 → 2.65 mm, mass-change final error
-0.25 → 0.46 mm (posture K = 5), gravity-assist drift 0.04 → 0.07 mm/s. (With the single
+holds at 5 ms; full runs 2.5 → 5 ms: box circle RMS 0.58 → 0.71 mm, mass-change final error
+0.25 → 0.46 mm (posture K = 5), gravity-assist drift 0.04 → 0.07 mm/s. What remains of the
+box's height error with the exact model is SAP's regularized stiction: the feet creep down the
+box at ≈ 74 µm/s at 5 ms (15 µm/s at 1 ms, ∝ the step) under ≈ 7.5 N of tangential load each,
+and the estimator follows the fingertips (hold error 0.21 / 0.10 / 0.036 mm at 5 / 2.5 / 1 ms;
+0.03 mm with the true object state). (With the single
 sphere fingertips the cylinder slipped out at 5 ms after the first model update; they were
 run at 2.5 ms.) ``--set time_step=0.0025`` or ``0.001`` runs the finer steps.
 ``controller.period > 0`` adds a zero-order hold at that period instead (its state starts at

@@ -99,6 +99,22 @@ def test_neglecting_object_dynamics_causes_steady_state_error():
     assert without["hold_error_z_mean"] > 10 * max(with_model["hold_error_mean"], 1e-3)
 
 
+def test_hand_box_hold_height_error_exact_model():
+    """Exact object model, no disturbance: after the lift the box holds its height (< 0.5 mm).
+
+    What remains is the SAP creep of the plates' feet down the box (≈ 74 µm/s at the 5 ms step
+    under ≈ 7.5 N of tangential load per foot): the estimator follows the fingertips, so the
+    true box sinks with them, ≈ 0.2 mm in the hold window [2.3, 2.5] s; with the true object
+    state it is < 0.1 mm. A posture stiffness toward the pre-lift default_q (K = 5) pushed the
+    box down by 8.6 N through the plates' moments: 2.3 mm (issue 17).
+    """
+    common = ["duration=2.5", "motion.circle_diameter=0.0"]
+    estimated = _run("hand_box_circle", common)
+    true = _run("hand_box_circle", [*common, 'controller.state_source="true"'])
+    assert 0.0 < estimated["hold_error_z_mean"] < 0.5e-3  # [m]
+    assert abs(true["hold_error_z_mean"]) < 0.1e-3  # [m]
+
+
 def test_mass_change_short():
     """Cylinder +3 kg at t = 0.3 s: it sinks; after three 1 kg model updates it is back."""
     m = _run(
@@ -274,11 +290,12 @@ def test_hand_hold_linearization_is_stable():
     """The rigid-grasp closed loop at rest is stable with the expected poles.
 
     The poles are those of the object PD, s² + D s + K, and of the nullspace posture PD (exact
-    model).
+    model). The YAML's posture has no stiffness (K = 0: the point-contact model's plate
+    rotations are neutral, a zero pole), so the test gives it one.
     """
     from analysis.linearization import AnalyzeStability
 
-    scenario = load_scenario("hand_box_circle")
+    scenario = load_scenario("hand_box_circle", ["controller.posture_kp=5.0"])
     built = MakeHandDiagram(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)

@@ -20,11 +20,13 @@ controller:
   law: pd
   kp: [400.0, 400.0, 400.0, 400.0, 400.0, 400.0]   # [1/s²]
   kd: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0]         # [1/s]
-  # Nullspace posture PD. A weak K: the plates hold the flange orientation, and the fixed
-  # posture target (default_q) otherwise tips them during the lift and (mass change) carries the
-  # load through the plates' moments. With fingertip: sphere use 400 / 40 (keeps them from
-  # rolling).
-  posture_kp: 5.0        # [1/s²]
+  # Nullspace posture: damping only (thesis eq. 5.16, τ0 = −δ q̇, plus h). A posture stiffness
+  # pulls toward the fixed default_q (the grasp before the lift); the controller's point
+  # contacts let it rotate the plates, the plates' feet do not, so after the 0.1 m lift its
+  # torque is held by the plates' moments and ≈ 2.2 N per finger down on the box (K = 5:
+  # 8.6 N, a 2.2 mm height error; issue 17). With fingertip: sphere use 400 / 40 (keeps them
+  # from rolling).
+  posture_kp: 0.0        # [1/s²]
   posture_kd: 10.0       # [1/s]
   neglect_object: false   # true: m_o = 0, I_o = 0 in the controller
   state_source: estimated
