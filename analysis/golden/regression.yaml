@@ -1,8 +1,8 @@
 # Golden metrics of a batch suite (primo batch bless); compared by primo batch compare.
 suite: regression
 provenance:
-  commit: 74f092301f482b16f2b1296754ba2611b14533ae
-  dirty: true
+  commit: dffc1ab1fe555b99fcb5cc70d14c8c88cb00d765
+  dirty: false
   drake: 1.58.0
   numpy: 2.5.5
   python: 3.12.1
@@ -70,16 +70,16 @@ cases:
     scenario: hand_box_circle
     status: ok
     metrics:
-      contact_drift_max: 0.0006477592833264221
+      contact_drift_max: 0.0006476822662469626
       duration: 1.0
-      estimate_error_max: 7.488602323313387e-05
-      fingertip_rotation_max: 0.021727063754271594
-      friction_margin_min: 35.95989422204836
+      estimate_error_max: 7.487744783613026e-05
+      fingertip_rotation_max: 0.021158282130629293
+      friction_margin_min: 36.439511313223484
       friction_violation_fraction: 0.0
-      object_drop_max: 1.7570261272137344e-05
-      object_height_final: 0.016846052180925497
+      object_drop_max: 2.3813083788681855e-05
+      object_height_final: 0.01696849568183839
       slip_flag_fraction: 0.0
-      yaw_error_max: 1.4691160687974048e-07
+      yaw_error_max: 1.3091954542687745e-07
   hand_cylinder_mass_change:
     scenario: hand_cylinder_mass_change
     status: ok
