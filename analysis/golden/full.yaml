@@ -1,7 +1,7 @@
 # Golden metrics of a batch suite (primo batch bless); compared by primo batch compare.
 suite: full
 provenance:
-  commit: 4c40a01fd7c02f33ddf53e05d2cd41f88c3cafbb
+  commit: 81653efd4eb2a23368aff08d7e923189e20c886e
   dirty: false
   drake: 1.58.0
   numpy: 2.5.5
@@ -80,21 +80,21 @@ cases:
     scenario: hand_box_circle
     status: ok
     metrics:
-      circle_max_error: 0.0029697100503497265
-      circle_rms_error: 0.002654098962230252
-      circle_rms_error_estimated: 0.0022175114858494992
-      contact_drift_max: 0.0011679630281830964
+      circle_max_error: 0.0011423512231744791
+      circle_rms_error: 0.0007077020299392514
+      circle_rms_error_estimated: 0.00050531812562126
+      contact_drift_max: 0.0011629173493742065
       duration: 8.0
-      estimate_error_max: 0.0006758741356383517
-      fingertip_rotation_max: 0.04170603833637327
-      friction_margin_min: 35.647316496335364
+      estimate_error_max: 0.0006595125670212502
+      fingertip_rotation_max: 0.03690881660294541
+      friction_margin_min: 36.31644840594885
       friction_violation_fraction: 0.0
-      hold_error_mean: 0.002346605763248553
-      hold_error_z_mean: 0.002346605763248553
-      object_drop_max: 1.7570261272137344e-05
-      object_height_final: 0.09727008784810998
+      hold_error_mean: 0.00021166888276018852
+      hold_error_z_mean: 0.00021166888276018852
+      object_drop_max: 2.3813083788681855e-05
+      object_height_final: 0.09940989288642915
       slip_flag_fraction: 0.0
-      yaw_error_max: 3.208666644516356e-05
+      yaw_error_max: 8.765118418230244e-05
   hand_cylinder_mass_change:
     scenario: hand_cylinder_mass_change
     status: ok
@@ -322,6 +322,8 @@ cases:
     scenario: lwr_wiping
     status: ok
     metrics:
+      pidc_contact_force_error_max: 0.052843336698710885
+      pidc_contact_force_error_max_50ms: 0.034015145725528516
       pidc_contact_force_mean: 5.00355867820776
       pidc_contact_force_std: 0.020527516472606987
       pidc_contact_force_std_50ms: 0.0202616081094315
@@ -329,6 +331,8 @@ cases:
       pidc_torque_abs_mean: 6.571654120797856
       pidc_tracking_error_max: 0.003573631364335259
       pidc_tracking_error_rms: 0.0023410281787476575
+      sot_contact_force_error_max: 0.052843336699934795
+      sot_contact_force_error_max_50ms: 0.034015145725002846
       sot_contact_force_mean: 5.0035586782081785
       sot_contact_force_std: 0.020527516471822976
       sot_contact_force_std_50ms: 0.02026160810968159
