@@ -120,23 +120,23 @@ def test_a_case_over_its_time_limit_is_a_timeout():
 def test_a_case_over_its_time_limit_is_a_timeout_in_a_worker_thread_too():
     """A timeout in a thread (as on Dask, where SIGALRM cannot be armed) is a timeout.
 
-    The simulator's wall-time monitor stops a 3 s simulation with a 0.5 s limit, status
+    The simulator's wall-time monitor stops a 60 s simulation (≥ 10 s of wall time at the
+    demo's real-time factor of ≤ 6) with a 0.5 s limit, status
     'timeout', within a few steps of the limit (build ≈ 0.1 s: it stops mid-simulation).
     """
     import threading
-    import time
 
-    slow = BatchCase(id="slow", scenario="lwr_joint_motion", duration=3.0, timeout=0.5)
+    slow = BatchCase(id="slow", scenario="lwr_joint_motion", duration=60.0, timeout=0.5)
     task = batch_run._run_dict(expand_cases(BatchSuite(cases=[slow]))[0])
     result = {}
     thread = threading.Thread(target=lambda: result.update(batch_run.run_case(task)))
-    start = time.perf_counter()
     thread.start()
     thread.join(timeout=60)
     assert not thread.is_alive()
     assert result["status"] == "timeout" and "0.5 s wall-time limit" in result["error"]
-    assert "stopped at t = " in result["error"]  # the monitor, not SIGALRM, ended it
-    assert time.perf_counter() - start < 30  # not the whole 3 s simulation's worth of steps
+    # The monitor (not SIGALRM) ended it, mid-simulation:
+    reached = float(result["error"].split("stopped at t = ")[1].split(" s")[0])
+    assert 0.0 < reached < 60.0
 
 
 def test_a_wall_time_limit_applies_to_its_own_thread_only():
@@ -326,7 +326,7 @@ def test_same_suite_same_seed_same_numbers_on_1_2_workers_and_dask(tmp_path):
 
     path = tmp_path / "sampled.yaml"
     path.write_text(
-        SAMPLED_YAML + "- {id: slow, scenario: lwr_joint_motion, duration: 3.0, timeout: 0.5}\n"
+        SAMPLED_YAML + "- {id: slow, scenario: lwr_joint_motion, duration: 60.0, timeout: 0.5}\n"
     )
     suite = load_suite(path)
     results = [
