@@ -37,14 +37,16 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 import models
 from analysis.learning import (
+    REACHING_ALPHA,
+    REACHING_BETA,
+    REACHING_GAMMA,
     Experiment,
     GoalDivergedError,
     GoalResult,
     RestDetector,
-    energy_consumption,
-    reaching_score,
 )
 from systems.controller import TorqueControllerMixin
+from systems.goal_costs import EnergyTerm, ReachingScore
 from systems.ports import Connect, FixInput
 
 OBJECTIVES = ("EEP", "EED", "JD")
@@ -126,10 +128,13 @@ def worst_components(config: ToyReachConfig, plant=None) -> dict[str, float]:
     return {"d_end": config.d_max, "t_end": config.t_max, "b": b_max}
 
 
+_WEIGHTS = dict(alpha=REACHING_ALPHA, beta=REACHING_BETA, gamma=REACHING_GAMMA)
+
+
 def worst_score(config: ToyReachConfig) -> float:
     """Eq. 3.4 at (d_max, t_max, b_max)."""
     w = worst_components(config)
-    return reaching_score(w["d_end"], w["t_end"], w["b"])
+    return ReachingScore(w["d_end"], w["t_end"], w["b"], **_WEIGHTS)
 
 
 def simulate_goal(config: ToyReachConfig, lam, goal: dict) -> GoalResult:
@@ -182,7 +187,12 @@ def simulate_goal(config: ToyReachConfig, lam, goal: dict) -> GoalResult:
     if "limit" in outcome:
         worst = worst_components(config, plant)
         return GoalResult(worst_score(config), worst, failed=True, reason=outcome["limit"])
-    b = energy_consumption(times, torques)
+    # Eq. 3.4's energy over the monitor's samples: one per plant step (time_step apart).
+    b = (
+        EnergyTerm(np.asarray(torques).T, config.time_step, plant.num_velocities())
+        if torques
+        else 0.0
+    )
     if "rest" in outcome:
         p_tip = plant.CalcPointsPositions(
             plant_context, built.tip, np.zeros(3), plant.world_frame()
@@ -190,7 +200,8 @@ def simulate_goal(config: ToyReachConfig, lam, goal: dict) -> GoalResult:
         d_end, t_end = float(np.linalg.norm(p_tip - p_WT)), float(outcome["rest"])
     else:  # not converged within t_max (thesis: d_end := d_max)
         d_end, t_end = config.d_max, config.t_max
-    return GoalResult(reaching_score(d_end, t_end, b), {"d_end": d_end, "t_end": t_end, "b": b})
+    score = ReachingScore(d_end, t_end, b, **_WEIGHTS)
+    return GoalResult(score, {"d_end": d_end, "t_end": t_end, "b": b})
 
 
 def toy_goals(kind: str = "train") -> tuple[dict, ...]:

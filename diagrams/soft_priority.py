@@ -49,6 +49,13 @@ from diagrams.joint_motion import LoggerConfig
 from diagrams.metric_spec import Exact, MetricSpec
 from diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
 from systems.errors import ConfigError, PrimoError, UnknownNameError
+from systems.goal_costs import (
+    DisplacementTerm,
+    EnergyTerm,
+    ReachingScore,
+    RegularizationTerm,
+    TrackingTerm,
+)
 from systems.objectives import ObjectiveParameters
 from systems.ports import Connect
 from systems.soft_priority import PolicySelector, SoftPriorityController, check_priorities
@@ -906,14 +913,14 @@ def goal_components(built, scenario, root_context, error: str = "") -> dict:
     reg_term = 0.0
     if kind != "reaching":
         _, reg = _log(built, "regularization", root_context)
-        reg_term = float(np.sum(reg[0]) * dt / D)
+        reg_term = RegularizationTerm(reg[0], dt, D)
     finite = np.all(np.isfinite(x), axis=0)
     if kind == "reaching":
         k_end = int(np.flatnonzero(finite)[-1])
         x_ee, _ = _ee_series(built, q[:, k_end : k_end + 1], v[:, k_end : k_end + 1])
         target = np.asarray(built.info["ee_target"])
         d_end = float(np.linalg.norm(x_ee[:, 0] - target))
-        b = float(np.sum(np.abs(u[:, : k_end + 1])) * dt / D)
+        b = EnergyTerm(u[:, : k_end + 1], dt, D)
         at_rest = monitor is not None and monitor.at_rest
         result.update(
             d_end=d_end,
@@ -926,8 +933,8 @@ def goal_components(built, scenario, root_context, error: str = "") -> dict:
         return result
     if kind == "force":
         x_ee = _full_ee_series(built, q)
-        ee_term = float(score.alpha_ee * np.sum(np.linalg.norm(np.diff(x_ee, axis=1), axis=0)) * dt)
-        q_term = float(score.beta_q / D * np.sum(np.linalg.norm(np.diff(q, axis=1), axis=0)) * dt)
+        ee_term = DisplacementTerm(x_ee, dt, score.alpha_ee)
+        q_term = DisplacementTerm(q, dt, score.beta_q / D)
         result.update(ee_term=ee_term, q_term=q_term, reg_term=reg_term)
         result["cost"] = ee_term + q_term + score.gamma_regularization * reg_term
         if failed:
@@ -939,9 +946,8 @@ def goal_components(built, scenario, root_context, error: str = "") -> dict:
     x_ee, _, xdd = _ee_series(built, q, v, a)
     n = min(x_ee.shape[1], x_des.shape[1])
     error_norm = np.linalg.norm(x_des[:, :n] - x_ee[:, :n], axis=0)
-    jerk = np.linalg.norm(np.diff(xdd, axis=1), axis=0)
-    tracking_term = float(score.alpha_tracking * np.sum(error_norm) * dt)
-    jerk_term = float(score.beta_jerk / D * np.sum(jerk) * dt)
+    tracking_term = TrackingTerm(error_norm, dt, score.alpha_tracking)
+    jerk_term = DisplacementTerm(xdd, dt, score.beta_jerk / D)
     result.update(
         tracking_term=tracking_term,
         jerk_term=jerk_term,
@@ -961,18 +967,11 @@ def reaching_score(result: dict, score: ScoreConfig) -> float:
     A failed run (limit violation) gets the worst score −α d_max − β t_max − γ b_max; a run that
     did not converge (not at rest near the target by t_max) uses d_end = d_max.
     """
+    weights = dict(alpha=score.alpha_distance, beta=score.beta_duration, gamma=score.gamma_energy)
     if result["failed"]:
-        return -(
-            score.alpha_distance * score.d_max
-            + score.beta_duration * score.t_max
-            + score.gamma_energy * score.b_max
-        )
+        return ReachingScore(score.d_max, score.t_max, score.b_max, **weights)
     d = result["d_end"] if result.get("converged") else score.d_max
-    return -(
-        score.alpha_distance * d
-        + score.beta_duration * result["t_end"]
-        + score.gamma_energy * result["b"]
-    )
+    return ReachingScore(d, result["t_end"], result["b"], **weights)
 
 
 def simulate_goal(config, lam, goal: dict | None = None) -> dict:

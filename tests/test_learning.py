@@ -26,15 +26,11 @@ from analysis.learning import (
     RestDetector,
     ResultsFileError,
     ResumeMismatchError,
-    energy_consumption,
     evaluate_goal,
-    force_compensation_cost,
     improvement,
     make_cma,
-    reaching_score,
     rollout_cost,
     run_learning,
-    trajectory_tracking_cost,
 )
 from analysis.parallel import SchedulerUnreachableError, local_cluster
 from analysis.toy_goal import ToyReachConfig, make_toy_experiment
@@ -73,20 +69,7 @@ def reference(tmp_path_factory):
     return result, out
 
 
-# --- scores and costs -------------------------------------------------------------------------
-def test_reaching_score_eq_3_4_hand_computed():
-    """Eq. 3.4: s = −15·d − 1·t − 0.005·b for d = 0.1 m, t = 2 s, b = 40 N·m·s is −3.7."""
-    assert reaching_score(0.1, 2.0, 40.0) == pytest.approx(-(1.5 + 2.0 + 0.2), abs=1e-12)
-    assert reaching_score(1.0, 1.0, 1.0, alpha=1, beta=2, gamma=3) == pytest.approx(-6.0)
-
-
-def test_energy_consumption_matches_closed_form_integral():
-    """Energy ∫Σ|τ|dt/D for τ = (sin t, 2 cos t) on [0, π] is (2 + 4)/2 = 3 (trapezoid, 1e-5)."""
-    t = np.linspace(0.0, np.pi, 20001)
-    tau = np.column_stack([np.sin(t), 2 * np.cos(t)])
-    assert energy_consumption(t, tau) == pytest.approx(3.0, abs=1e-5)
-
-
+# --- goal helpers (the scores and costs: tests/test_goal_costs.py) ----------------------------
 def test_rest_detector_reports_start_of_the_hold_window():
     """At rest from the first sample of a run of slow samples lasting ≥ hold; reset on motion."""
     detector = RestDetector(speed_tolerance=0.1, hold=0.2)
@@ -114,38 +97,6 @@ def test_improvement_measure_is_ratio_of_positive_costs():
     assert improvement(3.0, 2.0) == 1.5
     with pytest.raises(LearningError):
         improvement(1.0, 0.0)
-
-
-def test_force_compensation_cost_eq_3_5_hand_computed():
-    """Eq. 3.5 on 3 samples (Δt = 0.1 s) against the terms added by hand."""
-    times = [0.0, 0.1, 0.2]
-    x = [[0, 0, 0], [0.003, 0.004, 0], [0.003, 0.004, 0.01]]  # steps of 5 mm and 10 mm
-    q = [[0, 0], [0.3, 0.4], [0.3, 0.4]]  # one joint step of 0.5 rad, D = 2
-    lam = [2.0, 0.5]
-    tau = np.zeros((3, 2, 2))
-    tau[:, 0] = [3.0, 4.0]  # ‖τ_1‖ = 5
-    tau[:, 1] = [0.0, 2.0]  # ‖τ_2‖ = 2
-    cost = force_compensation_cost(times, x, q, lam, tau, alpha=5000, beta=8000, gamma=1)
-    assert cost["end_effector"] == pytest.approx(5000 * (0.005 + 0.01) * 0.1)
-    assert cost["joints"] == pytest.approx(8000 / 2 * 0.5 * 0.1)
-    assert cost["regularization"] == pytest.approx(2 * ((2 * 5 + 0.5 * 2) / 2) * 0.1)
-    assert cost["total"] == pytest.approx(7.5 + 200 + 1.1)
-    no_reg = force_compensation_cost(times, x, q, lam, tau, gamma=0)
-    assert no_reg["total"] == pytest.approx(7.5 + 200)
-
-
-def test_trajectory_tracking_cost_eq_3_6_hand_computed():
-    """Eq. 3.6 on 3 samples (Δt = 0.5 s) against the terms added by hand."""
-    times = [0.0, 0.5, 1.0]
-    x_des = np.zeros((3, 3))
-    x = [[9, 9, 9], [0.1, 0, 0], [0, 0.2, 0]]  # errors after t0: 0.1 m, 0.2 m
-    xdd = [[0, 0, 0], [3, 4, 0], [3, 4, 0]]  # jerk norms 5, 0
-    tau = np.ones((3, 1, 4))  # ‖τ_1‖ = 2, D = 4
-    cost = trajectory_tracking_cost(times, x_des, x, xdd, [1.5], tau, alpha=25, beta=0.06)
-    assert cost["tracking"] == pytest.approx(25 * (0.1 + 0.2) * 0.5)
-    assert cost["jerk"] == pytest.approx(0.06 / 4 * 5 * 0.5)
-    assert cost["regularization"] == pytest.approx(2 * (1.5 * 2 / 4) * 0.5)
-    assert cost["total"] == pytest.approx(3.75 + 0.0375 + 0.75)
 
 
 # --- CMA-ES configuration ---------------------------------------------------------------------

@@ -138,6 +138,12 @@ TARGETS = {
             30,
         ),
         Target(
+            "goal_costs",
+            "systems/goal_costs.py",
+            ("tests/test_goal_costs.py",),
+            30,
+        ),
+        Target(
             "costs",
             "diagrams/soft_priority.py",
             # the goal simulations and their costs (not the CLI, linearization, switching runs)
