@@ -10,12 +10,15 @@ closed-loop time derivatives, used by the tests to check Linearize.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 from pydrake.systems.primitives import Linearize
 
-from systems.errors import PrimoError
+from diagrams.registry import get_scenario, load_scenario
+from diagrams.simulate import BuildScenario, ConfigFile, OutDir, write_json
+from systems.errors import ConfigError, PrimoError
 
 
 class NotAnEquilibriumError(PrimoError, ValueError):
@@ -147,3 +150,59 @@ def AnalyzeStability(
         stable=stable,
         max_derivative_at_equilibrium=residual,
     )
+
+
+def RunLinearize(
+    name: str,
+    *,
+    overrides=(),
+    out: str | Path | None = None,
+    quiet: bool = False,
+    equilibrium_tolerance: float = 1e-6,
+    allow_unstable: bool = False,
+    config: str | Path | None = None,
+):
+    """Linearizes scenario ``name`` at its equilibrium; writes eigenvalues and a pole plot.
+
+    ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state;
+    ``allow_unstable`` accepts negative gains (to study the unstable loop's poles).
+    """
+    from analysis.plots import plot_poles
+
+    if not (np.isfinite(equilibrium_tolerance) and equilibrium_tolerance > 0):
+        raise ConfigError(
+            f"--equilibrium-tolerance must be a finite number > 0, got {equilibrium_tolerance}",
+            key="equilibrium-tolerance",
+        )
+    entry = get_scenario(name)
+    scenario = load_scenario(name, overrides, ConfigFile(config), allow_unstable=allow_unstable)
+    built = BuildScenario(entry, name, scenario, linearization=True)
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=equilibrium_tolerance)
+    out_dir = OutDir(out, f"{name}_linearize")
+    write_json(
+        out_dir / "eigenvalues.json",
+        {
+            "eigenvalues_real": report.eigenvalues.real.tolist(),
+            "eigenvalues_imag": report.eigenvalues.imag.tolist(),
+            "discrete": report.discrete,
+            "margin": report.margin,
+            "stable": report.stable,
+            "max_derivative_at_equilibrium": report.max_derivative_at_equilibrium,
+            "equilibrium_tolerance": equilibrium_tolerance,
+        },
+    )
+    plot_poles(
+        report.eigenvalues,
+        discrete=report.discrete,
+        title=f"{name}: closed-loop poles",
+        path=out_dir / "poles.png",
+    )
+    if not quiet:
+        residual = report.max_derivative_at_equilibrium
+        where = "its equilibrium" if residual <= 1e-6 else "a near-rest state"
+        print(f"scenario {name}: linearized at {where} (max |ẋ| = {residual:.2g})")
+        print(f"  {report.verdict()}")
+        print(f"  wrote {out_dir / 'eigenvalues.json'}, {out_dir / 'poles.png'}")
+    return report

@@ -72,6 +72,7 @@ import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
 from diagrams.metric_spec import Exact, MetricSpec
+from diagrams.signals import Metrics, log_arrays, rms
 from diagrams.validation import DISCRETE_CONTACT_STEP
 from systems.disturbances import PushForce
 from systems.errors import ConfigError
@@ -791,8 +792,6 @@ def anymal_metrics(built, scenario: AnymalScenario, root_context) -> dict:
     m ẍ + D ẋ + K x = 0 with the commanded K, D (:func:`fit_spring_damper_mass`);
     ``final_deviation`` [m] (3).
     """
-    from analysis.metrics import Metrics, log_arrays, rms
-
     m = scenario.metrics
     p0 = built.info["p0"]
     normals = built.info["normals"]
@@ -920,8 +919,6 @@ def plot_anymal(built, scenario: AnymalScenario, root_context, out_dir: Path) ->
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from analysis.metrics import log_arrays
 
     t, x = log_arrays(built, "state", root_context)
     _, p_des = log_arrays(built, "position_desired", root_context)

@@ -54,7 +54,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_linearize(args) -> int:
-    from diagrams.simulate import RunLinearize
+    from analysis.linearization import RunLinearize
 
     RunLinearize(
         args.scenario,

@@ -134,6 +134,7 @@ import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig, SensorNoiseConfig
 from diagrams.metric_spec import MetricSpec
+from diagrams.signals import Metrics, log_arrays, rms
 from diagrams.validation import DISCRETE_CONTACT_STEP
 from models.lwr_hand import FINGERTIP_CONTACT_OFFSET
 from systems.disturbances import PushForce
@@ -1278,7 +1279,6 @@ def _add_contact_force_meter(builder, plant):
 
 
 def _log(built, name, root_context):
-    from analysis.metrics import log_arrays
 
     return log_arrays(built, name, root_context)
 
@@ -1292,11 +1292,9 @@ def wiping_signals(built, root_context, skip: float) -> dict:
     of a fault study ("within ±0.5 N of 5 N after the transient"); ``_50ms`` is the same of the
     50 ms running mean (the per-sample force carries the lagged contact's step-to-step noise).
 
-    Returns a :class:`analysis.metrics.Metrics`: each number is None, with the reason, when the
+    Returns a :class:`diagrams.signals.Metrics`: each number is None, with the reason, when the
     run ended before ``skip``.
     """
-    from analysis.metrics import Metrics, rms
-
     t, force = _log(built, "contact_force_sim", root_context)
     _, error = _log(built, "task_error", root_context)
     _, u = _log(built, "torque", root_context)
@@ -1328,7 +1326,6 @@ def wiping_signals(built, root_context, skip: float) -> dict:
 
 def wiping_metrics(built, scenario, root_context) -> dict:
     """Sec. 5.1 numbers for the simulated scheme and (``compare_sot``) the other one."""
-    from analysis.metrics import Metrics
     from diagrams.simulate import SimulateBuilt
 
     w = scenario.wiping
@@ -1464,8 +1461,6 @@ def hand_metrics(built, scenario, root_context) -> dict:
 
     Windowed numbers the run did not reach are None with the reason (``Metrics.missing``).
     """
-    from analysis.metrics import Metrics, rms
-
     m, mc, pu = scenario.motion, scenario.mass_change, scenario.push
     t, ref = _log(built, "reference", root_context)
     _, true = _log(built, "object_true", root_context)

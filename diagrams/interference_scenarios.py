@@ -54,6 +54,7 @@ import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import LoggerConfig
 from diagrams.metric_spec import Exact, MetricSpec
+from diagrams.signals import Metrics
 from systems.dynghc import DynGhcController, ExtendedStackOfTasks, TaskSpec
 from systems.errors import ConfigError, PrimoError
 from systems.ports import Connect
@@ -1281,8 +1282,6 @@ def lwr11_metrics(built, scenario: Lwr11ExtendedSotScenario, root_context) -> di
     error RMS after a deactivation to before it (< 1: the dimension went to the next task).
     Torque continuity: the peak |Δu|/Δt inside ramps and outside them (after 0.5 s).
     """
-    from analysis.metrics import Metrics
-
     t, _ = _log(built, "state", root_context)
     duration = float(t[-1])
     phases = lwr11_phases(scenario, duration)

@@ -17,6 +17,7 @@ constant posture target (the equilibrium), and there is no logger.
 # annotations on the scenario dataclasses.
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
@@ -24,6 +25,8 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 import models
 from diagrams.built import BuiltDiagram
+from diagrams.metric_spec import MetricSpec
+from diagrams.signals import Metrics, log_arrays
 from systems.errors import ConfigError
 from systems.joint_pd import InverseDynamicsPdController
 from systems.ports import Connect
@@ -232,8 +235,97 @@ def MakeJointMotionDiagram(
     )
 
 
+def joint_motion_metrics(built, scenario, root_context) -> dict:
+    """Tracking and settling errors of a joint-motion run.
+
+    - ``tracking_error_max``/``_rms``: ‖q_des(t) − q(t)‖_∞ over the run [rad] (q_des: ruckig).
+    - ``settled_error_max``: the largest |q − q_target| over the last 0.5 s of every segment,
+      i.e. after the motion has settled [rad]; the demo's acceptance number (< 1e-3 rad).
+    - ``final_error``: ‖q(T) − last target‖_∞ [rad].
+    - ``torque_peak`` [N·m] and ``torque_rms`` per joint.
+    """
+    nq = built.plant.num_positions()
+    t, x = log_arrays(built, "state", root_context)
+    _, q_des = log_arrays(built, "position_desired", root_context)
+    _, u = log_arrays(built, "torque", root_context)
+    q = x[:nq]
+    n = min(q.shape[1], q_des.shape[1])
+    tracking = np.max(np.abs(q_des[:, :n] - q[:, :n]), axis=0)
+    targets = built.info["targets"]
+    segment = built.info["segment_duration"]
+    settled = []
+    for k, target in enumerate(targets):
+        end = min((k + 1) * segment, t[-1])
+        window = (t >= end - 0.5) & (t <= end)
+        if np.any(window) and end - 0.5 >= k * segment:
+            settled.append(float(np.max(np.abs(q[:, window] - target[:, None]))))
+    metrics = Metrics(
+        {
+            "duration": float(t[-1]),
+            "tracking_error_max": float(tracking.max()),
+            "tracking_error_rms": float(np.sqrt(np.mean(tracking**2))),
+            "settled_error_per_target": settled,
+        }
+    )
+    metrics.window(
+        "settled_error_max",
+        settled,
+        np.max,
+        f"a segment of ≥ 0.5 s (motion.segment_duration = {segment:g} s, run {t[-1]:g} s)",
+    )
+    metrics.update(
+        {
+            "final_error": float(np.max(np.abs(q[:, -1] - targets[-1]))),
+            "torque_peak": np.max(np.abs(u), axis=1).tolist(),
+            "torque_rms": np.sqrt(np.mean(u**2, axis=1)).tolist(),
+        }
+    )
+    return metrics
+
+
+#: How :func:`joint_motion_metrics` are compared (diagrams.metric_spec).
+JOINT_MOTION_METRIC_SPECS = (
+    MetricSpec("duration", "s", "both", "simulated time"),
+    MetricSpec("tracking_error_*", "rad", "higher", "‖q_des − q‖∞ (ruckig reference)"),
+    MetricSpec("settled_error_max", "rad", "higher", "|q − q_target| after each segment"),
+    MetricSpec("final_error", "rad", "higher", "‖q(T) − last target‖∞"),
+)
+
+
+def plot_joint_motion(built, scenario, root_context, out_dir: Path) -> list[Path]:
+    """Joint positions vs ruckig references, tracking error and torques of a joint-motion run."""
+    nq = built.plant.num_positions()
+    t, x = log_arrays(built, "state", root_context)
+    t_ref, q_des = log_arrays(built, "position_desired", root_context)
+    _, u = log_arrays(built, "torque", root_context)
+    n = min(x.shape[1], q_des.shape[1])
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for j in range(nq):
+        (line,) = axes[0].plot(t, x[j], label=f"q{j + 1}")
+        axes[0].plot(t_ref, q_des[j], "--", color=line.get_color(), linewidth=0.8)
+    axes[0].set_ylabel("q [rad] (dashed: ruckig)")
+    axes[0].legend(ncol=nq, fontsize=7)
+    error = np.max(np.abs(q_des[:, :n] - x[:nq, :n]), axis=0)
+    axes[1].semilogy(t[:n], np.maximum(error, 1e-12))
+    axes[1].set_ylabel("‖q_des − q‖∞ [rad]")
+    for j in range(u.shape[0]):
+        axes[2].plot(t[: u.shape[1]], u[j], label=f"τ{j + 1}")
+    axes[2].set_ylabel("τ [N·m]")
+    axes[2].set_xlabel("t [s]")
+    fig.suptitle(f"{built.diagram.get_name()}: inverse-dynamics PD (eq. 2.12)")
+    fig.tight_layout()
+    path = Path(out_dir) / "joint_motion.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
 def _scenarios():
-    from analysis import metrics, plots
     from diagrams.registry import ScenarioEntry
 
     return {
@@ -241,9 +333,9 @@ def _scenarios():
             schema=JointMotionScenario,
             filename="lwr_joint_motion.yaml",
             build=MakeJointMotionDiagram,
-            metrics=metrics.joint_motion_metrics,
-            metric_specs=metrics.JOINT_MOTION_METRIC_SPECS,
-            plots=plots.plot_joint_motion,
+            metrics=joint_motion_metrics,
+            metric_specs=JOINT_MOTION_METRIC_SPECS,
+            plots=plot_joint_motion,
             description="LWR follows ruckig joint motion through posture targets (eq. 2.12 PD)",
         ),
     }

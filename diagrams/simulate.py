@@ -1,4 +1,4 @@
-"""Runners behind the CLI: simulate a scenario, linearize it at its equilibrium."""
+"""Runners behind the CLI: simulate a scenario (linearizing one: analysis.linearization)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ from diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
 from systems.errors import ConfigError, SimulationError
 
 
-def _out_dir(out: str | Path | None, name: str) -> Path:
+def OutDir(out: str | Path | None, name: str) -> Path:
+    """The output folder ``--out`` (default ``out/<name>``), created; a file there is an error."""
     path = Path(out) if out is not None else Path("out") / name
     if path.exists() and not path.is_dir():
         raise ConfigError(f"--out {str(path)!r} is an existing file, not a folder", key="out")
@@ -26,7 +27,7 @@ def _out_dir(out: str | Path | None, name: str) -> Path:
     return path
 
 
-def _build(entry, name: str, scenario, **options):
+def BuildScenario(entry, name: str, scenario, **options):
     """``entry.build(scenario, **options)``; Drake's refusal of a value becomes a ConfigError.
 
     Drake's builders check physical parameters themselves (a negative dissipation, say) and
@@ -40,7 +41,7 @@ def _build(entry, name: str, scenario, **options):
         raise ConfigError(f"scenario {name!r} could not be built: {reason}") from None
 
 
-def _config_file(config) -> Path | None:
+def ConfigFile(config) -> Path | None:
     """The ``--config`` file as a Path (None: the scenario's shipped YAML)."""
     if config is None:
         return None
@@ -149,12 +150,12 @@ def SimulateScenarioMetrics(
     entry = get_scenario(name)
     if rerun_path is None:
         overrides = list(overrides) + ["logger.rerun=false"]
-    scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
+    scenario = load_scenario(name, overrides, ConfigFile(config), allow_unstable=allow_unstable)
     if duration is not None:
         scenario.duration = duration
         ValidateScenario(scenario, allow_unstable=allow_unstable)
     start = time.perf_counter()
-    built = _build(entry, name, scenario, rerun_path=str(rerun_path) if rerun_path else None)
+    built = BuildScenario(entry, name, scenario, rerun_path=str(rerun_path) if rerun_path else None)
     CheckInitialPositions(built, allow_unstable=allow_unstable)
     build_time = time.perf_counter() - start  # [s] building the diagram (the batch overhead)
     simulator, wall = SimulateBuilt(built, scenario.duration, progress=progress)
@@ -203,7 +204,7 @@ def RunSimulation(
         ConfigError: an invalid scenario value (named by its key), before anything is built.
         SimulationError: the integrator or the plant failed during the run.
     """
-    out_dir = _out_dir(out, name)
+    out_dir = OutDir(out, name)
     rerun_path = out_dir / "recording.rrd"
     entry, built, scenario, context, metrics = SimulateScenarioMetrics(
         name,
@@ -242,60 +243,3 @@ def RunSimulation(
             + (f", {rerun_path}" if metrics["files"]["recording"] else "")
         )
     return metrics
-
-
-def RunLinearize(
-    name: str,
-    *,
-    overrides=(),
-    out: str | Path | None = None,
-    quiet: bool = False,
-    equilibrium_tolerance: float = 1e-6,
-    allow_unstable: bool = False,
-    config: str | Path | None = None,
-):
-    """Linearizes scenario ``name`` at its equilibrium; writes eigenvalues and a pole plot.
-
-    ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state;
-    ``allow_unstable`` accepts negative gains (to study the unstable loop's poles).
-    """
-    from analysis.linearization import AnalyzeStability
-    from analysis.plots import plot_poles
-
-    if not (np.isfinite(equilibrium_tolerance) and equilibrium_tolerance > 0):
-        raise ConfigError(
-            f"--equilibrium-tolerance must be a finite number > 0, got {equilibrium_tolerance}",
-            key="equilibrium-tolerance",
-        )
-    entry = get_scenario(name)
-    scenario = load_scenario(name, overrides, _config_file(config), allow_unstable=allow_unstable)
-    built = _build(entry, name, scenario, linearization=True)
-    context = built.diagram.CreateDefaultContext()
-    built.set_initial_state(context)
-    report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=equilibrium_tolerance)
-    out_dir = _out_dir(out, f"{name}_linearize")
-    write_json(
-        out_dir / "eigenvalues.json",
-        {
-            "eigenvalues_real": report.eigenvalues.real.tolist(),
-            "eigenvalues_imag": report.eigenvalues.imag.tolist(),
-            "discrete": report.discrete,
-            "margin": report.margin,
-            "stable": report.stable,
-            "max_derivative_at_equilibrium": report.max_derivative_at_equilibrium,
-            "equilibrium_tolerance": equilibrium_tolerance,
-        },
-    )
-    plot_poles(
-        report.eigenvalues,
-        discrete=report.discrete,
-        title=f"{name}: closed-loop poles",
-        path=out_dir / "poles.png",
-    )
-    if not quiet:
-        residual = report.max_derivative_at_equilibrium
-        where = "its equilibrium" if residual <= 1e-6 else "a near-rest state"
-        print(f"scenario {name}: linearized at {where} (max |ẋ| = {residual:.2g})")
-        print(f"  {report.verdict()}")
-        print(f"  wrote {out_dir / 'eigenvalues.json'}, {out_dir / 'poles.png'}")
-    return report

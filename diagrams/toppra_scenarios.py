@@ -69,6 +69,7 @@ import models
 from diagrams.built import BuiltDiagram
 from diagrams.joint_motion import JointPdConfig, LoggerConfig
 from diagrams.metric_spec import MetricSpec
+from diagrams.signals import Metrics, log_arrays, rms
 from systems.dynghc import DynGhcController, TaskSpec
 from systems.errors import ConfigError
 from systems.joint_pd import InverseDynamicsPdController
@@ -733,8 +734,6 @@ def MakeToppraMotionDiagram(
 
 def _run_arrays(built, run: str, root_context):
     """(t [s], q, q̇, τ) of one run, each (7 × samples)."""
-    from analysis.metrics import log_arrays
-
     t, x = log_arrays(built, f"{run}.state", root_context)
     _, u = log_arrays(built, f"{run}.torque", root_context)
     n = min(t.size, u.shape[1])
@@ -778,8 +777,6 @@ def toppra_metrics(built, scenario: ToppraMotionScenario, root_context) -> dict:
     ``executed_duration_ratio_ruckig_over_toppra``, ``peak_torque_ruckig_over_toppra``
     (executed, the two eq. 2.12 runs).
     """
-    from analysis.metrics import Metrics, log_arrays, rms
-
     plans = built.info["plans"]
     limits = plans["limits"]
     metrics = Metrics()
@@ -883,8 +880,6 @@ def _pyplot():
 
 def toppra_plots(built, scenario: ToppraMotionScenario, root_context, out_dir: Path) -> list:
     """``toppra_motion.png``: limit ratios over time (q̇, q̈, τ) of the runs, tracking errors."""
-    from analysis.metrics import log_arrays
-
     plt = _pyplot()
     limits = built.info["plans"]["limits"]
     styles = {

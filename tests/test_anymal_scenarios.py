@@ -21,6 +21,7 @@ from diagrams.anymal_scenarios import (
     smoothstep5,
 )
 from diagrams.registry import get_scenario, load_scenario, scenario_names
+from diagrams.signals import log_arrays
 from diagrams.simulate import RunSimulation, SimulateBuilt
 from models import anymal
 from systems.errors import ConfigError
@@ -214,7 +215,6 @@ def test_circle_short_recovers_from_the_push_with_all_feet_in_contact(circle_sho
 def test_foot_contact_forces_carry_the_robot_weight(circle_short):
     """Before the push, Σ f_z of the measured foot forces equals m g within 2 % (Newton)."""
     built, scenario, context, _ = circle_short
-    from analysis.metrics import log_arrays
 
     t, F = log_arrays(built, "foot_forces", context)
     plant = built.plant
@@ -253,8 +253,6 @@ def _urdf_torso_mass() -> float:
 )
 def test_push_magnitude_scales_the_push_along_its_direction(magnitude, expected):
     """A push.magnitude > 0 logs a push of that norm along push.force (1e-12 N); 0 keeps it."""
-    from analysis.metrics import log_arrays
-
     overrides = [
         "duration=0.2",
         "push.start=0.05",
@@ -321,7 +319,6 @@ def test_base_mass_error_lifts_the_standing_torso_by_the_weight_error_over_k(sta
     torso spring K_z holds it (the model's leg masses are right). Measured: the mean height over
     the last 0.2 s of a 1.5 s stand minus the error-free run's (≈ 1.3 mm of its own).
     """
-    from analysis.metrics import log_arrays
 
     def settled_height_error(run):
         built, _, context, _ = run

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from analysis.linearization import AnalyzeStability
+from analysis.linearization import AnalyzeStability, RunLinearize
 from analysis.stability_map import closed_form_A, run_stability_map
 from diagrams.registry import get_scenario, load_scenario
-from diagrams.simulate import RunLinearize, RunSimulation, SimulateBuilt
+from diagrams.simulate import RunSimulation, SimulateBuilt
 from systems.errors import ConfigError
 
 

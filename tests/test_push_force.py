@@ -8,6 +8,7 @@ from systems.errors import ConfigError
 
 
 def test_push_force_keeps_the_direction_and_sets_the_magnitude():
+    """Random directions and magnitudes: ‖F‖ = m (1e-14) and F ∥ the direction, same sense."""
     rng = np.random.default_rng(3)
     for _ in range(20):
         direction = rng.normal(size=3)
@@ -20,10 +21,12 @@ def test_push_force_keeps_the_direction_and_sets_the_magnitude():
 
 
 def test_push_force_without_magnitude_is_the_given_vector():
+    """Magnitude 0: the force as given."""
     assert np.array_equal(PushForce([0.0, 40.0, -2.0]), [0.0, 40.0, -2.0])
 
 
 def test_normalized_gaussian_directions_are_uniform_on_the_circle():
+    """Normalized isotropic Gaussian directions are uniform in azimuth (a histogram test)."""
     # Horizontal directions drawn as a batch does (σ = (1, 1, 0)): the azimuth histogram of
     # 40 000 samples is flat to within 5 standard errors per bin.
     rng = np.random.default_rng(7)
@@ -47,6 +50,7 @@ def test_normalized_gaussian_directions_are_uniform_on_the_circle():
     ],
 )
 def test_push_force_refuses_bad_input_naming_the_key(force, magnitude, key):
+    """A zero direction with a magnitude, NaN, a 2-vector, a negative or infinite magnitude."""
     with pytest.raises(ConfigError) as error:
         PushForce(force, magnitude)
     assert key in str(error.value)

@@ -11,6 +11,7 @@ import pytest
 import models
 from diagrams import toppra_scenarios as ts
 from diagrams.registry import get_scenario, load_scenario, scenario_names
+from diagrams.signals import log_arrays
 from diagrams.simulate import SimulateBuilt
 from models.lwr import dh_forward_kinematics
 from systems.errors import ConfigError
@@ -223,7 +224,6 @@ def test_end_effector_reference_is_the_forward_kinematics_of_toppra(run, lwr_mod
 def test_ruckig_online_motion_is_the_planned_one_stopping_at_every_waypoint(run):
     """The online ruckig source reproduces the planned samples (1e-9 rad) and rests at waypoints."""
     built, scenario, context, _ = run
-    from analysis.metrics import log_arrays
 
     plan = built.info["plans"]["ruckig"]
     t_plan, q_plan, v_plan, _ = plan["samples"]
