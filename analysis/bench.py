@@ -177,6 +177,15 @@ def _bench_batch(quick: bool = False) -> dict:
     return run_bench_batch(repeats=1 if quick else 3, quick=quick)
 
 
+def _bench_peers(repeats: int, quick: bool = False) -> dict:
+    """Ticks of primo vs TSID's (``pip install -e '.[peers]'``; ImportError without it)."""
+    from analysis.bench_peers import run_bench_peers
+
+    if quick:
+        return run_bench_peers(repeats=repeats, blocks=2, warmup=5)
+    return run_bench_peers(repeats=repeats)
+
+
 def _bench_learn(quick: bool = False) -> dict:
     from analysis.bench_learn import run_bench_learn
 
@@ -198,6 +207,7 @@ TITLES = {
     "forest": "kinematic forest (one numba call) vs the pydrake calls it replaces",
     "learn": "goal simulations per second (planar3 reaching; --quick: the toy task)",
     "batch": "primo batch run regression: wall time on 1 and 2 workers (medians of 3)",
+    "peers": "primo vs TSID controller ticks, same models and states (ratio = primo / TSID)",
 }
 
 #: How an integer key directly below a benchmark reads as a case (``learn``: worker counts).
@@ -391,7 +401,7 @@ def _stdout_to_stderr(file_descriptors: bool):
             os.close(saved)
 
 
-BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn", "batch")
+BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn", "batch", "peers")
 
 
 def run_bench(
@@ -449,8 +459,9 @@ def run_bench(
         "forest": ("forest", lambda: _bench_forest(repeats)),
         "learn": ("learn", lambda: _bench_learn(quick)),
         "batch": ("batch", lambda: _bench_batch(quick)),
+        "peers": ("peers", lambda: _bench_peers(repeats, quick)),
     }
-    optional = ("dynghc", "pidc", "forest", "learn", "batch")
+    optional = ("dynghc", "pidc", "forest", "learn", "batch", "peers")
     for name, (key, function) in steps.items():
         if what not in ("all", name):
             continue
