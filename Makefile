@@ -44,6 +44,9 @@ demo: $(VENV)/.installed
 	@$(VENV)/bin/primo simulate lwr_joint_motion --out $(OUT)
 
 test: $(VENV)/.installed
+	@# the layers (pyproject.toml, [tool.importlinter]): all output on a broken contract
+	@out=$$($(VENV)/bin/lint-imports --no-cache 2>&1) || { echo "$$out"; exit 1; }; \
+		echo "$$out" | grep -E "KEPT|Contracts:"
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 test-slow: $(VENV)/.installed
