@@ -80,6 +80,9 @@ from systems.scalar import is_float_array, values_of
 
 RANK_RTOL = 1e-9  # |R_jj| / |R_00| below this: a structurally zero direction of J_cᵀ
 COUPLING_ATOL = 1e-9  # pivot of B = UᵀQ₁ (entries are cosines, scale 1) below this: rank drop
+# A Cholesky pivot d_j ≤ this · max_i K_ii: K singular to within roundoff, e.g. a task
+# direction the contacts fix (Λ_c⁻¹ = J W_c Jᵀ loses rank).
+CHOLESKY_PIVOT_RTOL = 1e-12
 GRAVITY_W = np.array([0.0, 0.0, -9.81])  # [m/s²] thesis eq. 5.9
 _dgeqrf, _dorgqr, _dtrtrs, _dpotrf, _dpotrs = (
     lapack.dgeqrf,
@@ -917,14 +920,23 @@ def _householder_q(A, taus, ncols):
 
 @njit
 def _cholesky_lower(K):
-    """(L, ok): the lower Cholesky factor of K (lower triangle read), ok False if K ≤ 0."""
+    """(L, ok): the lower Cholesky factor of K (lower triangle read), ok False if K is singular.
+
+    Singular: a pivot d_j ≤ :data:`CHOLESKY_PIVOT_RTOL` · max_i K_ii, i.e. zero to within
+    roundoff of K's scale (a pivot that is positive by roundoff alone would give a factor whose
+    solves are ~1e16 times too large: e.g. a task direction the contacts fix, whose row of
+    Λ_c⁻¹ is ~1e-32).
+    """
     n = K.shape[0]
     L = np.zeros((n, n))
+    scale = 0.0
+    for j in range(n):
+        scale = max(scale, K[j, j])
     for j in range(n):
         d = K[j, j]
         for c in range(j):
             d -= L[j, c] * L[j, c]
-        if not d > 0.0:
+        if not (d > 0.0 and d > CHOLESKY_PIVOT_RTOL * scale):
             return L, False
         d = math.sqrt(d)
         L[j, j] = d
@@ -1436,6 +1448,7 @@ __all__ = [
     "FUSED_NONFINITE",
     "FUSED_OK",
     "FUSED_TASK",
+    "CHOLESKY_PIVOT_RTOL",
     "FrictionReport",
     "FullRankConstraintBasis",
     "GRAVITY_W",

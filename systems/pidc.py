@@ -113,6 +113,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from systems import linalg
 from systems.contact import (
+    CHOLESKY_PIVOT_RTOL,
     FUSED_COUPLING,
     FUSED_DEPENDENT,
     FUSED_INERTIA,
@@ -1548,10 +1549,15 @@ def _make_impl(T, scheme: str):
             Lambda_inv = JW @ J.T
             try:
                 L = linalg.cholesky(0.5 * (Lambda_inv + Lambda_inv.T))
+                pivots = linalg.values_of(np.diag(L)) ** 2  # d_j of the factorization
+                scale = np.max(linalg.values_of(np.diag(Lambda_inv)))
+                if np.any(pivots <= CHOLESKY_PIVOT_RTOL * scale):  # positive by roundoff only
+                    raise linalg.LinAlgError("a pivot is zero to within roundoff")
             except linalg.LinAlgError as err:
                 raise ContactError(
                     f"system {self.get_name()!r}: the task-space inertia Λ_c is singular "
-                    f"({err}); is the object held / the task consistent with the contacts?"
+                    f"({err}); is the object held / the task consistent with the contacts "
+                    "(a task direction the contacts fix)?"
                 ) from None
             F = linalg.cho_solve(L, a_cmd - J @ qdd_0 - Jdot_v)
             if wrench is not None:

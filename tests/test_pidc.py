@@ -733,16 +733,19 @@ def test_reference_ports_by_name(lwr):
 
 
 def test_task_motion_with_orientation_reports_both_errors(lwr):
-    """motion="task" with task_orientation: x̃ = [p_des − p_WE; rotation vector of R_des R_WEᵀ].
+    """motion="task" with task_orientation: x̃ = [(p_des − p_WE)_xy; rot. vector of R_des R_WEᵀ].
 
     Computed here from Drake's ee pose and scipy's rotation vector (1e-12); the torque is
-    finite. The reference orientation is the identity quaternion.
+    finite and moderate. The reference orientation is the identity quaternion. The task has
+    the x-y position only: the table contact fixes z (an xyz task there is singular: a
+    ContactError, see below).
     """
     from scipy.spatial.transform import Rotation
 
     config = _lwr_config(
         motion="task",
         task_frame="ee",
+        task_axes="xy",
         kp=(100.0,),
         kd=(20.0,),
         task_orientation=True,
@@ -754,26 +757,26 @@ def test_task_motion_with_orientation_reports_both_errors(lwr):
     rng = np.random.default_rng(2)
     context, q, v = _lwr_random_state(lwr, rng)
     cc = controller.CreateDefaultContext()
-    p_des = np.array([0.1, -0.2, 0.6])
+    p_des = np.array([0.1, -0.2])
     _fix(
         controller,
         cc,
         dict(
             state=np.r_[q, v],
             position_desired=p_des,
-            velocity_desired=np.zeros(3),
-            acceleration_desired=np.zeros(3),
+            velocity_desired=np.zeros(2),
+            acceleration_desired=np.zeros(2),
             orientation_desired=[1.0, 0.0, 0.0, 0.0],
             contact_force_desired=[5.0],
         ),
     )
     X_WE = lwr.plant.CalcRelativeTransform(context, lwr.plant.world_frame(), lwr.frame("ee"))
     expected = np.r_[
-        p_des - X_WE.translation(), Rotation.from_matrix(X_WE.rotation().matrix().T).as_rotvec()
+        p_des - X_WE.translation()[:2], Rotation.from_matrix(X_WE.rotation().matrix().T).as_rotvec()
     ]
     error = controller.GetOutputPort("task_error").Eval(cc)
     np.testing.assert_allclose(error, expected, atol=1e-12)
-    assert np.all(np.isfinite(controller.get_torque_output_port().Eval(cc)))
+    assert np.abs(controller.get_torque_output_port().Eval(cc)).max() < 1e4  # [N·m]
 
 
 def test_task_motion_without_active_contacts_realizes_the_task_acceleration(lwr):
@@ -865,3 +868,44 @@ def test_given_and_radial_normals_mix_per_contact(hand):
     expected = friction_cone_margins(F0[None, :], np.array([given]), 1.0).margin[0]
     assert mixed["friction_margin"][0] == pytest.approx(expected, abs=1e-9)
     assert abs(mixed["friction_margin"][0] - radial["friction_margin"][0]) > 1e-3
+
+
+def test_a_task_direction_the_contacts_fix_is_an_error_not_a_1e16_torque():
+    """A task direction the contacts fix: ContactError, not a 1.8e16 N·m torque.
+
+    LWR with the tool on a table (normal row z) and an xyz end-effector task: Λ_c⁻¹'s z row is
+    ~1e-32, a Cholesky pivot positive by roundoff alone; the tick used to return it.
+    """
+    import models
+    from systems.contact import ContactError
+    from systems.pidc import Contact, PidcConfig, ProjectedInverseDynamicsController
+
+    model = models.load("lwr")
+    config = PidcConfig(
+        contacts=(Contact("ee", "normal", (0.0, 0.0, 1.0)),),
+        motion="task",
+        task_frame="ee",
+        task_axes="xyz",
+    )
+    controller = ProjectedInverseDynamicsController(model, config)
+    context = controller.CreateDefaultContext()
+    inputs = dict(
+        state=np.r_[model.default_q + 0.1, np.zeros(7)],
+        position_desired=[0.1, -0.2, 0.3],
+        velocity_desired=[0.0, 0.0, 0.0],
+        acceleration_desired=[0.0, 0.0, 0.0],
+        contact_force_desired=[5.0],
+    )
+    for name, value in inputs.items():
+        controller.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+    with pytest.raises(ContactError, match="'pidc'.*Λ_c is singular"):
+        controller.get_torque_output_port().Eval(context)
+    # The same task without the fixed direction is fine (finite, moderate torques).
+    config_xy = PidcConfig(contacts=config.contacts, motion="task", task_frame="ee", task_axes="xy")
+    controller = ProjectedInverseDynamicsController(model, config_xy)
+    context = controller.CreateDefaultContext()
+    inputs.update(position_desired=[0.1, -0.2], velocity_desired=[0.0, 0.0],
+                  acceleration_desired=[0.0, 0.0])  # fmt: skip
+    for name, value in inputs.items():
+        controller.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+    assert np.abs(controller.get_torque_output_port().Eval(context)).max() < 1e4
