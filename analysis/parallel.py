@@ -276,10 +276,12 @@ def StartForkserver(preload: Sequence[str]) -> None:
 
 
 def batch_worker_modules() -> tuple[str, ...]:
-    """The modules a batch case needs: the runner, the simulator and every scenario module."""
-    from diagrams.registry import SCENARIO_MODULES
+    """What every batch case needs (the runner, the simulator, Drake, the systems' kernels).
 
-    return ("analysis.batch_run", "diagrams.simulate", *SCENARIO_MODULES)
+    The scenario modules are not preloaded: a worker imports the one of its case, so the two
+    workers share that work instead of waiting for a server that imports all of them.
+    """
+    return ("analysis.batch_run", "diagrams.simulate", "diagrams.joint_motion", "models")
 
 
 def make_evaluator(

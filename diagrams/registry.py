@@ -36,37 +36,44 @@ class ScenarioEntry:
     metric_specs: tuple = field(default=())
 
 
-# Each scenario module exposes ``SCENARIOS: dict[str, ScenarioEntry]``; add one line per module.
-SCENARIO_MODULES = [
-    "diagrams.joint_motion",
-    "diagrams.interference_scenarios",
-    "diagrams.soft_priority",
-    "diagrams.anymal_scenarios",
-    "diagrams.contact_scenarios",
-    "diagrams.toppra_scenarios",
-]
+# Each scenario module exposes ``SCENARIOS: dict[str, ScenarioEntry]``; list it here with the
+# names it registers (one line per module). The names are listed so that `primo list`, suite
+# checks and the batch's main process know every scenario without importing the modules
+# (Drake, numba and the kernels: ≈ 2.8 s); a module is imported when one of its scenarios is
+# used. tests/test_registry.py checks that each list equals its module's SCENARIOS keys.
+SCENARIO_MODULES: dict[str, tuple[str, ...]] = {
+    "diagrams.joint_motion": ("lwr_joint_motion",),
+    "diagrams.interference_scenarios": (
+        "planar2_shaping", "planar4_ghc", "lwr_priority_swap", "lwr11_extended_sot",
+    ),
+    "diagrams.soft_priority": (
+        "planar3_reaching", "coman_force", "coman_tracking", "coman_switching",
+    ),
+    "diagrams.anymal_scenarios": ("anymal_circle", "anymal_ramp"),
+    "diagrams.contact_scenarios": (
+        "lwr_wiping", "hand_box_circle", "hand_cylinder_mass_change", "hand_gravity_assist",
+    ),
+    "diagrams.toppra_scenarios": ("lwr_toppra_motion",),
+}  # fmt: skip
 
 
-def _entries() -> dict[str, ScenarioEntry]:
-    import importlib
-
-    entries: dict[str, ScenarioEntry] = {}
-    for module_name in SCENARIO_MODULES:
-        entries.update(importlib.import_module(module_name).SCENARIOS)
-    return entries
+def _module_of(name: str) -> str:
+    for module_name, names in SCENARIO_MODULES.items():
+        if name in names:
+            return module_name
+    raise UnknownNameError("scenario", name, scenario_names())
 
 
 def scenario_names() -> list[str]:
-    """All scenario names, sorted."""
-    return sorted(_entries())
+    """All scenario names, sorted (no scenario module is imported)."""
+    return sorted(name for names in SCENARIO_MODULES.values() for name in names)
 
 
 def get_scenario(name: str) -> ScenarioEntry:
-    """The registry entry of ``name`` (raises listing the valid names)."""
-    entries = _entries()
-    if name not in entries:
-        raise UnknownNameError("scenario", name, entries)
-    return entries[name]
+    """The registry entry of ``name`` (raises listing the valid names); imports its module."""
+    import importlib
+
+    return importlib.import_module(_module_of(name)).SCENARIOS[name]
 
 
 def load_scenario(

@@ -95,3 +95,30 @@ def test_eq_2_12_loop_on_every_fixed_base_model(name):
     t = np.arange(data.shape[1]) * 1e-2
     expected = e0[:, None] * (1 + 10.0 * t) * np.exp(-10.0 * t)
     np.testing.assert_allclose(data[:nq] - q0[:, None], expected, atol=0.03 * np.abs(e0).max())
+
+
+def test_the_registry_lists_exactly_the_scenarios_each_module_registers():
+    """SCENARIO_MODULES names each module's scenarios; they equal its SCENARIOS keys."""
+    import importlib
+
+    from diagrams.registry import SCENARIO_MODULES, get_scenario, scenario_names
+
+    for module_name, names in SCENARIO_MODULES.items():
+        module = importlib.import_module(module_name)
+        assert sorted(module.SCENARIOS) == sorted(names), module_name
+        for name in names:
+            assert get_scenario(name) is module.SCENARIOS[name]
+    assert len(scenario_names()) == len(set(scenario_names()))
+
+
+def test_listing_scenarios_imports_no_scenario_module():
+    """scenario_names() in a fresh process leaves every scenario module unimported."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from diagrams.registry import SCENARIO_MODULES, scenario_names; "
+        "scenario_names(); print([m for m in SCENARIO_MODULES if m in sys.modules])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
