@@ -11,7 +11,10 @@ and follow the controller interface of :mod:`systems.controller` (input ``state`
   Alg. 1 / eq. 4.28 for the priority matrix Ψ (eq. 4.25) from the input ``priorities``.
   Weighting ``"inverse_inertia"`` (W = M⁻¹, DynGHC) or ``"identity"`` (W = I, GHC [43]).
   The float path is :class:`systems.projectors.DynGhcTorque` (fast, N'_i never formed), the
-  AutoDiffXd path the literal Alg. 1 of :func:`systems.projectors.dynghc_projector`.
+  AutoDiffXd path the literal Alg. 1 of :func:`systems.projectors.dynghc_projector`. On a
+  kinematic-forest plant (:mod:`systems.kinematic_forest`) with position and posture tasks the
+  float tick takes M, h, J, J̇ q̇ from the forest and the task torques from one compiled call
+  (equal to the Drake-call tick to rounding, tested).
 
 Task torques. Every task is a PD (eq. 2.13) or impedance (eq. 2.16) law on its own operational
 space, τ_i = J_iᵀ F_i. The gravity and Coriolis compensation h = C q̇ − τ_g is **not** projected:
@@ -51,10 +54,17 @@ from scipy.linalg import lapack
 from systems import linalg
 from systems.controller import TorqueControllerMixin
 from systems.errors import ConfigError, ModelError, PortSizeError, PrimoError
+from systems.jit import jit
+from systems.kinematic_forest import (
+    KinematicForest,
+    UnsupportedForestError,
+    forest_dynamics_kernel,
+)
 from systems.projectors import (
     DEFAULT_EPS,
     DynGhcTorque,
     PriorityMatrixError,
+    cholesky_lower_into,
     priority_matrix_check,
     shaped_augmented_nullspaces,
     task_shaping_direction,
@@ -208,16 +218,51 @@ def _inv_spd(A: np.ndarray, what: str) -> np.ndarray:
         return linalg.inv_spd(A)
     factor, info = lapack.dpotrf(A, lower=1, clean=0)
     if info == 0:
-        inverse, info = lapack.dpotrs(factor, np.eye(A.shape[0]), lower=1)
+        inverse, info = lapack.dpotrs(factor, _eye(A.shape[0]), lower=1)
     if info != 0:
         raise linalg.LinAlgError(f"{what} is not positive definite")
     return inverse
+
+
+_EYES: dict[int, np.ndarray] = {}  # read-only identities for dpotrs (one per size)
+
+
+def _eye(m: int) -> np.ndarray:
+    """A read-only m × m identity, allocated once per size (dpotrs copies its right side)."""
+    eye = _EYES.get(m)
+    if eye is None:
+        eye = _EYES[m] = np.eye(m)
+        eye.flags.writeable = False
+    return eye
 
 
 # "wrench": eq. 4.24 as printed, T shapes the wrench (eq. 4.4, 4.16);
 # "acceleration": T shapes the task acceleration (eq. 4.17) in the tasks and the nullspaces.
 SHAPINGS = ("wrench", "acceleration")
 RANK_RTOL = 1e-9  # J M⁻¹ Jᵀ is rank deficient when λ_min ≤ RANK_RTOL λ_max (values)
+
+
+# The trace bound below certifies λ_min > RANK_RTOL λ_max only with this margin, so that the
+# rounding of G⁻¹ (relative ≈ cond(G) · 1e-16 ≤ 1e-7 here) cannot flip the decision.
+_COND_MARGIN = 0.5
+
+
+def _well_conditioned_inverse(G: np.ndarray) -> np.ndarray | None:
+    """G⁻¹ of a float SPD G when cond(G) < RANK_RTOL⁻¹ is certain, else None (then decide exactly).
+
+    Instead of the eigenvalues: λ_max ≤ tr G and λ_min⁻¹ ≤ tr G⁻¹, so tr G · tr G⁻¹ <
+    _COND_MARGIN / RANK_RTOL implies the full-rank test λ_min > RANK_RTOL λ_max of
+    :func:`task_inertia_pinv`. The inverse is the one that test would return (the same
+    ``dpotrf`` + ``dpotrs`` as :func:`_inv_spd`, bit for bit); None when the Cholesky fails or
+    the bound does not certify (nearly rank-deficient tasks take the exact route).
+    """
+    factor, info = lapack.dpotrf(G, lower=1, clean=0)
+    if info != 0:
+        return None
+    inverse, info = lapack.dpotrs(factor, _eye(G.shape[0]), lower=1)
+    if info != 0 or not G.trace() * inverse.trace() < _COND_MARGIN / RANK_RTOL:
+        return None
+    return inverse
 
 
 def task_inertia_pinv(
@@ -230,9 +275,14 @@ def task_inertia_pinv(
     There Λ = (J^{W,+})ᵀ W⁻¹ J^{W,+} with W = M⁻¹ (= (J L Lᵀ Jᵀ)⁺ for W = L Lᵀ, App. B), the
     inertia of the reachable directions, with Alg. 2's rank threshold ``eps``; the unreachable
     error component gets no force. Full rank (λ_min > RANK_RTOL λ_max, decided on the values):
-    the plain inverse.
+    the plain inverse. Float: a Cholesky solve certifies most full-rank tasks without the
+    eigenvalues (:func:`_well_conditioned_inverse`, the same decision and the same inverse).
     """
     G = J @ M_inv @ J.T
+    if G.dtype != object:
+        inverse = _well_conditioned_inverse(G)
+        if inverse is not None:
+            return inverse
     values = values_of(G)
     eigenvalues = np.linalg.eigvalsh(values) if values is not None else np.ones(1)
     if eigenvalues[0] > RANK_RTOL * max(eigenvalues[-1], 0.0):
@@ -254,13 +304,174 @@ def coupling_matrix(coupling: np.ndarray, task_dims: Sequence[int]) -> list[list
     ]
 
 
+# Task kinds and laws of the compiled forest tick.
+_POSITION, _POSTURE, _FULL_POSTURE = 0, 1, 2
+_PD, _IMPEDANCE = 0, 1
+
+
+@jit
+def _forest_task_kernel(
+    M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
+    bound, M_inv, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+):  # fmt: skip
+    """The tasks of the float forest tick in one compiled call (writes the outputs).
+
+    M⁻¹ (Cholesky, M = C Cᵀ), and per task i (rows starts[i]..starts[i+1] of the stacks):
+    J, J̇ q̇, x from the forest's point rows (position) or the selection (posture), x̃, x̃̇,
+    Λ_i = (J_i M⁻¹ J_iᵀ)⁻¹ (sec. 2.1; Λ = M for a posture of all joints) and
+    τ_i = J_iᵀ F_i with eq. 2.13 / 2.16 at h = 0 into column i of ``torques``. ``status[i]``
+    = 1 when tr G · tr G⁻¹ < ``bound`` does not certify that G = J_i M⁻¹ J_iᵀ is full rank
+    (:func:`_well_conditioned_inverse`): the caller computes that column by the exact
+    :func:`task_inertia_pinv`. Returns False when M is not positive definite (nothing written
+    but the stacks). ``references``: rows x_des, ẋ_des, ẍ_des (3 × H).
+    """
+    nv = M.shape[0]
+    H = J_aug.shape[0]
+    for r in range(H):
+        k = rows[r]
+        if kinds[_task_of(starts, r)] == _POSITION:
+            t = 0.0
+            for d in range(nv):
+                J_aug[r, d] = J_P[k, d]
+                t += J_P[k, d] * v[d]
+            Jdot_v[r] = Jdot_v_P[k]
+            x[r] = p_WP[k]
+            xdot[r] = t
+        else:
+            for d in range(nv):
+                J_aug[r, d] = 0.0
+            J_aug[r, k] = 1.0
+            Jdot_v[r] = 0.0
+            x[r] = q[q_rows[r]]
+            xdot[r] = v[k]
+        error[r] = references[0, r] - x[r]
+        error_dot[r] = references[1, r] - xdot[r]
+    C = np.zeros((nv, nv))
+    if not cholesky_lower_into(M, C):
+        return False
+    M_inv[:, :] = _spd_inverse_from_factor(C)
+    trace_M = trace_M_inv = 0.0
+    for a in range(nv):
+        trace_M += M[a, a]
+        trace_M_inv += M_inv[a, a]
+    K = kinds.shape[0]
+    for i in range(K):
+        s0, s1 = starts[i], starts[i + 1]
+        m = s1 - s0
+        command = np.empty(m)
+        for r in range(m):
+            R = s0 + r
+            if laws[i] == _PD:  # ẍ_cmd − J̇ q̇ (eq. 2.13's bracket, TaskState's order)
+                command[r] = references[2, R] + kp[R] * error[R] + kd[R] * error_dot[R] - Jdot_v[R]
+            else:  # ẍ_des − J̇ q̇ (eq. 2.16; K x̃ + D x̃̇ is added to F below)
+                command[r] = references[2, R] - Jdot_v[R]
+        status[i] = 0
+        if kinds[i] == _FULL_POSTURE:
+            if not trace_M * trace_M_inv < bound:
+                status[i] = 1
+                continue
+            Lambda = M
+        else:
+            W = np.empty((m, nv))  # J M⁻¹
+            for r in range(m):
+                for d in range(nv):
+                    t = 0.0
+                    for k in range(nv):
+                        t += J_aug[s0 + r, k] * M_inv[k, d]
+                    W[r, d] = t
+            G = np.empty((m, m))
+            trace_G = 0.0
+            for a in range(m):
+                for b in range(m):
+                    t = 0.0
+                    for k in range(nv):
+                        t += W[a, k] * J_aug[s0 + b, k]
+                    G[a, b] = t
+                trace_G += G[a, a]
+            L = np.zeros((m, m))
+            if not cholesky_lower_into(G, L):
+                status[i] = 1
+                continue
+            Lambda = _spd_inverse_from_factor(L)
+            trace_Lambda = 0.0
+            for a in range(m):
+                trace_Lambda += Lambda[a, a]
+            if not trace_G * trace_Lambda < bound:
+                status[i] = 1
+                continue
+        F = np.empty(m)
+        for a in range(m):
+            t = 0.0
+            for b in range(m):
+                t += Lambda[a, b] * command[b]
+            if laws[i] == _IMPEDANCE:
+                t += kp[s0 + a] * error[s0 + a] + kd[s0 + a] * error_dot[s0 + a]
+            F[a] = t
+        for d in range(nv):
+            t = 0.0
+            for a in range(m):
+                t += J_aug[s0 + a, d] * F[a]
+            torques[d, i] = t
+    return True
+
+
+@jit
+def _task_of(starts, r):
+    """The task whose rows starts[i]..starts[i+1] hold stack row r."""
+    i = 0
+    while starts[i + 1] <= r:
+        i += 1
+    return i
+
+
+
+
+@jit
+def _spd_inverse_from_factor(C):
+    """(C Cᵀ)⁻¹ from the lower Cholesky factor C."""
+    n = C.shape[0]
+    C_inv = np.zeros((n, n))
+    for j in range(n):
+        C_inv[j, j] = 1.0 / C[j, j]
+        for r in range(j + 1, n):
+            t = 0.0
+            for k in range(j, r):
+                t -= C[r, k] * C_inv[k, j]
+            C_inv[r, j] = t / C[r, r]
+    inverse = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            t = 0.0
+            for k in range(a, n):
+                t += C_inv[k, a] * C_inv[k, b]
+            inverse[a, b] = t
+            inverse[b, a] = t
+    return inverse
+
+
 class _Tick:
     """What one evaluation of the controller computes (shared by the torque and every output)."""
 
-    __slots__ = ("M", "M_inv", "h", "states", "J_aug", "torques", "combined", "projected", "v")
+    __slots__ = (
+        "M", "M_inv", "h", "_states", "make_states", "J_aug", "torques", "combined",
+        "projected", "v",
+    )  # fmt: skip
 
     def __init__(self):
         self.projected = None  # D × K columns N'_i τ_i when the sum needed them anyway
+        self._states = None
+        self.make_states = None  # the forest tick builds the TaskStates when first asked
+
+    @property
+    def states(self) -> list[TaskState]:
+        """The K task states (built on first use by the forest tick)."""
+        if self._states is None and self.make_states is not None:
+            self._states = self.make_states()
+        return self._states
+
+    @states.setter
+    def states(self, value: list[TaskState]) -> None:
+        self._states = value
 
 
 class _PrioritizedTaskControllerMixin:
@@ -293,6 +504,7 @@ class _PrioritizedTaskControllerMixin:
         self._weighting = weighting
         self._inverse_inertia = weighting == "inverse_inertia"  # W = M⁻¹, else W = I
         self._damping = 0.0  # z of the damped task inertias (ExtendedStackOfTasks only)
+        self._forest = None  # the kinematic forest of the float tick (_init_forest_tick)
         self._init_controller(T, plant)
         self._tasks = [make_task(self._plant, spec) for spec in specs]
         self.task_dims = tuple(task.dim for task in self._tasks)
@@ -310,6 +522,79 @@ class _PrioritizedTaskControllerMixin:
                     self.DeclareVectorInputPort(f"{spec.name}.acceleration_desired", task.dim),
                 )
             )
+
+    def _init_forest_tick(self) -> None:
+        """Prepares the float tick from the kinematic forest (else Drake's calls stay in use).
+
+        :class:`systems.kinematic_forest.KinematicForest` gives M, h (eq. 2.9) and, for every
+        position task's point, J, J̇ q̇ and the position in one numba call (tested against Drake
+        at 1e-10). Used for a float controller whose plant is a forest the kernel models
+        without free bodies and whose tasks are position and posture tasks (an orientation task
+        needs the angular rows, which the kernel does not give); the tick then equals the
+        Drake-call tick to rounding (tested).
+        """
+        self._forest = None
+        if self._T is not float or any(s.kind == "orientation" for s in self._specs):
+            return
+        try:
+            forest = KinematicForest.from_plant(self._plant_float)
+        except UnsupportedForestError:
+            return
+        if forest.free_velocity_starts:
+            return
+        position = [t for t in self._tasks if isinstance(t, CartesianPositionTask)]
+        self._forest_points = forest.points(
+            [t.frame for t in position], [t.p_FoP_F for t in position]
+        )
+        # Rows of the forest's stacked point Jacobian (3 per point) that each task keeps.
+        self._forest_rows, k = [], 0
+        for task in self._tasks:
+            if isinstance(task, CartesianPositionTask):
+                self._forest_rows.append(np.asarray(task.rows, dtype=np.intp) + 3 * k)
+                k += 1
+            else:
+                self._forest_rows.append(None)  # a posture task: J is its selection
+        rows, q_rows, kinds = [], [], []
+        for task, task_rows in zip(self._tasks, self._forest_rows):
+            if task_rows is not None:
+                rows.append(task_rows)
+                q_rows.append(np.zeros(task.dim, dtype=np.intp))
+                kinds.append(_POSITION)
+            else:
+                rows.append(task.v_indices)
+                q_rows.append(task.q_indices)
+                full = np.array_equal(task.v_indices, np.arange(self.nv))
+                kinds.append(_FULL_POSTURE if full else _POSTURE)
+        self._forest_tables = (
+            np.concatenate(rows).astype(np.int64),
+            np.concatenate(q_rows).astype(np.int64),
+            np.asarray(kinds, dtype=np.int64),
+            np.asarray([_PD if s.law == "pd" else _IMPEDANCE for s in self._specs], np.int64),
+            np.asarray(self._offsets, dtype=np.int64),
+            np.concatenate([task.kp for task in self._tasks]),
+            np.concatenate([task.kd for task in self._tasks]),
+            _COND_MARGIN / RANK_RTOL,
+        )
+        # The references (3 × H: x_des, ẋ_des, ẍ_des) as a cache entry of their own ports: a
+        # new state alone does not re-read them.
+        tickets = {
+            self.input_port_ticket(port.get_index())
+            for ports in self._reference_ports
+            for port in ports
+        }
+        self._references_cache = self.DeclareCacheEntry(
+            description="stacked task references",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.zeros((3, self.H))),
+                calc=self._calc_references,
+            ),
+            prerequisites_of_calc=tickets,
+        )
+        self._forest = forest
+
+    def _calc_references(self, context, value) -> None:
+        references = [self._references(context, j) for j in range(self.K)]  # checks, names
+        value.set_value(np.vstack([np.concatenate([r[k] for r in references]) for k in range(3)]))
 
     def _init_outputs(self) -> None:
         """Declares the caches and the interference outputs (after the command inputs)."""
@@ -434,11 +719,20 @@ class _PrioritizedTaskControllerMixin:
     def _task_force(self, state: TaskState, spec: TaskSpec, M_inv, zero_h, M=None):
         # Eqs. 2.13 / 2.16 with h = 0: the compensation h is added once outside the sum.
         Lambda = self._task_inertia(state.J, M_inv, M)
+        if zero_h is None:  # float: the J M⁻¹ h term of h = 0 is exactly 0, not formed
+            if spec.law == "pd":
+                return Lambda @ (state.acceleration_command() - state.Jdot_v)
+            return Lambda @ (state.a_des - state.Jdot_v) + (
+                state.kp * state.error + state.kd * state.error_dot
+            )
         if spec.law == "pd":
             return operational_space_force(state, M_inv, zero_h, Lambda)
         return impedance_force(state, M_inv, zero_h, Lambda)
 
     def _calc_tick(self, context, value) -> None:
+        if self._forest is not None:
+            value.set_value(self._forest_tick(context))
+            return
         x = self._eval(self._state, context)
         terms = self._terms
         terms.set_state(x)
@@ -457,6 +751,74 @@ class _PrioritizedTaskControllerMixin:
         tick.torques = self._task_torques_of(tick, zero_h)
         tick.combined = self._combine(context, tick)
         value.set_value(tick)
+
+    def _forest_tick(self, context) -> _Tick:
+        """The float tick of the forest: no Drake call, three compiled calls.
+
+        M, h (eq. 2.9) and the tasks' J, J̇ q̇, x from :func:`forest_dynamics_kernel`, the task
+        torques τ_i = J_iᵀ F_i from :func:`_forest_task_kernel` (a task whose J M⁻¹ Jᵀ is not
+        certified full rank: :func:`task_inertia_pinv`, exactly as the Drake-call tick), the
+        sum Σ N'_i τ_i from :class:`DynGhcTorque`. The references are a cache entry of their
+        ports only; the task states are built when an output asks for them.
+        """
+        x = self._eval(self._state, context)  # a fresh array: q, v stay views of it
+        nv, H = self.nv, self.H
+        q, v = x[: self.nq], x[self.nq :]
+        points = self._forest_points
+        b = points.bodies.size
+        references = self._references_cache.Eval(context)
+        # New outputs each tick: a cached tick must not change when another context ticks.
+        M, h = np.zeros((nv, nv)), np.zeros(nv)
+        J_P, Jdot_v_P, X_WP = np.empty((3 * b, nv)), np.empty(3 * b), np.empty((b, 3, 4))
+        forest_dynamics_kernel(
+            *self._forest.arrays, q, v, points.bodies, points.p_BP, points.R_BF,
+            M, h, J_P, Jdot_v_P, X_WP,
+        )  # fmt: skip
+        M_inv, J_aug = np.empty((nv, nv)), np.empty((H, nv))
+        Jdot_v, x_task, xdot, error, error_dot = np.empty((5, H))
+        torques, status = np.empty((nv, self.K)), np.empty(self.K, dtype=np.int64)
+        if not _forest_task_kernel(
+            M, J_P, Jdot_v_P, X_WP[:, :, 3].reshape(-1), q, v, references, *self._forest_tables,
+            M_inv, J_aug, Jdot_v, x_task, xdot, error, error_dot, torques, status,
+        ):  # fmt: skip
+            raise linalg.LinAlgError("the joint-space inertia M is not positive definite")
+        tick = _Tick()
+        tick.M, tick.M_inv, tick.h, tick.v, tick.J_aug = M, M_inv, h, v, J_aug
+        o = self._offsets
+
+        def make_states():
+            return [
+                TaskState(
+                    name=task.name,
+                    J=J_aug[o[j] : o[j + 1]],
+                    Jdot_v=Jdot_v[o[j] : o[j + 1]],
+                    x=x_task[o[j] : o[j + 1]],
+                    xdot=xdot[o[j] : o[j + 1]],
+                    error=error[o[j] : o[j + 1]],
+                    error_dot=error_dot[o[j] : o[j + 1]],
+                    a_des=references[2, o[j] : o[j + 1]],
+                    kp=task.kp,
+                    kd=task.kd,
+                )
+                for j, task in enumerate(self._tasks)
+            ]
+
+        tick.make_states = make_states
+        if status.any():  # a task inertia not certified full rank: the exact Λ (sec. 2.1)
+            states = tick.states
+            for i in np.flatnonzero(status):
+                state = states[i]
+                torques[:, i] = state.J.T @ self._task_force(state, self._specs[i], M_inv, None, M)
+        tick.torques = torques
+        tick.combined = self._combine(context, tick)
+        return tick
+
+    def _calc_torque(self, context, output) -> None:
+        if self._forest is None:  # Drake's terms (set to the state) for the tick
+            TorqueControllerMixin._calc_torque(self, context, output)
+            return
+        tick = self._tick_cache.Eval(context)  # the forest tick reads the state itself
+        self._set_finite_torque(output, (tick.h + tick.combined)[self._actuated_v])
 
     def _task_torques_of(self, tick: _Tick, zero_h) -> np.ndarray:
         """D × K matrix of the task torques τ_i = J_iᵀ F_i (eq. 2.3)."""
@@ -767,6 +1129,7 @@ def DynGhcController_(T):
             self._default_priorities = self._check_priorities(default, "priorities (default)")
             self._priorities = self.DeclareVectorInputPort("priorities", K * K)
             self._kernel = DynGhcTorque(self.task_dims, self.nv, eps=self._eps)
+            self._init_forest_tick()
             self._init_outputs()
 
         def _construct_copy(self, other, converter=None):

@@ -96,6 +96,7 @@ from scipy.linalg import lapack
 
 from systems import linalg
 from systems.errors import PrimoError
+from systems.jit import jit
 from systems.scalar import is_float_array, values_of
 
 DEFAULT_EPS = 1e-6  # Alg. 2's ε: absolute threshold on the residual norm of a column of Lᵀ Jᵀ
@@ -670,6 +671,108 @@ class _Plan(NamedTuple):
     single: tuple | None  # one group: (J rows (slice or indices), B (m+K, D), diag, τ diag)
 
 
+# Largest D for :func:`_single_group_kernel`: its loops beat the overhead of the LAPACK calls
+# at primo bench dynghc's D = 7, 18, 34 (strict Ψ, interleaved with the LAPACK route in one
+# process: 31 → 8, 41 → 16, 61 → 32 µs); its unblocked O(D³) Cholesky of M would lose to
+# LAPACK's for large D.
+_COMPILED_MAX_D = 40
+
+
+@jit
+def cholesky_lower_into(A, C) -> bool:
+    """Lower C with A = C Cᵀ in place (A symmetric, its lower triangle read); False: not PD.
+
+    The compiled kernels' one Cholesky (plain ``jit``: the float tick of DynGHC and the
+    single-group shaped projection); the PIDC kernels keep theirs in ``systems.contact``,
+    compiled with fastmath and a scale-relative pivot test.
+    """
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= C[j, k] * C[j, k]
+        if not s > 0.0:
+            return False
+        c = np.sqrt(s)
+        C[j, j] = c
+        for r in range(j + 1, n):
+            t = A[r, j]
+            for k in range(j):
+                t -= C[r, k] * C[j, k]
+            C[r, j] = t / c
+    return True
+
+
+@jit
+def _single_group_kernel(J_s, T, M, A_t, eps2, pivot_rtol, tau_out) -> int:
+    """:meth:`DynGhcTorque._fast_single` in one compiled call (float, W = M⁻¹ or W = I).
+
+    The same steps and tests: M = C_M C_Mᵀ, the whitened rows X = B C_M⁻ᵀ of B = [J_s; τᵀ]
+    (X Xᵀ = B M⁻¹ Bᵀ; an empty M: W = I, X = B), 𝔊 = X Xᵀ + blockdiag(0, I) = C Cᵀ, the pivot
+    test C_kk² > ε² + rtol ‖x_k‖² of every kept row (Alg. 2's ε), v = Σ_i a_i ∘ z_i from the
+    factor's Zᵀ block, x = R⁻¹ v by back substitution and τ = J_sᵀ x + Σ_i τ_i (writes
+    ``tau_out``). Returns 0, or 1 (M not positive definite) / 2 (a pivot failed): the caller
+    then takes the LAPACK route, which raises or runs the exact ε-skipping group.
+    """
+    m, D = J_s.shape
+    K = T.shape[1]
+    n = m + K
+    X = np.empty((n, D))
+    for k in range(m):
+        for d in range(D):
+            X[k, d] = J_s[k, d]
+    for i in range(K):
+        for d in range(D):
+            X[m + i, d] = T[d, i]
+    if M.shape[0] > 0:
+        C_M = np.zeros((D, D))  # lower Cholesky factor of M
+        if not cholesky_lower_into(M, C_M):
+            return 1
+        for row in range(n):  # X Cᵀ_M = B: forward substitution per row
+            for j in range(D):
+                t = X[row, j]
+                for k in range(j):
+                    t -= C_M[j, k] * X[row, k]
+                X[row, j] = t / C_M[j, j]
+    G = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            t = 0.0
+            for d in range(D):
+                t += X[a, d] * X[b, d]
+            G[a, b] = t
+    for i in range(K):
+        G[m + i, m + i] += 1.0
+    norms2 = np.empty(m)
+    for k in range(m):
+        norms2[k] = G[k, k]
+    C = np.zeros((n, n))  # lower Cholesky factor of 𝔊 (its lower triangle)
+    if not cholesky_lower_into(G, C):
+        return 2
+    for k in range(m):
+        if C[k, k] * C[k, k] <= norms2[k] * pivot_rtol + eps2:
+            return 2
+    x = np.empty(m)
+    for j in range(m):  # −Σ_i a_i ∘ z_i (A_t holds −α)
+        t = 0.0
+        for i in range(K):
+            t += A_t[i, j] * C[m + i, j]
+        x[j] = t
+    for j in range(m - 1, -1, -1):  # R x = v with R = C[:m, :m]ᵀ
+        t = x[j]
+        for k in range(j + 1, m):
+            t -= C[k, j] * x[k]
+        x[j] = t / C[j, j]
+    for d in range(D):
+        t = 0.0
+        for i in range(K):
+            t += T[d, i]
+        for k in range(m):
+            t += J_s[k, d] * x[k]
+        tau_out[d] = t
+    return 0
+
+
 class DynGhcTorque:
     """Fast Σ_i N'_i τ_i of DynGHC (eq. 4.26 with Alg. 1, eq. 4.28) for the control loop.
 
@@ -713,6 +816,7 @@ class DynGhcTorque:
         self._trailing_diag = (H + np.arange(K)) * (n + 1)  # 𝔊's τ-block diagonal
         self._pad_value = max(1.0, 4.0 * self._eps2)  # padding pivots pass every test
         self._psi_ext = np.zeros((K, K + 1))
+        self._no_weighting = np.zeros((0, 0))  # M of the compiled kernel for W = I
         self._plans: OrderedDict = OrderedDict()
         self._last_psi: bytes | None = None
         self._last = None  # (plan, A) for _last_psi
@@ -851,6 +955,14 @@ class DynGhcTorque:
             self._last_psi, self._last = key, (plan, A)
         if not plan.groups:  # every α is 0: N'_i = I
             return T.sum(axis=1)
+        if plan.single is not None and W is None and self.D <= _COMPILED_MAX_D:
+            # the compiled single group (else, or when it declines, LAPACK's route below)
+            tau = np.empty(self.D)
+            M_or_none = self._no_weighting if M is None else M
+            if not _single_group_kernel(
+                J[plan.single[0]], T, M_or_none, A[1], self._eps2, self.pivot_rtol, tau
+            ):
+                return tau
         U = L = None
         if M is not None:
             U, info = lapack.dpotrf(M, lower=0, clean=1)  # M = Uᵀ U, W = M⁻¹ = U⁻¹ U⁻ᵀ

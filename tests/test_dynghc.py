@@ -547,3 +547,141 @@ def test_acceleration_shaping_needs_pd_tasks_and_wrench_shaping_does_not():
         with pytest.raises(ConfigError, match="needs PD tasks"):
             ExtendedStackOfTasks(model.plant, impedance, shaping=shaping)
     ExtendedStackOfTasks(model.plant, impedance, shaping="wrench")
+
+
+def _float_outputs(controller, context):
+    """Every output of a DynGHC controller at ``context`` (torque first), as one vector."""
+    ports = [controller.GetOutputPort(controller.get_output_port(k).get_name())
+             for k in range(controller.num_output_ports())]  # fmt: skip
+    return np.concatenate([np.asarray(port.Eval(context)) for port in ports])
+
+
+@pytest.mark.parametrize(
+    "specs, Psi",
+    [
+        (LWR_TASKS, [[0, 0, 0], [1, 0, 0], [1, 1, 0]]),  # strict, incl. the rank-2 elbow
+        (LWR_TASKS, [[0, 0.2, 0.7], [0.5, 0, 0.3], [1, 0.6, 0]]),  # soft
+        (
+            [
+                TaskSpec("ee", frame="ee", axes="xz", kp=100.0, kd=20.0, law="impedance"),
+                TaskSpec("wrist", kind="posture", joints=(4, 5, 6), kp=30.0, kd=8.0),
+                TaskSpec("posture", kind="posture", kp=25.0, kd=10.0, law="impedance"),
+            ],
+            [[0, 0, 0], [1, 0, 0], [1, 1, 0]],
+        ),
+    ],
+)
+@pytest.mark.parametrize("weighting", ["inverse_inertia", "identity"])
+def test_forest_float_tick_equals_the_drake_call_tick(rng, specs, Psi, weighting):
+    """The forest float tick gives every output of the Drake-call float tick (1e-10 relative)."""
+    model = models.load("lwr")
+    fast = DynGhcController(model.plant, specs, np.asarray(Psi, float), weighting)
+    slow = DynGhcController(model.plant, specs, np.asarray(Psi, float), weighting)
+    assert fast._forest is not None
+    slow._forest = None  # the tick of Drake's calls (ModelTerms), as before the forest
+    for _ in range(10):
+        x = _state(rng, model)
+        reference = rng.uniform(-0.5, 0.5, 3)
+        outputs = []
+        for controller in (fast, slow):
+            context = _context(controller, x)
+            if controller.GetInputPort(f"{specs[0].name}.position_desired").size() == 3:
+                controller.GetInputPort(f"{specs[0].name}.position_desired").FixValue(
+                    context, reference
+                )
+            controller.GetInputPort(f"{specs[0].name}.velocity_desired").FixValue(
+                context, np.full(controller.task_dims[0], 0.1)
+            )
+            outputs.append(_float_outputs(controller, context))
+        scale = np.abs(outputs[1]).max()
+        np.testing.assert_allclose(outputs[0], outputs[1], rtol=0, atol=1e-10 * scale)
+
+
+def test_forest_float_tick_equals_the_autodiff_tick_in_float(rng):
+    """The forest float tick's torque equals the AutoDiffXd tick's values (1e-10)."""
+    model = models.load("lwr")
+    Psi = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], float)
+    controller = DynGhcController(model.plant, LWR_TASKS, Psi)
+    assert controller._forest is not None
+    autodiff = controller.ToAutoDiffXd()
+    assert autodiff._forest is None
+    for _ in range(5):
+        x = _state(rng, model)
+        tau = controller.get_torque_output_port().Eval(_context(controller, x))
+        context = autodiff.CreateDefaultContext()
+        autodiff.get_state_input_port().FixValue(context, InitializeAutoDiff(x).reshape(-1))
+        tau_ad = values_of(autodiff.get_torque_output_port().Eval(context))
+        np.testing.assert_allclose(tau, tau_ad, rtol=0, atol=1e-10 * np.abs(tau_ad).max())
+
+
+def test_forest_tick_keeps_the_drake_path_for_orientation_tasks_and_names_bad_inputs(rng):
+    """Orientation tasks keep Drake's tick; a NaN reference still names its port."""
+    from systems.errors import NonFiniteInputError
+
+    model = models.load("lwr")
+    specs = [TaskSpec("R", kind="orientation", frame="ee"), TaskSpec("C", kind="posture")]
+    assert DynGhcController(model.plant, specs)._forest is None
+    controller = DynGhcController(model.plant, LWR_TASKS)
+    context = _context(controller, _state(rng, model))
+    controller.GetInputPort("B.acceleration_desired").FixValue(context, [0.0, np.nan, 0.0])
+    with pytest.raises(NonFiniteInputError, match="B.acceleration_desired"):
+        controller.get_torque_output_port().Eval(context)
+
+
+def test_cholesky_certified_task_inertia_makes_the_eigenvalue_decision(rng):
+    """The trace-bound Cholesky route certifies only full-rank G, with the same Λ bit for bit."""
+    from systems.dynghc import RANK_RTOL, _inv_spd, _well_conditioned_inverse
+
+    for condition in [1e2, 1e6, 1e8, 5e8, 2e9, 1e12, 1e17]:
+        Q, _ = np.linalg.qr(rng.standard_normal((4, 4)))
+        G = Q @ np.diag(np.geomspace(1.0, 1.0 / condition, 4)) @ Q.T
+        G = 0.5 * (G + G.T)
+        inverse = _well_conditioned_inverse(G)
+        eigenvalues = np.linalg.eigvalsh(G)
+        if inverse is not None:
+            assert eigenvalues[0] > RANK_RTOL * eigenvalues[-1]
+            np.testing.assert_array_equal(inverse, _inv_spd(G, "G"))
+        else:
+            assert condition > 1e8  # certified below the bound's margin
+
+
+@pytest.mark.parametrize("weighted", [True, False])
+def test_compiled_single_group_equals_the_lapack_route(rng, weighted):
+    """DynGhcTorque's compiled strict-Ψ route equals its LAPACK route (W given) to 1e-10."""
+    from systems.projectors import DynGhcTorque
+
+    D, dims = 7, (3, 2, 7)
+    kernel = DynGhcTorque(dims, D)
+    Psi = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], float)
+    for _ in range(5):
+        A = rng.standard_normal((D, D))
+        M = A @ A.T + D * np.eye(D)
+        J = rng.standard_normal((sum(dims), D))
+        T = rng.standard_normal((D, len(dims)))
+        fallbacks = kernel.fallbacks
+        if weighted:
+            compiled, lapack_route = kernel(Psi, J, T, M=M), kernel(Psi, J, T, W=np.linalg.inv(M))
+        else:
+            compiled, lapack_route = kernel(Psi, J, T), kernel(Psi, J, T, W=np.eye(D))
+        assert kernel.fallbacks == fallbacks
+        np.testing.assert_allclose(compiled, lapack_route, rtol=0, atol=1e-10 * np.abs(T).max())
+
+
+def test_forest_tick_follows_new_references_on_the_same_context(rng):
+    """The references cache entry is invalidated by a new FixValue (torque as a fresh context)."""
+    model = models.load("lwr")
+    controller = DynGhcController(
+        model.plant, LWR_TASKS, np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]])
+    )
+    x = _state(rng, model)
+    context = _context(controller, x)
+    port = controller.GetInputPort("A.position_desired")
+    torque = controller.get_torque_output_port()
+    before = np.array(torque.Eval(context))
+    target = rng.uniform(-0.5, 0.5, 3)
+    port.FixValue(context, target)
+    after = np.array(torque.Eval(context))
+    fresh = _context(controller, x)
+    port.FixValue(fresh, target)
+    np.testing.assert_array_equal(after, torque.Eval(fresh))
+    assert np.abs(after - before).max() > 1e-6
