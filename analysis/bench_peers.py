@@ -87,6 +87,17 @@ def import_peers():
 # --------------------------------------------------------------------------------------------
 
 
+def _race(primo, peer, states, q, v, repeats: int, *, blocks: int, warmup: int) -> dict:
+    """Times primo's tick on ``states[k]`` against the peer's on ``(q[k], v[k])``."""
+    times = time_interleaved(
+        {"primo": lambda k: primo(states[k]), "tsid": lambda k: peer.tick(q[k], v[k])},
+        repeats,
+        blocks=blocks,
+        warmup=warmup,
+    )
+    return compare(times["primo"], times["tsid"])
+
+
 def time_interleaved(
     ticks: dict[str, Callable[[int], object]], count: int, *, blocks: int = 10, warmup: int = 200
 ) -> dict[str, np.ndarray]:
@@ -363,14 +374,8 @@ def bench_lwr_joint_pd(repeats: int, blocks: int, warmup: int, seed: int = 0) ->
         float(np.max(np.abs(np.asarray(primo(states[k])) - peer.tick(q[k], v[k]))))
         for k in range(min(repeats, 20))
     )
-    times = time_interleaved(
-        {"primo": lambda k: primo(states[k]), "tsid": lambda k: peer.tick(q[k], v[k])},
-        repeats,
-        blocks=blocks,
-        warmup=warmup,
-    )
     return {
-        **compare(times["primo"], times["tsid"]),
+        **_race(primo, peer, states, q, v, repeats, blocks=blocks, warmup=warmup),
         "max_torque_difference_Nm": difference,
         "primo_tasks": "joint PD eq. 2.12",
         "tsid_tasks": " + ".join(peer.tasks),
@@ -537,14 +542,8 @@ def bench_anymal_standing(repeats: int, blocks: int, warmup: int, seed: int = 0)
     forces = peer.formulation.getContactForces(standing).reshape(-1, 3)  # [N]
     weight = float(sum(inertia.mass for inertia in model.inertias)) * GRAVITY  # [N]
     primo = primo_tick(controller, context)
-    times = time_interleaved(
-        {"primo": lambda k: primo(states[k]), "tsid": lambda k: peer.tick(q[k], v[k])},
-        repeats,
-        blocks=blocks,
-        warmup=warmup,
-    )
     return {
-        **compare(times["primo"], times["tsid"]),
+        **_race(primo, peer, states, q, v, repeats, blocks=blocks, warmup=warmup),
         "tsid_support_force_N": float(forces[:, 2].sum()),
         "weight_N": weight,
         "primo_tasks": "PIDC eq. 5.7: base pose (6-D), 4 point feet",
