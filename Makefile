@@ -36,7 +36,7 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 	@PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
 		$(PIP) install --quiet --no-deps --no-build-isolation -e .
 	@echo "primo: compiling the numba kernels (once; numba caches them next to the sources)"
-	@OPENBLAS_NUM_THREADS=1 $(PY) -m diagrams.precompile
+	@OPENBLAS_NUM_THREADS=1 $(PY) -m primo.diagrams.precompile
 	@touch $@
 
 demo: $(VENV)/.installed

@@ -2,7 +2,7 @@
 
 The closed loop (plant + controller + constant references) is linearized at an equilibrium
 x* with ``pydrake.systems.primitives.Linearize``, which converts the whole diagram to
-AutoDiffXd (every primo controller supports that, see :mod:`systems.controller`).
+AutoDiffXd (every primo controller supports that, see :mod:`primo.systems.controllers.interface`).
 :func:`FiniteDifferenceA` gives an independent A from central differences of the
 closed-loop time derivatives, used by the tests to check Linearize.
 """
@@ -16,9 +16,9 @@ import numpy as np
 from pydrake.systems.framework import InputPortSelection, OutputPortSelection
 from pydrake.systems.primitives import Linearize
 
-from diagrams.registry import get_scenario, load_scenario
-from diagrams.simulate import BuildScenario, ConfigFile, OutDir, write_json
-from systems.errors import ConfigError, PrimoError
+from primo.diagrams.registry import get_scenario, load_scenario
+from primo.diagrams.simulate import BuildScenario, ConfigFile, OutDir, write_json
+from primo.systems.core.errors import ConfigError, PrimoError
 
 
 class NotAnEquilibriumError(PrimoError, ValueError):
@@ -167,7 +167,7 @@ def RunLinearize(
     ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state;
     ``allow_unstable`` accepts negative gains (to study the unstable loop's poles).
     """
-    from analysis.plots import plot_poles
+    from primo.analysis.plots import plot_poles
 
     if not (np.isfinite(equilibrium_tolerance) and equilibrium_tolerance > 0):
         raise ConfigError(

@@ -1,6 +1,7 @@
 """Parallel evaluation of independent tasks: in-process, local worker processes, or Dask.
 
-The learning loop (:mod:`analysis.learning`) hands a batch of independent tasks — one goal
+The learning loop (:mod:`primo.analysis.learning.loop`) hands a batch of independent tasks — one
+goal
 simulation each — to an :class:`Evaluator` and receives ``(index, result)`` pairs *as they
 complete*; it puts them back into batch order itself, so results never depend on the backend,
 the number of workers or the completion order.
@@ -41,7 +42,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from systems.errors import ConfigError, PrimoError
+from primo.systems.core.errors import ConfigError, PrimoError
 
 _BLAS_ENV = "OPENBLAS_NUM_THREADS"
 logger = logging.getLogger(__name__)
@@ -281,7 +282,12 @@ def batch_worker_modules() -> tuple[str, ...]:
     The scenario modules are not preloaded: a worker imports the one of its case, so the two
     workers share that work instead of waiting for a server that imports all of them.
     """
-    return ("analysis.batch_run", "diagrams.simulate", "diagrams.joint_motion", "models")
+    return (
+        "primo.analysis.batch.run",
+        "primo.diagrams.simulate",
+        "primo.diagrams.joint_motion.scenario",
+        "primo.models",
+    )
 
 
 def make_evaluator(

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from systems.errors import ConfigError
+from primo.systems.core.errors import ConfigError
 
 SCENARIO_OF = {"planar4": "planar4_ghc", "planar4_ghc": "planar4_ghc"}
 
 
 def _built_for(scenario, weighting: str):
-    from diagrams.interference_scenarios import MakePlanar4GhcDiagram
+    from primo.diagrams.interference.scenario import MakePlanar4GhcDiagram
 
     scenario.linearize_weighting = weighting
     scenario.linearize_alpha = 0.0
@@ -37,8 +37,8 @@ def _built_for(scenario, weighting: str):
 
 def spectral_abscissa_sweep(scenario, weighting: str, alphas: Sequence[float]) -> dict:
     """Linearize the loop of ``weighting`` at each α_AB: max Re λ and the eigenvalues."""
-    from analysis.linearization import AnalyzeStability
-    from diagrams.interference_scenarios import planar4_priorities, run_label
+    from primo.analysis.linearization import AnalyzeStability
+    from primo.diagrams.interference.scenario import planar4_priorities, run_label
 
     built = _built_for(scenario, weighting)
     label = run_label(weighting, 0.0)
@@ -59,16 +59,16 @@ def spectral_abscissa_sweep(scenario, weighting: str, alphas: Sequence[float]) -
 
 def closed_form_A(scenario, weighting: str, alpha: float) -> np.ndarray:
     """The linearization at the target equilibrium from the model (see the module docstring)."""
-    import models
-    from diagrams.interference_scenarios import (
+    from primo import models
+    from primo.diagrams.interference.scenario import (
         WEIGHTING_OF_LABEL,
         planar4_priorities,
         planar4_target_equilibrium,
         planar4_tasks,
     )
-    from systems.dynghc import make_task
-    from systems.model_terms import ModelTerms
-    from systems.projectors import dynghc_projector
+    from primo.systems.controllers.dynghc.controller import make_task
+    from primo.systems.controllers.dynghc.projectors import dynghc_projector
+    from primo.systems.dynamics.model_terms import ModelTerms
 
     model = models.load(scenario.model)
     plant = model.plant
@@ -93,7 +93,7 @@ def closed_form_A(scenario, weighting: str, alpha: float) -> np.ndarray:
         N = dynghc_projector(W, Psi[i], J_aug, [2, 2])
         # Λ = (J M⁻¹ Jᵀ)⁻¹ of a 2-D task at a regular equilibrium, by a plain inverse: this
         # closed form checks Linearize of the controller, so it must not reuse the controller's
-        # own Λ kernel (systems.dynghc.task_inertia_pinv).
+        # own Λ kernel (primo.systems.controllers.dynghc.controller.task_inertia_pinv).
         Lambda = np.linalg.inv(J @ M_inv @ J.T)
         stiffness += N @ J.T @ Lambda @ np.diag(np.broadcast_to(spec.kp, (2,))) @ J
         damping += N @ J.T @ Lambda @ np.diag(np.broadcast_to(spec.kd, (2,))) @ J
@@ -123,7 +123,7 @@ def run_stability_map(
     Raises:
         UnknownNameError-like ConfigError: an unsupported scenario; ConfigError: bad alphas.
     """
-    from diagrams.registry import load_scenario
+    from primo.diagrams.registry import load_scenario
 
     if scenario_name not in SCENARIO_OF:
         raise ConfigError(

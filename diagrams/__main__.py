@@ -1,7 +1,7 @@
-"""``python -m diagrams`` runs the primo CLI."""
+"""``python -m primo.diagrams`` runs the primo CLI."""
 
 import sys
 
-from diagrams.cli import main
+from primo.diagrams.cli import main
 
 sys.exit(main())

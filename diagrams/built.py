@@ -43,7 +43,8 @@ class BuiltDiagram:
         """Applies :attr:`integrator` to ``simulator`` and the minimum-step guard.
 
         An error-controlled integrator of a continuous diagram throws (a RuntimeError the
-        runners turn into :class:`systems.errors.SimulationError`) instead of taking steps
+        runners turn into :class:`primo.systems.core.errors.SimulationError`) instead of taking
+        steps
         below :data:`MINIMUM_STEP_SIZE`.
         """
         if self.integrator is not None:

@@ -22,12 +22,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from systems.errors import PrimoError  # noqa: E402
+from primo.systems.core.errors import PrimoError  # noqa: E402
 
 
 def _cmd_list(args) -> int:
-    import models
-    from diagrams.registry import get_scenario, scenario_names
+    from primo import models
+    from primo.diagrams.registry import get_scenario, scenario_names
 
     print("models:")
     for name, description in models.describe().items():
@@ -39,7 +39,7 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from diagrams.simulate import RunSimulation
+    from primo.diagrams.simulate import RunSimulation
 
     RunSimulation(
         args.scenario,
@@ -54,7 +54,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_linearize(args) -> int:
-    from analysis.linearization import RunLinearize
+    from primo.analysis.linearization import RunLinearize
 
     RunLinearize(
         args.scenario,
@@ -68,7 +68,7 @@ def _cmd_linearize(args) -> int:
 
 
 def _cmd_learn(args) -> int:
-    from analysis.learning import run_learning
+    from primo.analysis.learning.loop import run_learning
 
     result = run_learning(
         args.experiment,
@@ -85,10 +85,10 @@ def _cmd_learn(args) -> int:
 
 
 def _cmd_analyze(args) -> int:
-    from analysis.stability_map import run_stability_map
+    from primo.analysis.stability_map import run_stability_map
 
     if args.analysis != "stability-map":
-        from systems.errors import UnknownNameError
+        from primo.systems.core.errors import UnknownNameError
 
         raise UnknownNameError("analysis", args.analysis, ["stability-map"])
     run_stability_map(args.scenario, out=args.out, alphas=args.alphas, overrides=args.set)
@@ -101,11 +101,12 @@ def _cmd_batch(args) -> int:
     if args.action == "run" and args.scheduler is None and (args.workers or 0) > 1:
         # Workers fork from a server that imports Drake and the scenarios now, on the other
         # core, while this process loads the suite (README, "Batch regression").
-        from analysis.parallel import StartForkserver, batch_worker_modules
+        from primo.analysis.parallel import StartForkserver, batch_worker_modules
 
         StartForkserver(batch_worker_modules())
-    from analysis import batch_compare, batch_run
-    from analysis.batch_suite import load_suite
+    from primo.analysis.batch import compare as batch_compare
+    from primo.analysis.batch import run as batch_run
+    from primo.analysis.batch.suite import load_suite
 
     if args.action == "run":
         suite = load_suite(args.suite)
@@ -128,7 +129,7 @@ def _cmd_batch(args) -> int:
         print(f"  wrote {out / batch_run.RESULTS}, {out / batch_run.PARQUET}")
         return 0
     if args.action == "show":
-        from analysis import batch_report
+        from primo.analysis.batch import report as batch_report
 
         rows = batch_run.read_rows(Path(args.results))
         suite = batch_report.suite_of_rows(rows, args.suite)
@@ -149,7 +150,7 @@ def _cmd_batch(args) -> int:
                 print(f"    parameters {w['parameters']}")
         for case in suite.cases if suite is not None else []:
             if case.is_search:
-                from analysis.batch_bisect import breaking_point
+                from primo.analysis.batch.bisect import breaking_point
 
                 b = breaking_point(case, rows)
                 state = "" if b["finished"] else " (unfinished)"
@@ -188,7 +189,7 @@ def _cmd_batch(args) -> int:
     report.write_text(batch_compare.comparison_markdown(comparisons, args.golden, args.results))
     failed = sum(not c.ok for c in comparisons)
     print(f"{batch_compare.summary(comparisons)}; wrote {report}")
-    from analysis import batch_report
+    from primo.analysis.batch import report as batch_report
 
     page = batch_report.WriteBatchReport(
         report.with_name("report.html"),
@@ -206,7 +207,7 @@ def _cmd_batch(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from analysis.bench import run_bench
+    from primo.analysis.bench.runner import run_bench
 
     run_bench(args.what, repeats=args.repeats, as_json=args.json, quick=args.quick)
     return 0
@@ -220,7 +221,7 @@ _ALLOW_UNSTABLE = (
 
 _CONFIG = (
     "your own scenario YAML instead of the shipped one (same schema and checks; start from a "
-    "copy of diagrams/scenarios/SCENARIO.yaml)"
+    "copy of diagrams/FAMILY/SCENARIO.yaml)"
 )
 
 
@@ -375,7 +376,7 @@ def _interrupted(args) -> str:
     """The one line printed on Ctrl-C: what is kept and how to continue."""
     command = getattr(args, "command", None)
     if command == "learn":
-        from analysis.learning import default_out_dir
+        from primo.analysis.learning.loop import default_out_dir
 
         out = args.out or str(default_out_dir(args.experiment))
         return _kept_line(out, "roll-outs", f"primo learn {args.experiment}")
@@ -401,7 +402,7 @@ def _batch_out(args) -> str:
     """The results folder of ``primo batch run``: --out, else out/batch/<suite name>."""
     if args.out:
         return str(args.out)
-    from analysis.batch_suite import load_suite
+    from primo.analysis.batch.suite import load_suite
 
     return f"out/batch/{load_suite(args.suite).name}"
 

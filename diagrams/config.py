@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from systems.errors import ConfigError
+from primo.systems.core.errors import ConfigError
 
 
 class _YamlLoader(yaml.SafeLoader):

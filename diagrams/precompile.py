@@ -5,7 +5,7 @@ numba compiles a kernel on its first call and caches the machine code next to it
 sit silent for 30–40 s. This runs one short, unrecorded simulation of each scenario whose
 controllers call numba kernels, so the install pays that once and says so.
 
-Usage: ``python -m diagrams.precompile`` (prints one line with the time it took).
+Usage: ``python -m primo.diagrams.precompile`` (prints one line with the time it took).
 """
 
 from __future__ import annotations
@@ -15,15 +15,16 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-# The scenarios whose controllers/estimators call numba kernels (systems.contact, .estimators,
+# The scenarios whose controllers/estimators call numba kernels
+# (primo.systems.controllers.pidc.contact, .estimators,
 # .kinematic_forest, .objectives): one of each family reaches all of them.
 SCENARIOS = ("hand_box_circle", "anymal_circle", "planar3_reaching", "coman_force")
 
 
 def Precompile(duration: float = 0.02) -> float:
     """Simulates each of :data:`SCENARIOS` for ``duration`` [s]; returns the wall time [s]."""
-    from diagrams.registry import get_scenario, load_scenario
-    from diagrams.simulate import SimulateBuilt
+    from primo.diagrams.registry import get_scenario, load_scenario
+    from primo.diagrams.simulate import SimulateBuilt
 
     start = time.perf_counter()
     for name in SCENARIOS:
@@ -34,7 +35,7 @@ def Precompile(duration: float = 0.02) -> float:
 
 
 def main() -> int:
-    """Entry point of ``python -m diagrams.precompile``."""
+    """Entry point of ``python -m primo.diagrams.precompile``."""
     seconds = Precompile()
     print(f"primo: numba kernels ready ({seconds:.0f} s)")
     return 0

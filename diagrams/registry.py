@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from diagrams.config import load_config
-from systems.errors import UnknownNameError
-
-SCENARIO_DIR = Path(__file__).parent / "scenarios"
+from primo.diagrams.config import load_config
+from primo.systems.core.errors import UnknownNameError
 
 
 @dataclass(frozen=True)
@@ -18,12 +17,13 @@ class ScenarioEntry:
 
     Attributes:
         schema: the dataclass the YAML is loaded into.
-        filename: the scenario YAML shipped in ``diagrams/scenarios``.
+        filename: the scenario YAML, shipped beside the family's modules (``diagrams/<family>/``).
         build: ``build(scenario, *, rerun_path=None, linearization=False) -> BuiltDiagram``.
         metrics: ``metrics(built, scenario, root_context) -> dict`` from the recorded signals.
         plots: ``plots(built, scenario, root_context, out_dir) -> list[Path]`` (PNG figures).
         description: one line for ``primo list``.
-        metric_specs: the :class:`~diagrams.metric_spec.MetricSpec` of every metric ``metrics``
+        metric_specs: the :class:`~primo.diagrams.metric_spec.MetricSpec` of every metric
+        ``metrics``
             computes (unit, tolerance, regression direction), declared next to it.
     """
 
@@ -42,18 +42,18 @@ class ScenarioEntry:
 # (Drake, numba and the kernels: ≈ 2.8 s); a module is imported when one of its scenarios is
 # used. tests/test_registry.py checks that each list equals its module's SCENARIOS keys.
 SCENARIO_MODULES: dict[str, tuple[str, ...]] = {
-    "diagrams.joint_motion": ("lwr_joint_motion",),
-    "diagrams.interference_scenarios": (
+    "primo.diagrams.joint_motion.scenario": ("lwr_joint_motion",),
+    "primo.diagrams.interference.scenario": (
         "planar2_shaping", "planar4_ghc", "lwr_priority_swap", "lwr11_extended_sot",
     ),
-    "diagrams.soft_priority": (
+    "primo.diagrams.soft_priority.scenario": (
         "planar3_reaching", "coman_force", "coman_tracking", "coman_switching",
     ),
-    "diagrams.anymal_scenarios": ("anymal_circle", "anymal_ramp"),
-    "diagrams.contact_scenarios": (
+    "primo.diagrams.anymal.scenario": ("anymal_circle", "anymal_ramp"),
+    "primo.diagrams.contact.scenario": (
         "lwr_wiping", "hand_box_circle", "hand_cylinder_mass_change", "hand_gravity_assist",
     ),
-    "diagrams.toppra_scenarios": ("lwr_toppra_motion",),
+    "primo.diagrams.toppra.scenario": ("lwr_toppra_motion",),
 }  # fmt: skip
 
 
@@ -71,9 +71,13 @@ def scenario_names() -> list[str]:
 
 def get_scenario(name: str) -> ScenarioEntry:
     """The registry entry of ``name`` (raises listing the valid names); imports its module."""
-    import importlib
-
     return importlib.import_module(_module_of(name)).SCENARIOS[name]
+
+
+def scenario_yaml(name: str) -> Path:
+    """The path of the YAML shipped with scenario ``name`` (in its family's folder)."""
+    module = importlib.import_module(_module_of(name))
+    return Path(module.__file__).parent / module.SCENARIOS[name].filename
 
 
 def load_scenario(
@@ -81,18 +85,18 @@ def load_scenario(
 ):
     """Loads the typed scenario ``name`` from its YAML (or ``filename``) with overrides.
 
-    The result is checked by :func:`diagrams.validation.ValidateScenario` (finite numbers,
+    The result is checked by :func:`primo.diagrams.validation.ValidateScenario` (finite numbers,
     signs; negative gains only with ``allow_unstable``).
 
     Raises:
         ConfigError: unknown key, wrong type or invalid value (named by its dotted key).
         UnknownNameError: unknown scenario name.
     """
-    from diagrams.validation import ValidateScenario
+    from primo.diagrams.validation import ValidateScenario
 
     entry = get_scenario(name)
     scenario = load_config(
-        entry.schema, filename=filename or SCENARIO_DIR / entry.filename, overrides=overrides
+        entry.schema, filename=filename or scenario_yaml(name), overrides=overrides
     )
     ValidateScenario(scenario, allow_unstable=allow_unstable)
     return scenario

@@ -1,4 +1,4 @@
-"""Runners behind the CLI: simulate a scenario (linearizing one: analysis.linearization)."""
+"""Runners behind the CLI: simulate a scenario (linearizing one: primo.analysis.linearization)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from diagrams.registry import get_scenario, load_scenario
-from diagrams.validation import CheckInitialPositions, ValidateScenario
-from diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
-from systems.errors import ConfigError, SimulationError
+from primo.diagrams.registry import get_scenario, load_scenario
+from primo.diagrams.validation import CheckInitialPositions, ValidateScenario
+from primo.diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
+from primo.systems.core.errors import ConfigError, SimulationError
 
 
 def OutDir(out: str | Path | None, name: str) -> Path:
@@ -135,7 +135,7 @@ def SimulateScenarioMetrics(
     """Loads, builds and simulates scenario ``name``; its metrics without plots or files.
 
     The core of :func:`RunSimulation` (which adds the figures and ``metrics.json``) and of the
-    batch runs (:mod:`analysis.batch_run`). ``rerun_path``: record there (None: no recording,
+    batch runs (:mod:`primo.analysis.batch.run`). ``rerun_path``: record there (None: no recording,
     whatever the scenario's ``logger.rerun``).
 
     Returns:

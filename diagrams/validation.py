@@ -33,7 +33,7 @@ import re
 
 import numpy as np
 
-from systems.errors import ConfigError
+from primo.systems.core.errors import ConfigError
 
 # The rule of a contact scenario's time_step: its SAP plant is discrete only.
 DISCRETE_CONTACT_STEP = (

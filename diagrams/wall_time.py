@@ -1,8 +1,9 @@
 """A wall-time limit on the simulations of one thread (a batch case's ``timeout``).
 
 ``with WallTimeLimit(seconds):`` sets a deadline for the calling thread; every simulator that
-:func:`AttachWallTimeLimit` watches (``diagrams.simulate.SimulateBuilt`` and the chapter-3
-runs) stops at its next step after the deadline, and :class:`~systems.errors.WallTimeExceeded`
+:func:`AttachWallTimeLimit` watches (``primo.diagrams.simulate.SimulateBuilt`` and the chapter-3
+runs) stops at its next step after the deadline, and
+:class:`~primo.systems.core.errors.WallTimeExceeded`
 is raised. Unlike SIGALRM this works in any thread: Dask runs its tasks in worker threads,
 where signals cannot be used. It only sees simulation steps (building a diagram is not
 interrupted), so a batch run in the main thread of a process also arms SIGALRM.
@@ -16,7 +17,7 @@ from contextlib import contextmanager
 
 from pydrake.systems.framework import EventStatus
 
-from systems.errors import WallTimeExceeded
+from primo.systems.core.errors import WallTimeExceeded
 
 _STATE = threading.local()  # deadline [s of time.perf_counter()], limit [s], expired flag
 

@@ -1,5 +1,5 @@
-"""Robot and scene models and their registry (``models.load(name)``)."""
+"""Robot and scene models and their registry (``primo.models.load(name)``)."""
 
-from models.registry import ModelParts, RobotModel, describe, load, names, register
+from primo.models.registry import ModelParts, RobotModel, describe, load, names, register
 
 __all__ = ["ModelParts", "RobotModel", "describe", "load", "names", "register"]

@@ -29,7 +29,7 @@ copy in the repo), edited in memory and parsed with ``Parser.AddModelsFromString
   i.e. a uniformly denser torso, as Drake's ``RigidBody.SetMass`` does (it keeps the unit
   inertia). It is applied to the URDF text, so it is the plant's *default* mass and every
   context the plant creates sees it (a controller's model with a torso mass error, e.g.
-  ``diagrams.anymal_scenarios``' ``controller.base_mass_error``).
+  ``primo.diagrams.anymal.scenario``' ``controller.base_mass_error``).
 - **Actuators.** The URDF has no ``<transmission>``, so Drake makes no actuators; one
   :class:`JointActuator` per revolute joint is added here, in the URDF (= Drake ``q``) order
   LF, RF, LH, RH × HAA, HFE, KFE, with the URDF's ``effort`` limit (80 N·m; the URDF's
@@ -77,9 +77,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame
 
-from models import sdf
-from models.registry import ModelParts, register
-from systems.errors import ConfigError, ModelError
+from primo.models import sdf
+from primo.models.registry import ModelParts, register
+from primo.systems.core.errors import ConfigError, ModelError
 
 PACKAGE_NAME = "example-robot-data"  # the name the URDF's package:// URIs use
 DISTRIBUTION_NAME = "example-robot-data"  # the pip distribution that installs it

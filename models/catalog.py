@@ -1,7 +1,7 @@
-"""Imports every model module so that each registers itself (see ``models.registry``)."""
+"""Imports every model module so that each registers itself (see ``primo.models.registry``)."""
 
 # Each import registers one or more models; keep one line per module.
-from models import (
+from primo.models import (
     anymal,  # noqa: F401
     coman,  # noqa: F401
     lwr,  # noqa: F401

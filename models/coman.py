@@ -69,9 +69,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from models import sdf
-from models.registry import ModelParts, register
-from systems.errors import ConfigError
+from primo.models import sdf
+from primo.models.registry import ModelParts, register
+from primo.systems.core.errors import ConfigError
 
 PELVIS_HEIGHT = 0.521  # [m] pelvis above the ground (source model pose)
 EFFORT_LIMIT = 50.0  # [N·m] source file, every upper-body joint

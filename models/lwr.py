@@ -61,9 +61,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
-from models import sdf
-from models.registry import ModelParts, register
-from systems.errors import ModelError, UnknownNameError
+from primo.models import sdf
+from primo.models.registry import ModelParts, register
+from primo.systems.core.errors import ModelError, UnknownNameError
 
 # Published kinematic offsets [m]: base→shoulder (A2), shoulder→elbow (A4), elbow→wrist (A6),
 # wrist→flange.

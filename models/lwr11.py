@@ -4,7 +4,8 @@ The thesis describes it only as "a highly redundant light-weight robot (LWR) wit
 joints inspired by the KUKA LWR manipulator" with three 3-D Cartesian tasks — "the end-effector
 as primary task and 'elbow', 'shoulder' as secondary and third objective" (Sec. 4.3.1); no
 dimensions or mass data are given. This model is therefore built from the KUKA LWR IV+ link
-modules of :mod:`models.lwr` (their lengths, identified masses/CoMs, modeled inertias, limits):
+modules of :mod:`primo.models.lwr` (their lengths, identified masses/CoMs, modeled inertias,
+limits):
 
 - The LWR alternates roll (z) and pitch (±y) joints: links 1..7 = roll, pitch, roll, pitch,
   roll, pitch(wrist), roll(flange). The 11-joint chain keeps that alternation and inserts two more
@@ -33,9 +34,9 @@ from dataclasses import replace
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from models import sdf
-from models.lwr import LWR_LINKS, ChainLink, add_chain, set_default_joint_angles, with_names
-from models.registry import ModelParts, register
+from primo.models import sdf
+from primo.models.lwr import LWR_LINKS, ChainLink, add_chain, set_default_joint_angles, with_names
+from primo.models.registry import ModelParts, register
 
 # LWR link modules (0-based indices into LWR_LINKS) of the 11 joints, base to flange.
 LWR11_MODULES = (0, 1, 2, 3, 2, 3, 2, 3, 4, 5, 6)

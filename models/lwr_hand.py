@@ -8,14 +8,15 @@ cylinder (3.0 kg, radius 0.15 m) and a box with an octagonal base (9.2 kg, side 
 
 Model:
 
-- instances ``arm0``..``arm3`` (:func:`models.lwr.add_lwr_arm`), ``object`` (a free body, 6 DoF,
+- instances ``arm0``..``arm3`` (:func:`primo.models.lwr.add_lwr_arm`), ``object`` (a free body, 6
+  DoF,
   held only by simulated contact), ``table`` (static box, top face at z = 0).
 - arm i's base is on the table at radius ``BASE_RADIUS`` from the object's axis, at azimuth
   45° + i·90°, its x axis pointing at the object; the fingertip pushes radially on the
   object's side at mid-height. For the octagonal box the four contacts are on four faces (face
   normals at 45° + i·90°).
 - fingertip (option ``fingertip``, :data:`FINGERTIP_KINDS`): ``"sphere"`` — one rubber sphere
-  (:class:`models.lwr.Fingertip`, r = 25 mm, center 25 mm beyond the flange), one contact
+  (:class:`primo.models.lwr.Fingertip`, r = 25 mm, center 25 mm beyond the flange), one contact
   point, so the fingertip may roll on the object's face; ``"plate"`` — the thesis' end-effector,
   Sec. 5.4.1: "The end-effectors consist of a triangular metal plate with three small rubber
   feet mounted near each corner. This enables to make stable contact also on non-planar
@@ -59,8 +60,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 
-from models import sdf
-from models.lwr import (
+from primo.models import sdf
+from primo.models.lwr import (
     D_BASE_SHOULDER,
     D_ELBOW_WRIST,
     D_SHOULDER_ELBOW,
@@ -69,8 +70,8 @@ from models.lwr import (
     Fingertip,
     add_lwr_arm,
 )
-from models.registry import ModelParts, register
-from systems.errors import ConfigError, ModelError
+from primo.models.registry import ModelParts, register
+from primo.systems.core.errors import ConfigError, ModelError
 
 NUM_ARMS = 4
 BASE_RADIUS = 0.9  # [m] horizontal distance object axis → arm base (A1 axis)
@@ -214,7 +215,7 @@ def reach_posture(x: float, z: float, tip_offset: float, pitch: float = 0.0) -> 
 
     Closed-form planar IK in the arm's x–z plane (base frame; q1 = q3 = q5 = q7 = 0), elbow up,
     flange pointing along +x tilted up by ``pitch`` [rad]. With the joint axes of
-    :mod:`models.lwr` (A2 −y, A4 +y, A6 −y) the link directions, measured from +z towards +x,
+    :mod:`primo.models.lwr` (A2 −y, A4 +y, A6 −y) the link directions, measured from +z towards +x,
     are φ2 = −q2, φ4 = φ2 + q4, φ6 = φ4 − q6 (= π/2 − pitch).
 
     Raises:

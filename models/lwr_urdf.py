@@ -1,17 +1,20 @@
-"""URDF text of the ``lwr`` model (KUKA LWR IV+) from the numbers of :mod:`models.lwr`.
+"""URDF text of the ``lwr`` model (KUKA LWR IV+) from the numbers of :mod:`primo.models.lwr`.
 
 Peer libraries built on pinocchio (TSID, pink) read URDF, not Drake's SDFormat; this module
 writes the same robot for them so that a comparison runs both controllers on one model
-(``analysis.bench_peers``). Every number comes from :mod:`models.lwr` (which cites its
+(``primo.analysis.bench.peers``). Every number comes from :mod:`primo.models.lwr` (which cites its
 sources): the published DH offsets of the LWR IV+ for the kinematics, the link masses and CoMs
 of the physically consistent identification by Bethge, Malzahn, Tsagarakis, Caldwell
 (FloBaRoID, RAAD 2017; ``kjyv/FloBaRoID: model/kuka_lwr4_identified.urdf``), the modeled
-cylinder inertias of :func:`models.lwr.link_inertia`, KUKA's joint, velocity and effort limits.
+cylinder inertias of :func:`primo.models.lwr.link_inertia`, KUKA's joint, velocity and effort
+limits.
 
-Frames match the Drake model of ``models.load("lwr")``: the base ``link0`` on the mounting plane
+Frames match the Drake model of ``primo.models.load("lwr")``: the base ``link0`` on the mounting
+plane
 (the URDF root, fixed to the world at the origin), link k's frame at its joint, parallel to the
 base frame at q = 0, the joint axes ``z, −y, z, y, z, −y, z`` in those frames; the flange tool
-(``tool``, welded to ``link7``, :data:`models.lwr.TOOL_MASS`) is included by default, as in the
+(``tool``, welded to ``link7``, :data:`primo.models.lwr.TOOL_MASS`) is included by default, as in
+the
 registry's ``lwr``. The Drake frames ``ee``, ``tool_tip``, ``shoulder`` and ``elbow`` become
 massless links on fixed joints (pinocchio turns them into frames; mass-free links add nothing to
 M or h). Collision and visual geometry are left out: the URDF is for dynamics only.
@@ -21,8 +24,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from models import sdf
-from models.lwr import (
+from primo.models import sdf
+from primo.models.lwr import (
     BASE_COM,
     BASE_HEIGHT,
     BASE_MASS,
@@ -36,7 +39,7 @@ from models.lwr import (
     link_inertia,
     tool_tip_offset,
 )
-from systems.errors import UnknownNameError
+from primo.systems.core.errors import UnknownNameError
 
 
 def _vec(values) -> str:
@@ -68,8 +71,8 @@ def lwr_urdf(*, tool: bool = True, tool_shape: str = "disc", name: str = "lwr") 
     """The URDF document of the ``lwr`` model (module docstring).
 
     Args:
-        tool: include the flange tool (as ``models.load("lwr")`` does by default).
-        tool_shape: ``"disc"`` or ``"ball"`` (:func:`models.lwr.add_chain`): the tool's mass
+        tool: include the flange tool (as ``primo.models.load("lwr")`` does by default).
+        tool_shape: ``"disc"`` or ``"ball"`` (:func:`primo.models.lwr.add_chain`): the tool's mass
             distribution and the ``tool_tip`` frame.
         name: the URDF robot name.
 
@@ -96,7 +99,7 @@ def lwr_urdf(*, tool: bool = True, tool_shape: str = "disc", name: str = "lwr") 
     if tool:
         if tool_shape == "disc":
             inertia = sdf.solid_cylinder_inertia(TOOL_MASS, TOOL_RADIUS, TOOL_THICKNESS)
-            center = -TOOL_THICKNESS / 2  # [m] along z_ee, as in models.lwr.add_chain
+            center = -TOOL_THICKNESS / 2  # [m] along z_ee, as in primo.models.lwr.add_chain
         else:
             inertia = sdf.solid_sphere_inertia(TOOL_MASS, TOOL_BALL_RADIUS)
             center = 0.0

@@ -65,9 +65,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from models import sdf
-from models.registry import ModelParts, register
-from systems.errors import ConfigError, ModelError
+from primo.models import sdf
+from primo.models.registry import ModelParts, register
+from primo.systems.core.errors import ConfigError, ModelError
 
 _LINK_COLORS = ((0.85, 0.45, 0.1, 1.0), (0.2, 0.45, 0.8, 1.0))
 

@@ -9,8 +9,8 @@ function, finalizes and returns a :class:`RobotModel`.
 Example::
 
     builder = DiagramBuilder()
-    sim = models.load("lwr", builder=builder, time_step=1e-3)     # simulated plant
-    ctrl = models.load("lwr")                                       # controller's own plant
+    sim = primo.models.load("lwr", builder=builder, time_step=1e-3)     # simulated plant
+    ctrl = primo.models.load("lwr")                                       # controller's own plant
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pydrake.multibody.plant import (
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.errors import UnknownNameError
+from primo.systems.core.errors import UnknownNameError
 
 
 @dataclass
@@ -90,7 +90,7 @@ def register(name: str, add: AddFunction, description: str = "") -> None:
 
 def _ensure_loaded() -> None:
     # Importing the model modules registers them; done lazily to keep `import models` cheap.
-    import models.catalog  # noqa: F401
+    import primo.models.catalog  # noqa: F401
 
 
 def names() -> list[str]:

@@ -5,7 +5,7 @@ import pytest
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from models import sdf
+from primo.models import sdf
 
 
 def make_chain_plant(n: int = 3) -> MultibodyPlant:
@@ -58,7 +58,7 @@ def hand_pidc_inputs(hand, squeeze: float = 60.0) -> dict:
 
 def anymal_feet_pidc_config(**options):
     """PidcConfig of ANYmal's four point feet (normals up), floating-base pose task, posture."""
-    from systems.pidc import Contact, PidcConfig
+    from primo.systems.controllers.pidc.controller import Contact, PidcConfig
 
     base = dict(
         contacts=tuple(

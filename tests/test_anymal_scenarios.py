@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-import models
-from diagrams.anymal_scenarios import (
+from primo import models
+from primo.diagrams.anymal.scenario import (
     LEGS,
     BlendFromRest,
     PushForceSource,
@@ -20,11 +20,11 @@ from diagrams.anymal_scenarios import (
     foot_normals,
     smoothstep5,
 )
-from diagrams.registry import get_scenario, load_scenario, scenario_names
-from diagrams.signals import log_arrays
-from diagrams.simulate import RunSimulation, SimulateBuilt
-from models import anymal
-from systems.errors import ConfigError
+from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
+from primo.diagrams.signals import log_arrays
+from primo.diagrams.simulate import RunSimulation, SimulateBuilt
+from primo.models import anymal
+from primo.systems.core.errors import ConfigError
 
 GRAVITY = 9.81  # [m/s²]
 
@@ -406,7 +406,7 @@ def test_bench_anymal_realtime_reports_a_factor():
 
     (A timing itself is never asserted: only that the reported numbers are consistent.)
     """
-    from analysis.bench_anymal import bench_anymal_realtime
+    from primo.analysis.bench.anymal import bench_anymal_realtime
 
     result = bench_anymal_realtime(duration=0.3)
     assert result["sim_time_s"] == 0.3 and result["wall_time_s"] > 0
@@ -460,8 +460,8 @@ def test_push_horizontal_direction_sets_a_horizontal_push(direction, magnitude, 
 
     push.force's own direction (here vertical) no longer counts.
     """
-    from diagrams.anymal_scenarios import MakeAnymalDiagram
-    from diagrams.registry import load_scenario
+    from primo.diagrams.anymal.scenario import MakeAnymalDiagram
+    from primo.diagrams.registry import load_scenario
 
     scenario = load_scenario(
         "anymal_circle",
@@ -488,8 +488,8 @@ def test_push_horizontal_direction_sets_a_horizontal_push(direction, magnitude, 
 )
 def test_bad_push_horizontal_direction_raises_naming_the_key(overrides):
     """A direction without a magnitude, of the wrong length, or zero: ConfigError."""
-    from diagrams.anymal_scenarios import MakeAnymalDiagram
-    from diagrams.registry import load_scenario
+    from primo.diagrams.anymal.scenario import MakeAnymalDiagram
+    from primo.diagrams.registry import load_scenario
 
     scenario = load_scenario("anymal_circle", ["logger.rerun=false", *overrides])
     with pytest.raises(ConfigError, match="push") as error:

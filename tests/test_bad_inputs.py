@@ -12,13 +12,13 @@ import sys
 import numpy as np
 import pytest
 
-from diagrams.cli import main
-from diagrams.config import load_config
-from diagrams.joint_motion import JointMotionScenario
-from diagrams.registry import load_scenario, scenario_names
-from diagrams.simulate import json_safe, write_json
-from diagrams.validation import ValidateScenario
-from systems.errors import ConfigError
+from primo.diagrams.cli import main
+from primo.diagrams.config import load_config
+from primo.diagrams.joint_motion.scenario import JointMotionScenario
+from primo.diagrams.registry import load_scenario, scenario_names
+from primo.diagrams.simulate import json_safe, write_json
+from primo.diagrams.validation import ValidateScenario
+from primo.systems.core.errors import ConfigError
 
 
 def strict_json(path):
@@ -236,7 +236,7 @@ def test_out_that_is_a_file_is_refused(tmp_path, capsys):
 def test_list_into_a_closed_pipe_is_quiet():
     """`primo list | head -1`: exit 0, nothing on stderr (it was a BrokenPipeError traceback)."""
     command = (
-        f"{sys.executable} -m diagrams list | {sys.executable} -c "
+        f"{sys.executable} -m primo.diagrams list | {sys.executable} -c "
         '"import sys; sys.stdout.write(sys.stdin.readline())"; exit ${PIPESTATUS[0]}'
     )
     done = subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120)
@@ -247,14 +247,14 @@ def test_list_into_a_closed_pipe_is_quiet():
 
 def test_ctrl_c_in_learn_prints_what_is_kept_and_the_resume_command(tmp_path, capsys, monkeypatch):
     """Ctrl-C during `primo learn`: exit 130 and one line with the roll-outs kept + --resume."""
-    import analysis.learning
+    from primo.analysis.learning import loop
 
     (tmp_path / "results.jsonl").write_text('{"a": 1}\n{"a": 2}\n')
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(analysis.learning, "run_learning", interrupted)
+    monkeypatch.setattr(loop, "run_learning", interrupted)
     code, _, err = run_cli(capsys, "learn", "toy_reach", "--out", str(tmp_path))
     assert code == 130
     assert err.strip() == (
@@ -265,12 +265,12 @@ def test_ctrl_c_in_learn_prints_what_is_kept_and_the_resume_command(tmp_path, ca
 
 def test_unexpected_exception_is_one_line_with_exit_1(capsys, monkeypatch):
     """A bug (not bad input) prints one 'internal error' line, exit 1, no traceback."""
-    import diagrams.simulate
+    from primo.diagrams import simulate
 
     def broken(*args, **kwargs):
         raise KeyError("boom")
 
-    monkeypatch.setattr(diagrams.simulate, "RunSimulation", broken)
+    monkeypatch.setattr(simulate, "RunSimulation", broken)
     monkeypatch.delenv("PRIMO_TRACEBACK", raising=False)
     code, _, err = run_cli(capsys, "simulate", "lwr_joint_motion")
     assert code == 1
@@ -282,9 +282,9 @@ def test_config_file_is_loaded_with_the_same_schema_and_checks(tmp_path, capsys)
     """--config FILE runs a user's YAML; a typo in it names the key; a missing file: exit 2."""
     import yaml
 
-    from diagrams.registry import SCENARIO_DIR
+    from primo.diagrams.registry import scenario_yaml
 
-    data = yaml.safe_load((SCENARIO_DIR / "lwr_joint_motion.yaml").read_text())
+    data = yaml.safe_load(scenario_yaml("lwr_joint_motion").read_text())
     data.update(duration=0.05, controller={"kp": [100.0], "kd": [20.0]})
     good = tmp_path / "mine.yaml"
     good.write_text(yaml.safe_dump(data))
@@ -306,7 +306,7 @@ def test_config_file_is_loaded_with_the_same_schema_and_checks(tmp_path, capsys)
 def test_learn_draws_no_bars_into_a_pipe(tmp_path):
     """`primo learn … 2> file`: no tqdm bar in the file (bars only on a terminal)."""
     command = [
-        sys.executable, "-m", "diagrams", "learn", "toy_reach", "--episodes", "1", "--trials",
+        sys.executable, "-m", "primo.diagrams", "learn", "toy_reach", "--episodes", "1", "--trials",
         "1", "--workers", "1", "--out", str(tmp_path),
     ]  # fmt: skip
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)

@@ -5,11 +5,12 @@ import json
 import pytest
 import yaml
 
-from analysis import batch_compare, batch_run
-from analysis.batch_suite import BatchCase, BatchSuite, check_suite, expand_cases, load_suite
-from diagrams.cli import main
-from diagrams.registry import scenario_names
-from systems.errors import ConfigError
+from primo.analysis.batch import compare as batch_compare
+from primo.analysis.batch import run as batch_run
+from primo.analysis.batch.suite import BatchCase, BatchSuite, check_suite, expand_cases, load_suite
+from primo.diagrams.cli import main
+from primo.diagrams.registry import scenario_names
+from primo.systems.core.errors import ConfigError
 
 MINI = BatchSuite(
     name="mini",
@@ -143,8 +144,8 @@ def test_a_wall_time_limit_applies_to_its_own_thread_only():
     """A limit set in one thread leaves another thread's simulations alone, and ends."""
     import threading
 
-    from diagrams.wall_time import CheckWallTimeLimit, WallTimeLimit
-    from systems.errors import WallTimeExceeded
+    from primo.diagrams.wall_time import CheckWallTimeLimit, WallTimeLimit
+    from primo.systems.core.errors import WallTimeExceeded
 
     seen = []
     with WallTimeLimit(1e-9):
@@ -207,8 +208,8 @@ def test_compare_reads_a_change_by_the_declared_direction_and_tolerance():
     `kept_contact` (exact, lower is worse): any drop fails, a rise is an improvement.
     A metric no spec covers is compared two-sided and marked undeclared.
     """
-    from diagrams.metric_spec import FindMetricSpec
-    from diagrams.registry import get_scenario
+    from primo.diagrams.metric_spec import FindMetricSpec
+    from primo.diagrams.registry import get_scenario
 
     spec = FindMetricSpec(get_scenario("lwr_joint_motion").metric_specs, "final_error")
     assert (spec.unit, spec.regression, spec.rtol, spec.atol) == ("rad", "higher", 1e-6, 1e-9)
@@ -239,8 +240,8 @@ def test_every_golden_metric_is_declared_by_its_scenario(golden_name):
     """Each metric the committed golden files hold is covered by its scenario's MetricSpec."""
     from pathlib import Path
 
-    from diagrams.metric_spec import FindMetricSpec
-    from diagrams.registry import get_scenario
+    from primo.diagrams.metric_spec import FindMetricSpec
+    from primo.diagrams.registry import get_scenario
 
     path = Path(__file__).resolve().parents[1] / "analysis" / "golden" / f"{golden_name}.yaml"
     golden = batch_compare.load_golden(path)
@@ -322,7 +323,7 @@ def test_same_suite_same_seed_same_numbers_on_1_2_workers_and_dask(tmp_path):
     time limit is a timeout everywhere (on Dask by the simulator's monitor: no SIGALRM there).
     """
     pytest.importorskip("distributed")
-    from analysis.parallel import local_cluster
+    from primo.analysis.parallel import local_cluster
 
     path = tmp_path / "sampled.yaml"
     path.write_text(
@@ -347,7 +348,7 @@ def test_wilson_interval_equals_scipys():
     """The 95 % Wilson score interval against scipy's binomtest(...).proportion_ci (1e-12)."""
     from scipy.stats import binomtest
 
-    from analysis.metrics import wilson_interval
+    from primo.analysis.metrics import wilson_interval
 
     for k, n in ((45, 50), (50, 50), (0, 50), (7, 13), (1, 1)):
         expected = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
@@ -408,7 +409,8 @@ def test_ctrl_c_keeps_the_finished_cases_and_resume_finishes(tmp_path):
         )
     )
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "diagrams", "batch", "run", str(suite), "--out", str(out)]
+    command = [sys.executable, "-m", "primo.diagrams", "batch", "run", str(suite)]
+    command += ["--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(repo), "OPENBLAS_NUM_THREADS": "1"}
     child = subprocess.Popen(
         command + ["--no-progress"], cwd=repo, env=env, stderr=subprocess.PIPE, text=True

@@ -1,10 +1,11 @@
-"""Breaking-point searches (analysis.batch_bisect): rounds, brackets, resume, determinism."""
+"""Breaking-point searches (primo.analysis.batch.bisect): rounds, brackets, resume, determinism."""
 
 import pytest
 
-from analysis import batch_bisect, batch_run
-from analysis.batch_suite import BatchCase, BatchSuite, BreakingPoint, Criterion, check_suite
-from systems.errors import ConfigError
+from primo.analysis.batch import bisect as batch_bisect
+from primo.analysis.batch import run as batch_run
+from primo.analysis.batch.suite import BatchCase, BatchSuite, BreakingPoint, Criterion, check_suite
+from primo.systems.core.errors import ConfigError
 
 
 def _case(survives=0.0, fails=1.0, tolerance=0.01, points=2, rounds=6, **kwargs):
@@ -203,8 +204,8 @@ def test_show_prints_the_breaking_point_and_the_report_has_its_section(
     tmp_path, monkeypatch, capsys
 ):
     """`primo batch show --suite … --report …`: the bracket in one line and in report.html."""
-    from analysis.batch_suite import load_suite
-    from diagrams.cli import main
+    from primo.analysis.batch.suite import load_suite
+    from primo.diagrams.cli import main
 
     monkeypatch.setattr(batch_run, "run_case", _fake(lambda v: v < 0.37, []))
     path = tmp_path / "search.yaml"

@@ -9,11 +9,11 @@ import re
 import numpy as np
 import pytest
 
-from analysis import batch_report
-from analysis.batch_compare import Comparison
-from analysis.batch_suite import BatchCase, BatchSuite, Criterion
-from analysis.metrics import wilson_interval
-from diagrams.cli import main
+from primo.analysis.batch import report as batch_report
+from primo.analysis.batch.compare import Comparison
+from primo.analysis.batch.suite import BatchCase, BatchSuite, Criterion
+from primo.analysis.metrics import wilson_interval
+from primo.diagrams.cli import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SCRIPT = "<script>alert('x')</script>"

@@ -6,9 +6,9 @@ cluster (scheduler and workers, on loopback) accepts only TLS connections that p
 
 import pytest
 
-from analysis import batch_run
-from analysis.batch_suite import BatchCase, BatchSuite
-from diagrams.cli import main
+from primo.analysis.batch import run as batch_run
+from primo.analysis.batch.suite import BatchCase, BatchSuite
+from primo.diagrams.cli import main
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("cryptography")
@@ -23,7 +23,7 @@ def tls_cluster():
     """A 1-worker LocalCluster that speaks only TLS, and its temporary credentials."""
     from distributed.security import Security
 
-    from analysis.parallel import local_cluster
+    from primo.analysis.parallel import local_cluster
 
     security = Security.temporary()
     with local_cluster(1, security=security) as cluster:
@@ -44,7 +44,7 @@ def test_a_tls_cluster_runs_a_batch_for_a_client_with_the_credentials(tls_cluste
 
 def test_a_client_without_credentials_is_refused(tls_cluster):
     """No certificate: the evaluator cannot connect and says so (SchedulerUnreachableError)."""
-    from analysis.parallel import DaskEvaluator, SchedulerUnreachableError
+    from primo.analysis.parallel import DaskEvaluator, SchedulerUnreachableError
 
     cluster, _ = tls_cluster
     with pytest.raises(SchedulerUnreachableError, match="cannot be used"):

@@ -7,15 +7,15 @@ import re
 import numpy as np
 import pytest
 
-from analysis import bench
-from analysis.bench import (
+from primo.analysis.bench import runner as bench
+from primo.analysis.bench.runner import (
     cpu_model,
     format_table,
     machine_description,
     openblas_kernels,
     result_rows,
 )
-from diagrams.cli import main
+from primo.diagrams.cli import main
 
 
 def test_machine_description_names_cpu_cores_and_openblas_kernel():
@@ -163,7 +163,7 @@ def test_bench_pidc_quick_reports_every_target(capsys):
     """``primo bench pidc --quick``: projection, tick and both real-time factors with verdicts."""
     assert main(["bench", "pidc", "--quick", "--repeats", "5", "--json"]) == 0
     result = _strict_loads(capsys.readouterr().out)["pidc"]
-    from analysis.bench_pidc import TARGETS
+    from primo.analysis.bench.pidc import TARGETS
 
     assert set(result["summary"]) == set(TARGETS)
     for name, entry in result["summary"].items():

@@ -1,4 +1,4 @@
-"""Tests of the peer benchmark (``analysis.bench_peers``) and the LWR URDF (``models.lwr_urdf``).
+"""Tests of the peer benchmark (``analysis/bench/peers.py``) and the LWR URDF (``lwr_urdf``).
 
 The tests that need pinocchio/TSID are skipped when the optional ``peers`` extra is missing.
 """
@@ -11,9 +11,9 @@ import re
 import numpy as np
 import pytest
 
-import models
-from analysis import bench_peers
-from models.lwr_urdf import lwr_urdf
+from primo import models
+from primo.analysis.bench import peers as bench_peers
+from primo.models.lwr_urdf import lwr_urdf
 
 
 @pytest.fixture
@@ -71,7 +71,7 @@ def test_lwr_urdf_task_frames_match_the_drake_model(pin):
 
 def test_tsid_posture_tick_equals_the_eq_2_12_torque(pin):
     """TSID's posture-only tick gives eq. 2.12's τ (difference ∝ TSID's Hessian regularization)."""
-    from systems.joint_pd import InverseDynamicsPdController
+    from primo.systems.controllers.joint_pd import InverseDynamicsPdController
 
     plant = models.load("lwr").plant
     controller = InverseDynamicsPdController(plant, kp=400.0, kd=40.0)
@@ -91,7 +91,7 @@ def test_tsid_posture_tick_equals_the_eq_2_12_torque(pin):
 
 def test_anymal_state_conversion_matches_drake_feet_and_base_velocity(pin):
     """Drake → pinocchio ANYmal states: the same foot centres and base spatial velocity."""
-    from models import anymal
+    from primo.models import anymal
 
     robot = models.load("anymal")
     plant = robot.plant

@@ -2,11 +2,11 @@
 
 import pytest
 
-from diagrams.cli import main
-from diagrams.config import load_config
-from diagrams.joint_motion import JointMotionScenario
-from diagrams.registry import get_scenario, load_scenario, scenario_names
-from systems.errors import ConfigError, UnknownNameError
+from primo.diagrams.cli import main
+from primo.diagrams.config import load_config
+from primo.diagrams.joint_motion.scenario import JointMotionScenario
+from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
+from primo.systems.core.errors import ConfigError, UnknownNameError
 
 
 def test_yaml_typo_names_the_dotted_key():
@@ -50,7 +50,7 @@ def test_cli_reports_errors_without_traceback(capsys):
 
 def test_cli_list_shows_models_and_scenarios(capsys):
     """`primo list` prints every registered model and scenario."""
-    import models
+    from primo import models
 
     assert main(["list"]) == 0
     out = capsys.readouterr().out

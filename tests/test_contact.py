@@ -5,8 +5,8 @@ import pytest
 import scipy.linalg
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 
-import models
-from systems.contact import (
+from primo import models
+from primo.systems.controllers.pidc.contact import (
     ContactError,
     ContactNullspace,
     ContactPoint,
@@ -26,8 +26,8 @@ from systems.contact import (
     relative_constraint_jacobian,
     skew,
 )
-from systems.errors import UnknownNameError
-from systems.model_terms import ModelTerms
+from primo.systems.core.errors import UnknownNameError
+from primo.systems.dynamics.model_terms import ModelTerms
 
 FEET = ("LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT")
 
@@ -720,7 +720,7 @@ def test_cholesky_kernel_equals_numpy_and_refuses_a_singular_matrix():
 
     The singular K has an exactly zero pivot (d = 1 − 1 = 0).
     """
-    from systems.contact import _cholesky_lower
+    from primo.systems.controllers.pidc.contact import _cholesky_lower
 
     rng = np.random.default_rng(3)
     A = rng.normal(size=(5, 5))
@@ -737,7 +737,7 @@ def test_householder_kernel_on_rows_that_need_no_reflection():
 
     Rows e₀, 2e₁ are already triangular; the third is general; Q is orthonormal.
     """
-    from systems.contact import _householder_q, _householder_rows
+    from primo.systems.controllers.pidc.contact import _householder_q, _householder_rows
 
     A = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.3, -0.2, 0.5, 0.7]])
     work, taus = A.copy(), np.empty(3)
@@ -756,7 +756,12 @@ def test_pidc_kernel_rank_test_is_relative_to_the_largest_pivot():
     1e-9): refused as dependent (status 2); scaled to 1, the same verdict. Well-separated rows
     pass (status 0).
     """
-    from systems.contact import FUSED_DEPENDENT, FUSED_OK, passive_array, pidc_torque_kernel
+    from primo.systems.controllers.pidc.contact import (
+        FUSED_DEPENDENT,
+        FUSED_OK,
+        passive_array,
+        pidc_torque_kernel,
+    )
 
     rng = np.random.default_rng(5)
     actuated = np.ones(6, bool)

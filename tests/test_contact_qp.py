@@ -1,12 +1,12 @@
-"""QP contact-force distribution for PIDC (systems.contact_qp; thesis sec. 5.6, refs [96]/[112])."""
+"""QP contact-force distribution for PIDC (pidc/contact_qp.py; thesis sec. 5.6, refs [96]/[112])."""
 
 import math
 
 import numpy as np
 import pytest
 
-import models
-from systems.contact import (
+from primo import models
+from primo.systems.controllers.pidc.contact import (
     ContactError,
     ContactPoint,
     ContactSet,
@@ -16,15 +16,15 @@ from systems.contact import (
     friction_cone_margins,
     pidc_torque,
 )
-from systems.contact_qp import (
+from primo.systems.controllers.pidc.contact_qp import (
     SOLVERS,
     ContactForceQPError,
     contact_force_map,
     distribute_contact_forces,
     friction_pyramid,
 )
-from systems.errors import UnknownNameError
-from systems.model_terms import ModelTerms
+from primo.systems.core.errors import UnknownNameError
+from primo.systems.dynamics.model_terms import ModelTerms
 
 G_Z = 9.81  # [m/s²] the plants' gravity
 MU = 0.5
@@ -49,7 +49,7 @@ def random_hand_state(model, rng):
 
 
 def hand_kinematics(model, terms, frames=FINGERTIPS):
-    """Rigid-grasp rows J_c (as analysis/bench_pidc.py) of point contacts at ``frames``."""
+    """Rigid-grasp rows J_c (as analysis/bench/pidc.py) of point contacts at ``frames``."""
     contacts = ContactSet(
         model,
         [ContactPoint(frame, "point") for frame in frames],

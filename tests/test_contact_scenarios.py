@@ -3,15 +3,15 @@
 import numpy as np
 import pytest
 
-from diagrams.contact_scenarios import (
+from primo.diagrams.contact.scenario import (
     MakeContactDiagram,
     MakeHandDiagram,
     hand_metrics,
     wiping_metrics,
 )
-from diagrams.registry import get_scenario, load_scenario, scenario_names
-from diagrams.simulate import SimulateBuilt
-from systems.errors import ConfigError
+from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
+from primo.diagrams.simulate import SimulateBuilt
+from primo.systems.core.errors import ConfigError
 
 HAND = ("hand_box_circle", "hand_cylinder_mass_change", "hand_gravity_assist")
 
@@ -151,7 +151,8 @@ def test_wiping_short_pidc_and_sot():
 
     After the 1 s transient (force ramp, circle start): mean within ±0.25 N of 5 N, per-sample
     (1 ms) std < 0.5 N, x-y RMS error < 5 mm, orientation held to 0.05 rad. With the exact model
-    PIDC and the SoT baseline give the same τ (systems.pidc docstring), so their runs agree.
+    PIDC and the SoT baseline give the same τ (primo.systems.controllers.pidc.controller docstring),
+    so their runs agree.
     """
     m = _run("lwr_wiping", ["duration=2.5"])
     for scheme in ("pidc", "sot"):
@@ -168,9 +169,9 @@ def test_wiping_controller_constrains_only_the_normal():
     """The wiping contact is one normal row at tool_tip: ‖J_c q̇‖ = |v_z|, tangential slip free."""
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    import models
-    from diagrams.contact_scenarios import wiping_pidc_config
-    from systems.pidc import ProjectedInverseDynamicsController
+    from primo import models
+    from primo.diagrams.contact.scenario import wiping_pidc_config
+    from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
 
     scenario = load_scenario("lwr_wiping")
     config = wiping_pidc_config(scenario)
@@ -210,9 +211,9 @@ def test_wiping_ball_tool_tip_is_the_contact_point():
     from pydrake.geometry import Role, Sphere
     from pydrake.systems.framework import DiagramBuilder
 
-    import models
-    from models import lwr
-    from systems.errors import UnknownNameError
+    from primo import models
+    from primo.models import lwr
+    from primo.systems.core.errors import UnknownNameError
 
     model = models.load("lwr", builder=DiagramBuilder(), tool_shape="ball")
     plant, scene_graph = model.plant, model.scene_graph
@@ -246,7 +247,7 @@ def test_wiping_ball_tool_tip_is_the_contact_point():
 
 def test_normal_force_command_ramp_and_integral():
     """NormalForceCommand: ramped f_ref; PI on f_ref − n·F_meas; clamped at 0 and at ±f_des."""
-    from diagrams.contact_scenarios import NormalForceCommand
+    from primo.diagrams.contact.scenario import NormalForceCommand
 
     open_loop = NormalForceCommand(5.0, 0.2, 0.0, 0.0, 1e-3)
     context = open_loop.CreateDefaultContext()
@@ -293,7 +294,7 @@ def test_hand_hold_linearization_is_stable():
     model). The YAML's posture has no stiffness (K = 0: the point-contact model's plate
     rotations are neutral, a zero pole), so the test gives it one.
     """
-    from analysis.linearization import AnalyzeStability
+    from primo.analysis.linearization import AnalyzeStability
 
     scenario = load_scenario("hand_box_circle", ["controller.posture_kp=5.0"])
     built = MakeHandDiagram(scenario, linearization=True)
@@ -339,8 +340,8 @@ def test_hand_collision_candidates_are_fingertips_object_and_table(fingertip, ca
     """
     from pydrake.systems.framework import DiagramBuilder
 
-    import models
-    from models.lwr_hand import filter_arm_link_collisions
+    from primo import models
+    from primo.models.lwr_hand import filter_arm_link_collisions
 
     def kept(name: str) -> bool:
         return name in {"fingertip_collision", "object_collision", "top"} or (
@@ -501,7 +502,7 @@ def test_hand_contact_mu_reaches_the_plant_and_not_the_controller():
     """
     from pydrake.multibody.plant import CalcContactFrictionFromSurfaceProperties
 
-    from diagrams.contact_scenarios import SetFingertipObjectFriction, hand_pidc_config
+    from primo.diagrams.contact.scenario import SetFingertipObjectFriction, hand_pidc_config
 
     common = ["duration=0.3", "motion.lift=0.0", "motion.circle_diameter=0.0"]
     scenario = load_scenario("hand_box_circle", ["logger.rerun=false", *common, "contact_mu=0.6"])
@@ -516,7 +517,7 @@ def test_hand_contact_mu_reaches_the_plant_and_not_the_controller():
     combined = CalcContactFrictionFromSurfaceProperties(foot, obj)
     assert combined.static_friction() == pytest.approx(0.6, rel=1e-15)
     (table,) = _friction_of(built, context, names=("table",)).values()
-    assert table.static_friction() == 0.5  # models.lwr_hand TABLE_MU, unchanged
+    assert table.static_friction() == 0.5  # primo.models.lwr_hand TABLE_MU, unchanged
     assert hand_pidc_config(scenario).mu == 1.0 == scenario.controller.mu  # the belief stays
     default = MakeHandDiagram(load_scenario("hand_box_circle", ["logger.rerun=false"]))
     for value in _friction_of(default, default.diagram.CreateDefaultContext()).values():
@@ -542,7 +543,7 @@ def _table_top(built) -> float:
     """Height of the simulated table's top face [m] from its collision box in the SceneGraph."""
     from pydrake.geometry import Role
 
-    from diagrams.contact_scenarios import TABLE_SIZE
+    from primo.diagrams.contact.scenario import TABLE_SIZE
 
     inspector = built.info["scene_graph"].model_inspector()
     (top,) = [

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from diagrams.cli import main
-from diagrams.registry import load_scenario
-from diagrams.simulate import RunSimulation
+from primo.diagrams.cli import main
+from primo.diagrams.registry import load_scenario
+from primo.diagrams.simulate import RunSimulation
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ import pytest
 from pydrake.autodiffutils import InitializeAutoDiff
 from pydrake.systems.framework import DiagramBuilder
 
-import models
-from systems.dynghc import (
+from primo import models
+from primo.systems.controllers.dynghc.controller import (
     DynGhcController,
     ExtendedStackOfTasks,
     ShapingError,
@@ -14,17 +14,21 @@ from systems.dynghc import (
     coupling_matrix,
     task_inertia_pinv,
 )
-from systems.errors import ConfigError
-from systems.ports import FixInput
-from systems.priority_schedule import (
+from primo.systems.controllers.dynghc.priority_schedule import (
     ActivationRamp,
     PrioritySchedule,
     PriorityTransition,
     sigmoid_transition,
 )
-from systems.projectors import PriorityMatrixError, augmented_nullspaces, dynghc_projector
-from systems.scalar import values_of
-from systems.tasks import operational_space_force
+from primo.systems.controllers.dynghc.projectors import (
+    PriorityMatrixError,
+    augmented_nullspaces,
+    dynghc_projector,
+)
+from primo.systems.controllers.tasks import operational_space_force
+from primo.systems.core.errors import ConfigError
+from primo.systems.core.ports import FixInput
+from primo.systems.core.scalar import values_of
 
 PLANAR4_TASKS = [
     TaskSpec("A", frame="tip", axes="yz", kp=200.0, kd=20.0, target=(-1.6, 0.0)),
@@ -50,8 +54,8 @@ def _context(controller, x):
 
 def _reference_torque(model, specs, x, Psi, weighting):
     """τ = h + Σ N'_i τ_i with N'_i formed by the literal Alg. 1 (dynghc_projector)."""
-    from systems.dynghc import make_task
-    from systems.model_terms import ModelTerms
+    from primo.systems.controllers.dynghc.controller import make_task
+    from primo.systems.dynamics.model_terms import ModelTerms
 
     plant = model.plant
     context = plant.CreateDefaultContext()
@@ -106,7 +110,7 @@ def test_dynghc_lwr_three_tasks_with_rank_deficient_elbow(rng):
 
 def test_task_inertia_pinv_matches_numpy_pinv_for_rank_deficient_task(rng):
     """Λ of the LWR's rank-2 elbow task equals numpy's pinv(J M⁻¹ Jᵀ) (1e-8 relative)."""
-    from systems.model_terms import ModelTerms
+    from primo.systems.dynamics.model_terms import ModelTerms
 
     model = models.load("lwr")
     terms = ModelTerms(model.plant, model.plant.CreateDefaultContext())
@@ -177,7 +181,7 @@ def test_task_acceleration_output_matches_plant_forward_dynamics(rng):
     plant_context = sim.plant.GetMyMutableContextFromRoot(context)
     sim.plant.SetPositionsAndVelocities(plant_context, x)
     vdot = diagram.EvalTimeDerivatives(context).CopyToVector()[4:]
-    from systems.model_terms import ModelTerms
+    from primo.systems.dynamics.model_terms import ModelTerms
 
     terms = ModelTerms(sim.plant, plant_context)
     frame = sim.plant.GetFrameByName("tip")
@@ -214,9 +218,9 @@ def test_extended_sot_full_activation_is_classical_sot_and_strict_dynghc(rng):
 @pytest.mark.parametrize("shaping", ["wrench", "acceleration"])
 def test_damped_extended_sot_is_dls_eq_2_31(rng, shaping):
     """Damping z, T = I: τ = h + Σ N_DLS,i J_iᵀ (J_i M⁻¹ J_iᵀ + z² I)⁻¹ ẍ_i (eq. 2.31, 1e-9)."""
-    from systems.dynghc import make_task
-    from systems.model_terms import ModelTerms
-    from systems.projectors import dls_nullspace
+    from primo.systems.controllers.dynghc.controller import make_task
+    from primo.systems.controllers.dynghc.projectors import dls_nullspace
+    from primo.systems.dynamics.model_terms import ModelTerms
 
     model = models.load("planar4")
     x = _state(rng, model)
@@ -326,7 +330,7 @@ def test_priorities_of_the_wrong_size_are_refused(size):
 
     On the port, Drake itself refuses a vector of the wrong size (FixValue).
     """
-    from systems.errors import PortSizeError
+    from primo.systems.core.errors import PortSizeError
 
     model = models.load("planar4")
     with pytest.raises(PortSizeError) as info:
@@ -373,7 +377,7 @@ def test_task_inertia_rank_rule_compares_with_the_largest_eigenvalue():
 
 def test_norm_of_a_zero_autodiff_vector_has_zero_derivatives():
     """‖x‖ at x = 0 for AutoDiffXd: value 0 and derivatives 0 (√ would give NaN there)."""
-    from systems.linalg import norm as _norm
+    from primo.systems.numerics.linalg import norm as _norm
 
     n = _norm(InitializeAutoDiff(np.zeros(3)).reshape(-1))
     assert n.value() == 0.0
@@ -429,8 +433,12 @@ def test_each_task_kind_builds_its_term_and_default_reference():
     """
     from scipy.spatial.transform import Rotation
 
-    from systems.dynghc import make_task
-    from systems.tasks import CartesianOrientationTask, CartesianPositionTask, PostureTask
+    from primo.systems.controllers.dynghc.controller import make_task
+    from primo.systems.controllers.tasks import (
+        CartesianOrientationTask,
+        CartesianPositionTask,
+        PostureTask,
+    )
 
     model = models.load("lwr")
     plant = model.plant
@@ -528,7 +536,7 @@ def test_shaping_given_as_a_run_time_string_selects_the_same_law(rng):
 @pytest.mark.parametrize("size", [3, 5])
 def test_default_activations_of_the_wrong_size_are_refused(size):
     """H = 4 activations: 3 or 5 given as the default raise PortSizeError (expected 4)."""
-    from systems.errors import PortSizeError
+    from primo.systems.core.errors import PortSizeError
 
     model = models.load("planar4")
     with pytest.raises(PortSizeError) as info:
@@ -616,7 +624,7 @@ def test_forest_float_tick_equals_the_autodiff_tick_in_float(rng):
 
 def test_forest_tick_keeps_the_drake_path_for_orientation_tasks_and_names_bad_inputs(rng):
     """Orientation tasks keep Drake's tick; a NaN reference still names its port."""
-    from systems.errors import NonFiniteInputError
+    from primo.systems.core.errors import NonFiniteInputError
 
     model = models.load("lwr")
     specs = [TaskSpec("R", kind="orientation", frame="ee"), TaskSpec("C", kind="posture")]
@@ -630,7 +638,11 @@ def test_forest_tick_keeps_the_drake_path_for_orientation_tasks_and_names_bad_in
 
 def test_cholesky_certified_task_inertia_makes_the_eigenvalue_decision(rng):
     """The trace-bound Cholesky route certifies only full-rank G, with the same Λ bit for bit."""
-    from systems.dynghc import RANK_RTOL, _inv_spd, _well_conditioned_inverse
+    from primo.systems.controllers.dynghc.controller import (
+        RANK_RTOL,
+        _inv_spd,
+        _well_conditioned_inverse,
+    )
 
     for condition in [1e2, 1e6, 1e8, 5e8, 2e9, 1e12, 1e17]:
         Q, _ = np.linalg.qr(rng.standard_normal((4, 4)))
@@ -648,7 +660,7 @@ def test_cholesky_certified_task_inertia_makes_the_eigenvalue_decision(rng):
 @pytest.mark.parametrize("weighted", [True, False])
 def test_compiled_single_group_equals_the_lapack_route(rng, weighted):
     """DynGhcTorque's compiled strict-Ψ route equals its LAPACK route (W given) to 1e-10."""
-    from systems.projectors import DynGhcTorque
+    from primo.systems.controllers.dynghc.projectors import DynGhcTorque
 
     D, dims = 7, (3, 2, 7)
     kernel = DynGhcTorque(dims, D)

@@ -19,12 +19,11 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import Diagram, PortDataType
 
-from diagrams.registry import scenario_names
-from diagrams.simulate import SimulateScenarioMetrics
+from primo.diagrams.registry import scenario_names
+from primo.diagrams.simulate import SimulateScenarioMetrics
 
 DURATION = 0.2  # [s]
 _DEFAULT_PORT_NAME = re.compile(r"^[uy]\d+$")
-_PRIMO_PACKAGES = ("systems", "diagrams", "analysis", "models")
 
 
 def _systems(diagram):
@@ -67,7 +66,7 @@ def test_scenario_builds_names_its_ports_runs_finite_and_repeats(name):
     unnamed = [
         f"{system.get_name()}.{port.get_name()}"
         for system in _systems(built.diagram)
-        if type(system).__module__.split(".")[0] in _PRIMO_PACKAGES
+        if type(system).__module__.startswith("primo.")
         for port in [system.get_input_port(i) for i in range(system.num_input_ports())]
         + [system.get_output_port(i) for i in range(system.num_output_ports())]
         if _DEFAULT_PORT_NAME.match(port.get_name())

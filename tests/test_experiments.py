@@ -1,4 +1,4 @@
-"""The chapter-3 learning experiments (analysis/experiments.py): registry, goal scores, short runs.
+"""The chapter-3 learning experiments (learning/experiments.py): registry, scores, short runs.
 
 The short versions run real CMA-ES jobs in-process (a few episodes, one trial, fewer goals or
 shorter runs); the full runs are marked slow.
@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
-import diagrams.soft_priority as sp
-from analysis import experiments as ex
-from analysis.learning import EXPERIMENTS, resolve_experiment, rollout_cost, run_learning
+import primo.diagrams.soft_priority.scenario as sp
+from primo.analysis.learning import experiments as ex
+from primo.analysis.learning.loop import EXPERIMENTS, resolve_experiment, rollout_cost, run_learning
 
 NAMES = (
     "planar3",

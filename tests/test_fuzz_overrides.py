@@ -28,9 +28,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from diagrams.cli import main
-from diagrams.config import _dataclass_of
-from diagrams.registry import get_scenario, load_scenario, scenario_names
+from primo.diagrams.cli import main
+from primo.diagrams.config import _dataclass_of
+from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
 
 WALL_LIMIT = 120  # [s] per run (the slowest scenario, lwr_priority_swap, builds ≈ 5 s of runs)
 DURATION = "0.05"  # [s] simulated per run (the key `duration` itself is fuzzed without it)

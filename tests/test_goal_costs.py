@@ -1,9 +1,9 @@
-"""systems.goal_costs: eqs. 3.4–3.6 against hand computations and closed-form integrals."""
+"""controllers.soft.goal_costs: eqs. 3.4–3.6 against hand computations and closed-form integrals."""
 
 import numpy as np
 import pytest
 
-from systems.goal_costs import (
+from primo.systems.controllers.soft.goal_costs import (
     DisplacementTerm,
     EnergyTerm,
     ReachingScore,

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from analysis.linearization import AnalyzeStability, RunLinearize
-from analysis.stability_map import closed_form_A, run_stability_map
-from diagrams.registry import get_scenario, load_scenario
-from diagrams.simulate import RunSimulation, SimulateBuilt
-from systems.errors import ConfigError
+from primo.analysis.linearization import AnalyzeStability, RunLinearize
+from primo.analysis.stability_map import closed_form_A, run_stability_map
+from primo.diagrams.registry import get_scenario, load_scenario
+from primo.diagrams.simulate import RunSimulation, SimulateBuilt
+from primo.systems.core.errors import ConfigError
 
 
 def _run(name, overrides=(), duration=None):
@@ -209,7 +209,7 @@ _G = 9.81  # [m/s²]
 
 
 def _planar4_com_jacobians(q: np.ndarray) -> np.ndarray:
-    """∂p_i/∂q (y, z rows) of the 4 link midpoints, closed form (module models.planar) [m]."""
+    """∂p_i/∂q (y, z rows) of the 4 link midpoints, closed form (module primo.models.planar) [m]."""
     phi = np.cumsum(q)
     d_dphi = np.stack([-np.cos(phi), -np.sin(phi)])  # d/dφ of the direction (−sin φ, cos φ)
     J = np.zeros((4, 2, 4))
@@ -292,7 +292,7 @@ def test_planar4_controller_mass_matrix_with_and_without_error():
 
 def test_planar4_controller_holds_its_model_gravity_at_the_target():
     """At rest on both targets the commanded torque is the erroneous model's g(q) (1e-12 rel.)."""
-    from diagrams.interference_scenarios import planar4_target_equilibrium
+    from primo.diagrams.interference.scenario import planar4_target_equilibrium
 
     errors = [0.2, -0.2, 0.2, -0.2]
     built, scenario = _planar4_built(errors)
@@ -335,7 +335,7 @@ def test_planar4_bad_controller_mass_error_raises(errors):
         get_scenario("planar4_ghc").build(scenario)
     assert raised.value.key == "controller_mass_error"
     if not np.all(np.isfinite(errors)):  # the scenario check refuses it before any build
-        from diagrams.validation import ValidateScenario
+        from primo.diagrams.validation import ValidateScenario
 
         with pytest.raises(ConfigError, match="controller_mass_error"):
             ValidateScenario(scenario)

@@ -5,9 +5,12 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractValue
 from pydrake.systems.controllers import InverseDynamicsController
 
-from systems.errors import ConfigError, ModelError, NonFiniteInputError, PortSizeError
-from systems.joint_pd import InverseDynamicsPdController, InverseDynamicsPdController_
-from systems.ports import FixInput
+from primo.systems.controllers.joint_pd import (
+    InverseDynamicsPdController,
+    InverseDynamicsPdController_,
+)
+from primo.systems.core.errors import ConfigError, ModelError, NonFiniteInputError, PortSizeError
+from primo.systems.core.ports import FixInput
 
 
 def _fix(controller, context, x, q_des, v_des, a_des):
@@ -99,7 +102,7 @@ def test_bad_gains_and_underactuated_plant_rejected(chain_plant):
 @pytest.mark.filterwarnings("ignore:invalid value encountered")
 def test_overflowing_torque_raises_instead_of_passing_inf(chain_plant):
     """Finite inputs whose torque overflows raise NonFiniteOutputError, never inf torques."""
-    from systems.errors import NonFiniteOutputError
+    from primo.systems.core.errors import NonFiniteOutputError
 
     controller = InverseDynamicsPdController(chain_plant, kp=1e308, kd=0.0)
     context = controller.CreateDefaultContext()

@@ -24,10 +24,10 @@ from pydrake.multibody.tree import (
     WeldJoint,
 )
 
-import models
-from diagrams.contact_scenarios import FINGERTIP_POINT
-from systems.errors import ModelError
-from systems.kinematic_forest import (
+from primo import models
+from primo.diagrams.contact.scenario import FINGERTIP_POINT
+from primo.systems.core.errors import ModelError
+from primo.systems.dynamics.kinematic_forest import (
     FLOATING,
     JOINT_TYPE,
     Q_INDEX,
@@ -580,7 +580,7 @@ def test_bench_forest_reports_both_models():
 
     (Timings themselves are never asserted: only that the reported numbers are consistent.)
     """
-    from analysis.bench_forest import bench_forest
+    from primo.analysis.bench.forest import bench_forest
 
     result = bench_forest(repeats=50)
     for name in ("lwr_hand", "anymal"):

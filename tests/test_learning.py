@@ -1,4 +1,4 @@
-"""Tests of the priority-learning infrastructure (analysis.learning, analysis.parallel).
+"""Tests of the priority-learning infrastructure (analysis.learning.loop, analysis.parallel).
 
 Costs and scores are checked against hand-computed values; the learning loop runs a short
 CMA-ES job on the toy reaching experiment (real Drake simulations rebuilt in every worker)
@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis import learning
-from analysis.learning import (
+from primo.analysis.learning import loop as learning
+from primo.analysis.learning.loop import (
     ConfigError,
     GoalDivergedError,
     GoalResult,
@@ -32,9 +32,9 @@ from analysis.learning import (
     rollout_cost,
     run_learning,
 )
-from analysis.parallel import SchedulerUnreachableError, local_cluster
-from analysis.toy_goal import ToyReachConfig, make_toy_experiment
-from systems.errors import NonFiniteOutputError
+from primo.analysis.learning.toy_goal import ToyReachConfig, make_toy_experiment
+from primo.analysis.parallel import SchedulerUnreachableError, local_cluster
+from primo.systems.core.errors import NonFiniteOutputError
 
 REPO = Path(__file__).resolve().parents[1]
 # A coarser plant step and fewer goals than the toy's defaults keep every job here short.
@@ -154,7 +154,7 @@ def test_cma_search_is_immune_to_outside_use_of_numpy_global_random():
         ({"lam_init": (15.0, 0.0, 1.0)}, "lam_init"),
         ({"train_goals": ()}, "train_goals"),
         ({"test_goals": ()}, "test_goals"),
-        ({"simulate_goal": "analysis.toy_goal:no_such_function"}, "simulate_goal"),
+        ({"simulate_goal": "primo.analysis.learning.toy_goal:no_such_function"}, "simulate_goal"),
         ({"simulate_goal": "no_such_module_xyz:f"}, "simulate_goal"),
         ({"seed": 0}, "seed"),
     ],
@@ -203,7 +203,7 @@ def diverging_goal(config, lam, goal):
         raise NonFiniteOutputError("toy_reach_controller", "torque", [math.nan, 0.0])
     if goal == EXAMPLE_GOALS[2]:
         return GoalResult(math.nan, {"d_end": 0.0, "t_end": 0.0, "b": 0.0})
-    from analysis.toy_goal import simulate_goal
+    from primo.analysis.learning.toy_goal import simulate_goal
 
     return simulate_goal(config, lam, goal)
 
@@ -270,7 +270,7 @@ def raise_diverged(config, lam, goal):
 
 def test_limit_violation_gives_the_worst_score_physically():
     """A huge end-effector gain drives planar2 past its 2 rad/s limit: stopped, worst score."""
-    from analysis.toy_goal import simulate_goal
+    from primo.analysis.learning.toy_goal import simulate_goal
 
     experiment = fast_experiment()
     result = simulate_goal(FAST, np.array([500.0, 0.0, 0.0]), EXAMPLE_GOALS[0])
@@ -346,7 +346,7 @@ def test_dask_local_cluster_gives_identical_results(reference, tmp_path):
 
 _CHILD = """
 import sys
-from analysis.learning import run_learning
+from primo.analysis.learning.loop import run_learning
 from tests.test_learning import fast_experiment
 run_learning(fast_experiment(), episodes={episodes}, trials={trials}, workers=1,
              out_dir=sys.argv[1], progress=False)
@@ -427,13 +427,16 @@ def test_dask_worker_without_single_threaded_openblas_is_warned_about(monkeypatc
     pytest.importorskip("distributed")
     from distributed import Client, LocalCluster
 
-    from analysis.parallel import DaskEvaluator
+    from primo.analysis.parallel import DaskEvaluator
 
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
     with LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        with Client(cluster) as client, caplog.at_level("WARNING", logger="analysis.parallel"):
+        with (
+            Client(cluster) as client,
+            caplog.at_level("WARNING", logger="primo.analysis.parallel"),
+        ):
             evaluator = DaskEvaluator(client)
             evaluator.close()
     warnings = [r.getMessage() for r in caplog.records if "OPENBLAS_NUM_THREADS" in r.getMessage()]
@@ -444,6 +447,9 @@ def test_dask_worker_without_single_threaded_openblas_is_warned_about(monkeypatc
     with LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        with Client(cluster) as client, caplog.at_level("WARNING", logger="analysis.parallel"):
+        with (
+            Client(cluster) as client,
+            caplog.at_level("WARNING", logger="primo.analysis.parallel"),
+        ):
             DaskEvaluator(client).close()
     assert not [r for r in caplog.records if "OPENBLAS_NUM_THREADS" in r.getMessage()]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from systems import linalg
+from primo.systems.numerics import linalg
 
 RTOL = 1e-10  # values: both paths are backward stable at these sizes
 FD_TOL = 1e-6  # derivatives vs central differences with h = 1e-6

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from analysis.linearization import (
+from primo.analysis.linearization import (
     AnalyzeStability,
     FiniteDifferenceA,
     LinearizeClosedLoop,
     NotAnEquilibriumError,
 )
-from diagrams.joint_motion import MakeJointMotionDiagram
-from diagrams.registry import load_scenario
+from primo.diagrams.joint_motion.scenario import MakeJointMotionDiagram
+from primo.diagrams.registry import load_scenario
 
 
 def _loop(overrides=(), allow_unstable=False):

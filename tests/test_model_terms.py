@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.multibody.tree import MultibodyForces
 
-from systems.model_terms import ModelTerms
+from primo.systems.dynamics.model_terms import ModelTerms
 
 
 def _terms(plant, x):

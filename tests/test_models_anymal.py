@@ -18,9 +18,9 @@ from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import models
-from models import anymal
-from systems.errors import ConfigError
+from primo import models
+from primo.models import anymal
+from primo.systems.core.errors import ConfigError
 
 LEGS = ("LF", "RF", "LH", "RH")
 SCENES = [

@@ -15,9 +15,9 @@ from pydrake.geometry import Role
 from pydrake.multibody.tree import BodyIndex, JointActuatorIndex
 from pydrake.systems.framework import DiagramBuilder
 
-import models
-from models import lwr, lwr11, lwr_hand
-from systems.errors import ConfigError, ModelError, UnknownNameError
+from primo import models
+from primo.models import lwr, lwr11, lwr_hand
+from primo.systems.core.errors import ConfigError, ModelError, UnknownNameError
 
 # Published numbers re-typed here (independent of the module's transcription).
 PUBLISHED_LINK_MASSES = (2.6994, 2.7000, 2.5608, 2.6948, 2.8900, 0.3300, 0.4250)  # [kg]
@@ -52,7 +52,7 @@ def _hand_diagram(obj: str):
 
 
 def test_unknown_model_name_lists_valid_names():
-    """models.load('nope') raises UnknownNameError naming lwr, lwr11 and lwr_hand as valid."""
+    """primo.models.load('nope') raises UnknownNameError naming lwr, lwr11 and lwr_hand as valid."""
     with pytest.raises(UnknownNameError) as info:
         models.load("nope")
     assert {"lwr", "lwr11", "lwr_hand"} <= set(info.value.valid)
@@ -241,7 +241,7 @@ def _independent_dh(q) -> np.ndarray:
 
 
 def test_module_dh_helper_agrees_with_independent_dh(rng):
-    """models.lwr.dh_forward_kinematics equals the test's own DH product (1e-12)."""
+    """primo.models.lwr.dh_forward_kinematics equals the test's own DH product (1e-12)."""
     for _ in range(3):
         q = rng.uniform(-2, 2, 7)
         np.testing.assert_allclose(lwr.dh_forward_kinematics(q), _independent_dh(q), atol=1e-12)

@@ -9,8 +9,8 @@ import pytest
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
-import models
-from systems.errors import ConfigError
+from primo import models
+from primo.systems.core.errors import ConfigError
 
 G = 9.81  # [m/s²] Drake's default gravity magnitude
 

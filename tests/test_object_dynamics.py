@@ -5,9 +5,9 @@ import pytest
 import scipy.linalg
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 
-import models
-from models.lwr_hand import hand_object
-from systems.contact import (
+from primo import models
+from primo.models.lwr_hand import hand_object
+from primo.systems.controllers.pidc.contact import (
     ContactError,
     ContactNullspace,
     ContactPoint,
@@ -19,8 +19,7 @@ from systems.contact import (
     pidc_torque,
     skew,
 )
-from systems.model_terms import ModelTerms
-from systems.object_dynamics import (
+from primo.systems.controllers.pidc.object_dynamics import (
     ObjectModel,
     ObjectModelError,
     detect_slip,
@@ -39,6 +38,7 @@ from systems.object_dynamics import (
     system_bias,
     system_inertia,
 )
+from primo.systems.dynamics.model_terms import ModelTerms
 
 OBJECT_V = slice(28, 34)  # lwr_hand: the free object's velocities [ω_WO; v_WO] in Drake
 
@@ -432,7 +432,7 @@ def test_replace_free_body_terms_matches_kernels(hand):
     """The in-place per-tick object terms equal replace_object_terms of eqs. 5.13–5.14."""
     from pydrake.math import RollPitchYaw, RotationMatrix
 
-    from systems.object_dynamics import replace_free_body_terms
+    from primo.systems.controllers.pidc.object_dynamics import replace_free_body_terms
 
     rng = np.random.default_rng(21)
     model = ObjectModel(4.0, np.array([[0.2, 0.01, 0.0], [0.01, 0.25, 0.02], [0.0, 0.02, 0.3]]))

@@ -1,13 +1,11 @@
-"""Objective controllers of the soft-priority mixture (systems/objectives.py)."""
+"""Objective controllers of the soft-priority mixture (systems/controllers/soft/objectives.py)."""
 
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 
-import models
-from systems.errors import ConfigError, UnknownNameError
-from systems.model_terms import ModelTerms
-from systems.objectives import (
+from primo import models
+from primo.systems.controllers.soft.objectives import (
     HAVE_FAST_KERNEL,
     CentroidalModel,
     EndEffectorReference,
@@ -19,6 +17,8 @@ from systems.objectives import (
     limit_barrier,
     make_objectives,
 )
+from primo.systems.core.errors import ConfigError, UnknownNameError
+from primo.systems.dynamics.model_terms import ModelTerms
 
 ALL = ["ME", "JM", "LM", "AM", "JALP", "JALD", "JVLP", "JVLD", "EEP", "EED"]
 
@@ -241,7 +241,7 @@ needs_numba = pytest.mark.skipif(
 
 
 def _fast_setup(name):
-    from systems.objectives import FastObjectives
+    from primo.systems.controllers.soft.objectives import FastObjectives
 
     model = models.load(name)
     frame = "tip" if name == "planar3" else "ee"
@@ -262,7 +262,7 @@ def _fast_setup(name):
 @pytest.mark.parametrize("name", ["planar3", "coman_upper"])
 def test_fast_kernel_equals_objective_classes(name, rng):
     """FastObjectives gives the classes' weighted torques and Σλ‖τ‖ (1e-10), limit zones too."""
-    from systems.soft_priority import soft_priority_mix
+    from primo.systems.controllers.soft.mixer import soft_priority_mix
 
     model, params, fast_objectives = _fast_setup(name)
     plant = model.plant
@@ -292,8 +292,8 @@ def test_fast_kernel_with_one_objective_equals_its_class(objective, rng):
 
     The kernel computes M q̇ or the momenta only when an objective needs them (coman_upper).
     """
-    from systems.objectives import FastObjectives
-    from systems.soft_priority import soft_priority_mix
+    from primo.systems.controllers.soft.mixer import soft_priority_mix
+    from primo.systems.controllers.soft.objectives import FastObjectives
 
     model, params, _ = _fast_setup("coman_upper")
     plant = model.plant
@@ -317,7 +317,7 @@ def test_fast_kernel_with_one_objective_equals_its_class(objective, rng):
 @pytest.mark.parametrize("name", ["planar3", "coman_upper", "lwr", "chain"])
 def test_fast_kernel_kinematics_mass_matrix_gravity_match_drake(name, rng, chain_plant):
     """The kernel's forward kinematics, M q̇ (JM) and g (GC) equal Drake's (1e-12 / 1e-10)."""
-    from systems.objectives import FastObjectives
+    from primo.systems.controllers.soft.objectives import FastObjectives
 
     plant = chain_plant if name == "chain" else models.load(name).plant
     kernel = FastObjectives(plant, ["JM"], ObjectiveParameters())
@@ -345,8 +345,8 @@ def test_fast_kernel_gravity_terms_in_any_direction(name, rng, chain_plant):
     Gravity with all three components (1e-10); LM, AM and JM along.
     A z-only gravity hides which component of the weighted COM a term reads.
     """
-    from systems.objectives import FastObjectives
-    from systems.soft_priority import soft_priority_mix
+    from primo.systems.controllers.soft.mixer import soft_priority_mix
+    from primo.systems.controllers.soft.objectives import FastObjectives
 
     plant = chain_plant if name == "chain" else models.load(name).plant
     gravity = plant.gravity_field().gravity_vector().copy()
@@ -409,8 +409,8 @@ def test_me_and_jm_gains_scale_their_torques(rng):
 @needs_numba
 def test_fast_kernel_rejects_unsupported_settings():
     """Operational-space EE terms or feedforward are refused (the classes handle them)."""
-    from systems.errors import ModelError
-    from systems.objectives import FastObjectives
+    from primo.systems.controllers.soft.objectives import FastObjectives
+    from primo.systems.core.errors import ModelError
 
     plant = models.load("planar3").plant
     with pytest.raises(ModelError, match="impedance"):

@@ -7,8 +7,8 @@ import pytest
 from conftest import anymal_feet_pidc_config, hand_pidc_inputs
 from pydrake.multibody.tree import JacobianWrtVariable
 
-import models
-from systems.contact import (
+from primo import models
+from primo.systems.controllers.pidc.contact import (
     ContactError,
     ContactNullspace,
     ContactPoint,
@@ -18,22 +18,22 @@ from systems.contact import (
     drake_to_thesis_rows,
     friction_cone_margins,
 )
-from systems.errors import ConfigError, NonFiniteInputError, UnknownNameError
-from systems.estimators import ObjectStateEstimator, fit_rigid_transform
-from systems.model_terms import ModelTerms
-from systems.object_dynamics import (
-    ObjectModelError,
-    object_impedance,
-    object_jacobian,
-    object_jacobian_bias,
-)
-from systems.pidc import (
+from primo.systems.controllers.pidc.controller import (
     Contact,
     PidcConfig,
     ProjectedInverseDynamicsController,
     StackOfTasksContactController,
     object_model_vector,
 )
+from primo.systems.controllers.pidc.object_dynamics import (
+    ObjectModelError,
+    object_impedance,
+    object_jacobian,
+    object_jacobian_bias,
+)
+from primo.systems.core.errors import ConfigError, NonFiniteInputError, UnknownNameError
+from primo.systems.dynamics.model_terms import ModelTerms
+from primo.systems.monitors.estimators import ObjectStateEstimator, fit_rigid_transform
 
 TIPS = tuple(f"arm{i}.fingertip" for i in range(4))
 
@@ -328,7 +328,7 @@ def test_object_model_input_sets_the_supported_weight(hand):
     _fix(controller, cc, dict(state=np.r_[q, np.zeros(34)], **refs))
     for mass in (9.2, 12.2, 0.0):
         inertia = np.diag([0.1, 0.1, 0.15]) * mass / 9.2
-        from systems.object_dynamics import ObjectModel
+        from primo.systems.controllers.pidc.object_dynamics import ObjectModel
 
         _fix(controller, cc, {"object_model": object_model_vector(ObjectModel(mass, inertia))})
         forces = controller.GetOutputPort("contact_force").Eval(cc).reshape(4, 3)
@@ -483,7 +483,7 @@ def test_sot_baseline_realizes_force_and_task(lwr):
 
 def test_sot_rejects_underactuated(hand):
     """The SoT baseline is for fully actuated robots only."""
-    from systems.errors import ModelError
+    from primo.systems.core.errors import ModelError
 
     with pytest.raises(ModelError):
         StackOfTasksContactController(hand, _hand_config())
@@ -522,9 +522,9 @@ def test_rigid_grasp_kernel_equals_svd_kabsch_and_least_squares(case):
     """
     from pydrake.math import RollPitchYaw, RotationMatrix
 
-    from systems.contact import grasp_matrix, partial_grasp_matrix
-    from systems.estimators import rigid_grasp_estimate_kernel
-    from systems.object_dynamics import estimate_object_twist
+    from primo.systems.controllers.pidc.contact import grasp_matrix, partial_grasp_matrix
+    from primo.systems.controllers.pidc.object_dynamics import estimate_object_twist
+    from primo.systems.monitors.estimators import rigid_grasp_estimate_kernel
 
     rng = np.random.default_rng(21)
     for _ in range(10):
@@ -679,7 +679,7 @@ def test_qp_force_distribution_keeps_predicted_forces_in_the_cones(hand, solver)
     (1e-9 relative; the QP only changes the internal forces). Float only: the AutoDiffXd tick
     raises ConfigError; SoT with the QP is a ConfigError.
     """
-    from systems.contact import ContactNullspace
+    from primo.systems.controllers.pidc.contact import ContactNullspace
 
     base = dict(mu=0.5, posture_kp=5.0, posture_kd=10.0)
     heuristic = ProjectedInverseDynamicsController(hand, _hand_config(**base))
@@ -876,9 +876,13 @@ def test_a_task_direction_the_contacts_fix_is_an_error_not_a_1e16_torque():
     LWR with the tool on a table (normal row z) and an xyz end-effector task: Λ_c⁻¹'s z row is
     ~1e-32, a Cholesky pivot positive by roundoff alone; the tick used to return it.
     """
-    import models
-    from systems.contact import ContactError
-    from systems.pidc import Contact, PidcConfig, ProjectedInverseDynamicsController
+    from primo import models
+    from primo.systems.controllers.pidc.contact import ContactError
+    from primo.systems.controllers.pidc.controller import (
+        Contact,
+        PidcConfig,
+        ProjectedInverseDynamicsController,
+    )
 
     model = models.load("lwr")
     config = PidcConfig(

@@ -1,6 +1,7 @@
-"""The compiled float kernels of the PIDC fast tick (systems.contact, systems.pidc).
+"""The compiled float kernels of the PIDC fast tick (controllers/pidc: contact, controller).
 
-The fused kernel :func:`systems.contact.rotated_pidc_kernel` against the numpy/LAPACK kernels
+The fused kernel :func:`primo.systems.controllers.pidc.contact.rotated_pidc_kernel` against the
+numpy/LAPACK kernels
 (:class:`FullRankConstraintBasis`, :func:`pidc_torque_from_basis`), its status codes, and the
 fast tick against the generic tick for the motion modes and the bad-input errors.
 """
@@ -10,8 +11,8 @@ import pytest
 from conftest import anymal_feet_pidc_config, hand_pidc_inputs
 from scipy.linalg import lapack
 
-import models
-from systems.contact import (
+from primo import models
+from primo.systems.controllers.pidc.contact import (
     FUSED_COUPLING,
     FUSED_DEPENDENT,
     FUSED_INERTIA,
@@ -25,8 +26,12 @@ from systems.contact import (
     pidc_torque_from_basis,
     rotated_pidc_kernel,
 )
-from systems.errors import ConfigError, NonFiniteInputError
-from systems.pidc import Contact, PidcConfig, ProjectedInverseDynamicsController
+from primo.systems.controllers.pidc.controller import (
+    Contact,
+    PidcConfig,
+    ProjectedInverseDynamicsController,
+)
+from primo.systems.core.errors import ConfigError, NonFiniteInputError
 
 TIPS = tuple(f"arm{i}.fingertip" for i in range(4))
 D, M_ROWS, K_TASK = 34, 12, 6
@@ -323,7 +328,7 @@ def test_estimator_forest_equals_drake_points(hand):
 
     Also its output ports (the fused compiled tick) = the Drake-call path, for both sources.
     """
-    from systems.estimators import ObjectStateEstimator
+    from primo.systems.monitors.estimators import ObjectStateEstimator
 
     rng = np.random.default_rng(12)
     offsets = [(0.0, 0.0, 0.025)] * 4
@@ -364,7 +369,7 @@ def test_pidc_torque_kernel_matches_lapack_basis_and_status_codes():
     Seeded random full-row-rank J_c (12 × 34, six passive coordinates) and the fully actuated
     case; status codes for non-finite input, dependent rows and rank(B) < n_u.
     """
-    from systems.contact import pidc_torque_from_basis, pidc_torque_kernel
+    from primo.systems.controllers.pidc.contact import pidc_torque_from_basis, pidc_torque_kernel
 
     rng = np.random.default_rng(31)
     for passive in (PASSIVE, np.zeros(0, dtype=np.int64)):
@@ -483,8 +488,8 @@ def test_point_rows_kernel_equals_numpy_formulas():
     """
     from scipy.spatial.transform import Rotation
 
-    from systems.contact import skew
-    from systems.pidc import _point_rows_kernel
+    from primo.systems.controllers.pidc.contact import skew
+    from primo.systems.controllers.pidc.controller import _point_rows_kernel
 
     rng = np.random.default_rng(11)
     b, nv, ov = 3, 12, 6  # object velocities [ω_O; v_O] at columns 6..11
@@ -534,7 +539,7 @@ def test_point_diagnostics_kernel_without_a_prediction_still_reports_every_speed
 
     Forces and margins stay 0; speed[i] = ‖(J_c q̇)_k‖ (numpy, 1e-14) for all, not only the first.
     """
-    from systems.pidc import _point_diagnostics_kernel
+    from primo.systems.controllers.pidc.controller import _point_diagnostics_kernel
 
     rng = np.random.default_rng(9)
     B, nv = 4, 10
@@ -557,7 +562,7 @@ def test_point_diagnostics_kernel_flags_a_pull_at_zero_friction():
 
     A force in the cone must push: f_n > 0.
     """
-    from systems.pidc import _point_diagnostics_kernel
+    from primo.systems.controllers.pidc.controller import _point_diagnostics_kernel
 
     normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     lam = np.array([0.0, 0.0, -10.0, 0.0, 0.0, 5.0])  # push 10 N; pull 5 N (F along +n)

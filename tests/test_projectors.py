@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-import models
-from systems import linalg
-from systems import projectors as P
-from systems.errors import PrimoError
-from systems.model_terms import ModelTerms
+from primo import models
+from primo.systems.controllers.dynghc import projectors as P
+from primo.systems.core.errors import PrimoError
+from primo.systems.dynamics.model_terms import ModelTerms
+from primo.systems.numerics import linalg
 
 TOL = 1e-9  # fast path vs literal Alg. 1/2, relative to max |τ|
 EXACT = 1e-10  # two closed forms of one operator (backward-stable at these sizes)

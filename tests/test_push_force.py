@@ -1,10 +1,10 @@
-"""systems.disturbances.PushForce: a push given by its direction and magnitude."""
+"""primo.systems.sources.disturbances.PushForce: a push given by its direction and magnitude."""
 
 import numpy as np
 import pytest
 
-from systems.disturbances import PushForce
-from systems.errors import ConfigError
+from primo.systems.core.errors import ConfigError
+from primo.systems.sources.disturbances import PushForce
 
 
 def test_push_force_keeps_the_direction_and_sets_the_magnitude():

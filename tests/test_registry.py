@@ -6,10 +6,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-import models
-from systems.errors import UnknownNameError
-from systems.joint_pd import InverseDynamicsPdController
-from systems.ports import Connect
+from primo import models
+from primo.systems.controllers.joint_pd import InverseDynamicsPdController
+from primo.systems.core.errors import UnknownNameError
+from primo.systems.core.ports import Connect
 
 EXPECTED = {
     "planar2",
@@ -101,7 +101,7 @@ def test_the_registry_lists_exactly_the_scenarios_each_module_registers():
     """SCENARIO_MODULES names each module's scenarios; they equal its SCENARIOS keys."""
     import importlib
 
-    from diagrams.registry import SCENARIO_MODULES, get_scenario, scenario_names
+    from primo.diagrams.registry import SCENARIO_MODULES, get_scenario, scenario_names
 
     for module_name, names in SCENARIO_MODULES.items():
         module = importlib.import_module(module_name)
@@ -117,7 +117,7 @@ def test_listing_scenarios_imports_no_scenario_module():
     import sys
 
     code = (
-        "import sys; from diagrams.registry import SCENARIO_MODULES, scenario_names; "
+        "import sys; from primo.diagrams.registry import SCENARIO_MODULES, scenario_names; "
         "scenario_names(); print([m for m in SCENARIO_MODULES if m in sys.modules])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

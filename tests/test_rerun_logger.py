@@ -10,8 +10,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from systems.errors import ConfigError
-from systems.rerun_logger import AddRerunLogger, RerunLogger
+from primo.systems.core.errors import ConfigError
+from primo.systems.recording.rerun_logger import AddRerunLogger, RerunLogger
 
 PENDULUM_SDF = """<?xml version="1.0"?>
 <sdf version="1.9">
@@ -246,8 +246,8 @@ def test_viewer_is_found_next_to_python_when_not_on_path(monkeypatch, tmp_path):
     import sys
     from pathlib import Path
 
-    from systems.errors import ConfigError
-    from systems.rerun_logger import find_rerun_viewer
+    from primo.systems.core.errors import ConfigError
+    from primo.systems.recording.rerun_logger import find_rerun_viewer
 
     monkeypatch.setenv("PATH", "")
     beside = Path(sys.executable).parent / "rerun"

@@ -1,12 +1,12 @@
-"""Joint-encoder noise (systems.sensor_noise) and the hand's controller object-model error."""
+"""Joint-encoder noise (monitors.sensor_noise) and the hand's controller object-model error."""
 
 import numpy as np
 import pytest
 
-import models
-from diagrams.cli import main
-from systems.errors import ConfigError
-from systems.sensor_noise import GaussianStateNoise, joint_noise_std
+from primo import models
+from primo.diagrams.cli import main
+from primo.systems.core.errors import ConfigError
+from primo.systems.monitors.sensor_noise import GaussianStateNoise, joint_noise_std
 
 
 def test_noise_statistics_and_determinism():
@@ -64,8 +64,8 @@ def test_hand_runs_with_encoder_noise_and_a_model_error(tmp_path, capsys):
     The controller's object model is the true one + 1.5 kg (inertia × 2); noise changes the
     run reproducibly (same seed → same metrics).
     """
-    from diagrams.contact_scenarios import MakeHandDiagram
-    from diagrams.registry import load_scenario
+    from primo.diagrams.contact.scenario import MakeHandDiagram
+    from primo.diagrams.registry import load_scenario
 
     scenario = load_scenario(
         "hand_box_circle",

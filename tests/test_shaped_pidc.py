@@ -1,15 +1,23 @@
-"""Tests of the Ψ-shaped DynGHC hierarchy inside PIDC (systems/shaped_pidc.py, SP.1–SP.14)."""
+"""Tests of the Ψ-shaped DynGHC hierarchy inside PIDC (pidc/shaped_pidc.py, SP.1–SP.14)."""
 
 import numpy as np
 import pytest
 
-import models
-from systems.contact import FUSED_OK, passive_array, rotated_pidc_kernel
-from systems.dynghc import DynGhcController, TaskSpec, make_task
-from systems.model_terms import ModelTerms
-from systems.pidc import Contact, PidcConfig, ProjectedInverseDynamicsController
-from systems.ports import FixInput
-from systems.shaped_pidc import ShapedPidcTorque, TaskAcceleration, shaped_pidc_torque
+from primo import models
+from primo.systems.controllers.dynghc.controller import DynGhcController, TaskSpec, make_task
+from primo.systems.controllers.pidc.contact import FUSED_OK, passive_array, rotated_pidc_kernel
+from primo.systems.controllers.pidc.controller import (
+    Contact,
+    PidcConfig,
+    ProjectedInverseDynamicsController,
+)
+from primo.systems.controllers.pidc.shaped_pidc import (
+    ShapedPidcTorque,
+    TaskAcceleration,
+    shaped_pidc_torque,
+)
+from primo.systems.core.ports import FixInput
+from primo.systems.dynamics.model_terms import ModelTerms
 
 PLANAR4_TASKS = [
     TaskSpec("A", frame="tip", axes="yz", kp=200.0, kd=20.0, target=(-1.6, 0.0)),
@@ -93,7 +101,7 @@ def test_strict_second_task_is_pidc_with_its_torque_in_the_nullspace(rng, passiv
 
 
 def _model_tasks(model, x, specs, references=None):
-    """M, h and the tasks (J, J̇q̇, ẍ_cmd) of ``specs`` at state x, from the systems.tasks terms.
+    """M, h and the tasks (J, J̇q̇, ẍ_cmd) of ``specs`` at state x, from the task terms.
 
     ``references``: per spec (x_des, ẋ_des, ẍ_des) or None (the spec's target, at rest).
     """

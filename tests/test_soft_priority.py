@@ -6,24 +6,24 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import models
-from systems.disturbances import Dmp1D, DmpForceSource
-from systems.errors import NonFiniteInputError, PortSizeError, UnknownNameError
-from systems.model_terms import ModelTerms
-from systems.objectives import (
-    EndEffectorReference,
-    ObjectiveParameters,
-    ObjectiveTerms,
-    make_objectives,
-)
-from systems.ports import FixInput
-from systems.soft_priority import (
+from primo import models
+from primo.systems.controllers.soft.mixer import (
     NegativePriorityError,
     PolicySelector,
     PolicySelector_,
     SoftPriorityController,
     SoftPriorityController_,
 )
+from primo.systems.controllers.soft.objectives import (
+    EndEffectorReference,
+    ObjectiveParameters,
+    ObjectiveTerms,
+    make_objectives,
+)
+from primo.systems.core.errors import NonFiniteInputError, PortSizeError, UnknownNameError
+from primo.systems.core.ports import FixInput
+from primo.systems.dynamics.model_terms import ModelTerms
+from primo.systems.sources.disturbances import Dmp1D, DmpForceSource
 
 NAMES = ["ME", "JM", "LM", "AM", "JALP", "JALD", "JVLP", "EEP", "EED"]
 LAMBDA = [0.2, 0.5, 0.5, 1.5, 10.0, 0.5, 15.0, 30.0, 5.0]
@@ -131,7 +131,7 @@ def test_bad_priorities_and_names_raise_before_simulation():
     builder = DiagramBuilder()
     controller = builder.AddSystem(SoftPriorityController(plant, ["JM"], [1.0]))
     source = builder.AddSystem(ConstantVectorSource(np.ones(2)))
-    from systems.ports import Connect
+    from primo.systems.core.ports import Connect
 
     with pytest.raises(PortSizeError, match="priorities"):
         Connect(builder, source.get_output_port(), controller.get_priorities_input_port())
@@ -175,7 +175,7 @@ def test_policy_selector_hard_and_sigmoid_blends():
 
 def test_policy_selector_rejects_bad_configuration():
     """Unknown blend, k ≤ 0, unsorted times, wrong sizes or negative sets raise."""
-    from systems.errors import ConfigError
+    from primo.systems.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="blend"):
         PolicySelector([1.0], [], "linear")
@@ -229,7 +229,7 @@ def test_sigmoid_is_finite_and_exact_far_from_the_switch():
 
     For float and AutoDiffXd t.
     """
-    from systems.soft_priority import sigmoid
+    from primo.systems.controllers.soft.mixer import sigmoid
 
     assert sigmoid(0.0, -8.0, 100.0) == pytest.approx(1.0, abs=1e-300)
     assert sigmoid(0.0, 8.0, 100.0) == pytest.approx(0.0, abs=1e-300)
@@ -245,7 +245,7 @@ def test_autodiff_mix_regularization_equals_float_with_exact_derivatives(rng):
 
     d/dx = Σ λ_i τ_iᵀ (dτ_i/dx)/‖τ_i‖ (a closed form); GC is not in the sum.
     """
-    from systems.soft_priority import soft_priority_mix
+    from primo.systems.controllers.soft.mixer import soft_priority_mix
 
     lam = np.array([0.5, 2.0])
     taus = [rng.normal(size=3) for _ in range(3)]  # GC, τ_1, τ_2
@@ -319,7 +319,7 @@ def test_overflowing_priorities_raise_instead_of_nan_torques(rng):
 
     NonFiniteOutputError on 'torque', from the compiled tick.
     """
-    from systems.errors import NonFiniteOutputError
+    from primo.systems.core.errors import NonFiniteOutputError
 
     _, controller = _controller()
     context = controller.CreateDefaultContext()

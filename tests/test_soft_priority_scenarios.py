@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-import diagrams.soft_priority as sp
-from diagrams.registry import load_scenario, scenario_names
-from systems.errors import ConfigError, UnknownNameError
+import primo.diagrams.soft_priority.scenario as sp
+from primo.diagrams.registry import load_scenario, scenario_names
+from primo.systems.core.errors import ConfigError, UnknownNameError
 
 SCENARIOS = ("planar3_reaching", "coman_force", "coman_tracking", "coman_switching")
 
@@ -88,7 +88,7 @@ def test_invalid_configuration_raises_before_simulating():
         sp.simulate_goal(scenario, scenario.controller.priorities, {"bogus": 1})
     lam = list(scenario.controller.priorities)
     lam[0] = -1.0
-    from systems.soft_priority import NegativePriorityError
+    from primo.systems.controllers.soft.mixer import NegativePriorityError
 
     with pytest.raises(NegativePriorityError):
         sp.simulate_goal(scenario, lam, {})
@@ -175,7 +175,7 @@ def test_switching_sigmoid_has_lower_peak_torque_rate_than_hard_switch():
 
 def test_primo_simulate_planar3_writes_metrics_plots_recording(tmp_path):
     """RunSimulation of a 0.3 s planar3_reaching writes metrics.json, the figure and the .rrd."""
-    from diagrams.simulate import RunSimulation
+    from primo.diagrams.simulate import RunSimulation
 
     metrics = RunSimulation(
         "planar3_reaching", duration=0.3, out=tmp_path, progress=False, quiet=True
@@ -192,7 +192,7 @@ def test_linearize_planar3_reaching_at_its_rest_configuration():
     The finite differences run the float torque mix, Linearize the AutoDiffXd one: a sign or
     weight error in either path breaks the 1e-5 match (relative to max |A|).
     """
-    from analysis.linearization import AnalyzeStability, FiniteDifferenceA
+    from primo.analysis.linearization import AnalyzeStability, FiniteDifferenceA
 
     scenario = load_scenario("planar3_reaching")
     built = sp.MakeSoftPriorityDiagram(scenario, linearization=True)
@@ -212,7 +212,11 @@ def test_linearize_coman_force_in_its_flat_rest_valley():
     With a larger tolerance, Linearize's A at the near-rest state equals central finite
     differences to 1e-5 relative, and the slowest pole is the valley's (almost) zero stiffness.
     """
-    from analysis.linearization import AnalyzeStability, FiniteDifferenceA, NotAnEquilibriumError
+    from primo.analysis.linearization import (
+        AnalyzeStability,
+        FiniteDifferenceA,
+        NotAnEquilibriumError,
+    )
 
     scenario = load_scenario("coman_force")
     built = sp.MakeSoftPriorityDiagram(scenario, linearization=True)
@@ -232,7 +236,7 @@ def test_linearize_coman_force_in_its_flat_rest_valley():
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_full_length_scenarios_run(name, tmp_path):
     """The full-length scenarios run through `primo simulate` and write their outputs."""
-    from diagrams.simulate import RunSimulation
+    from primo.diagrams.simulate import RunSimulation
 
     metrics = RunSimulation(name, out=tmp_path, progress=False, quiet=True)
     assert (tmp_path / "metrics.json").exists()
@@ -271,8 +275,10 @@ def test_planar3_initial_policy_on_training_goals():
 def _drake_ee(built, q, v=None, vdot=None, frame_key="ee"):
     """EE position (and ẍ = J q̈ + J̇ q̇) over samples from Drake's own frame kinematics.
 
-    Independent of diagrams.soft_priority's ``_ee_series``/``_full_ee_series`` (which go
-    through systems.model_terms): CalcPointsPositions and CalcJacobianTranslationalVelocity /
+    Independent of primo.diagrams.soft_priority.scenario's ``_ee_series``/``_full_ee_series`` (which
+    go
+    through primo.systems.dynamics.model_terms): CalcPointsPositions and
+    CalcJacobianTranslationalVelocity /
     CalcBiasTranslationalAcceleration on a separate context.
     """
     from pydrake.multibody.tree import JacobianWrtVariable

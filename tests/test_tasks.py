@@ -5,11 +5,8 @@ import pytest
 from pydrake.math import RollPitchYaw, RotationMatrix
 from scipy.spatial.transform import Rotation
 
-import models
-from systems import linalg
-from systems.errors import ConfigError
-from systems.model_terms import ModelTerms
-from systems.tasks import (
+from primo import models
+from primo.systems.controllers.tasks import (
     CartesianOrientationTask,
     CartesianPositionTask,
     PostureTask,
@@ -20,6 +17,9 @@ from systems.tasks import (
     task_inertia,
     task_torque,
 )
+from primo.systems.core.errors import ConfigError
+from primo.systems.dynamics.model_terms import ModelTerms
+from primo.systems.numerics import linalg
 
 
 @pytest.fixture(scope="module")

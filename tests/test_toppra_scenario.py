@@ -8,14 +8,14 @@ other tests time paths with toppra only (no simulation) or build without simulat
 import numpy as np
 import pytest
 
-import models
-from diagrams import toppra_scenarios as ts
-from diagrams.registry import get_scenario, load_scenario, scenario_names
-from diagrams.signals import log_arrays
-from diagrams.simulate import SimulateBuilt
-from models.lwr import dh_forward_kinematics
-from systems.errors import ConfigError
-from systems.joint_pd import InverseDynamicsPdController
+from primo import models
+from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
+from primo.diagrams.signals import log_arrays
+from primo.diagrams.simulate import SimulateBuilt
+from primo.diagrams.toppra import scenario as ts
+from primo.models.lwr import dh_forward_kinematics
+from primo.systems.controllers.joint_pd import InverseDynamicsPdController
+from primo.systems.core.errors import ConfigError
 
 NAME = "lwr_toppra_motion"
 
@@ -174,7 +174,7 @@ def test_the_torque_constraint_binds(run, lwr_plant):
 
 def test_toppra_source_torque_arguments_come_together(lwr_plant):
     """Only one of inverse_dynamics / max_torque is a ConfigError; the limits read back."""
-    from systems.trajectories import ToppraTrajectorySource
+    from primo.systems.sources.trajectories import ToppraTrajectorySource
 
     waypoints = np.array([[0.0] * 7, [0.5] * 7])
     with pytest.raises(ConfigError, match="together"):
@@ -320,7 +320,7 @@ def test_a_short_run_reports_the_duration_metrics_missing(lwr_plant):
 @pytest.mark.parametrize("controller, waypoint", [("pd", 0), ("dynghc", 2)])
 def test_linearized_loops_have_the_double_pole_of_their_gains(controller, waypoint):
     """Both loops at rest at a waypoint: every pole at −√K = −D/2 = −20 (K = 400, D = 40)."""
-    from analysis.linearization import AnalyzeStability
+    from primo.analysis.linearization import AnalyzeStability
 
     scenario = load_scenario(
         NAME, [f"linearize_controller={controller}", f"linearize_waypoint={waypoint}"]

@@ -7,8 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
-from systems.errors import ConfigError, NonFiniteInputError, PortSizeError
-from systems.trajectories import (
+from primo.systems.core.errors import ConfigError, NonFiniteInputError, PortSizeError
+from primo.systems.sources.trajectories import (
     CircleSource,
     MinimumJerkSource,
     RuckigTrajectorySource,
@@ -339,7 +339,7 @@ def test_tabulated_reference_exact_at_knots_and_close_between():
     Between the knots (h = 5 ms) the Hermite position is within 1e-9 m and the linear
     acceleration within 1e-3 m/s² of the closed form; bad times → ConfigError.
     """
-    from systems.trajectories import CircleSource, MakeTabulatedReference
+    from primo.systems.sources.trajectories import CircleSource, MakeTabulatedReference
 
     circle = CircleSource([0.1, 0.0, 0.3], 0.05, frequency=0.2, phase=0.3)
     knots = 0.005 * np.arange(401)

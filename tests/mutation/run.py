@@ -13,7 +13,7 @@ How it runs, and why so:
   into that copy, runs the module's tests there (the copy's packages shadow the editable
   install) and restores the file.
 - ``NUMBA_DISABLE_JIT=1`` for the tests of ``systems/`` modules: a mutant of
-  ``systems/*.py`` changes the source hash that names the numba cache (``systems/jit.py``),
+  ``systems/*.py`` changes the source hash that names the numba cache (``systems/numerics/jit.py``),
   so every test process would recompile every kernel (≈ 1 min). Without the JIT the kernels
   run as the Python they are written in, with the mutant in them; the default suite tests the
   compiled kernels against the same references. The cost functions (``diagrams/``) run with
@@ -58,7 +58,8 @@ HOME = Path(__file__).resolve().parents[2]  # this checkout: its .venv and equiv
 ROOT = HOME  # the tree under test (``--root``: e.g. a git worktree of an older commit)
 BIN = Path(sys.executable).parent  # cosmic-ray's venv (.venv-mutation, `make mutation`)
 TEST_PYTHON = HOME / ".venv" / "bin" / "python"  # primo's venv: the tests run in it
-# The compiled kernels of the unmutated sources (systems/jit.py names the folder by their hash).
+# The compiled kernels of the unmutated sources (systems/numerics/jit.py names the folder by their
+# hash).
 NUMBA_CACHE = HOME / "systems" / "__pycache__" / "numba"
 
 
@@ -82,13 +83,13 @@ TARGETS = {
     for t in (
         Target(
             "projectors",
-            "systems/projectors.py",
+            "systems/controllers/dynghc/projectors.py",
             ("tests/test_projectors.py", "tests/test_dynghc.py"),
             30,
         ),
         Target(
             "dynghc",
-            "systems/dynghc.py",
+            "systems/controllers/dynghc/controller.py",
             (
                 "tests/test_dynghc.py",
                 "tests/test_linearization.py",
@@ -98,7 +99,7 @@ TARGETS = {
         ),
         Target(
             "contact",
-            "systems/contact.py",
+            "systems/controllers/pidc/contact.py",
             (
                 "tests/test_contact.py",
                 "tests/test_pidc_fast.py",
@@ -110,19 +111,19 @@ TARGETS = {
         ),
         Target(
             "pidc",
-            "systems/pidc.py",
+            "systems/controllers/pidc/controller.py",
             ("tests/test_pidc_fast.py", "tests/test_pidc.py"),
             30,
         ),
         Target(
             "objectives",
-            "systems/objectives.py",
+            "systems/controllers/soft/objectives.py",
             ("tests/test_objectives.py", "tests/test_soft_priority.py"),
             30,
         ),
         Target(
             "soft_priority",
-            "systems/soft_priority.py",
+            "systems/controllers/soft/mixer.py",
             (
                 # the controller's own tests (mixer, ports, AutoDiffXd derivatives, the policy
                 # selector's blends); the scenario runs take ≈ 100 s each without the JIT
@@ -133,19 +134,19 @@ TARGETS = {
         ),
         Target(
             "joint_pd",
-            "systems/joint_pd.py",
+            "systems/controllers/joint_pd.py",
             ("tests/test_joint_pd.py", "tests/test_registry.py", "tests/test_demo.py"),
             30,
         ),
         Target(
             "goal_costs",
-            "systems/goal_costs.py",
+            "systems/controllers/soft/goal_costs.py",
             ("tests/test_goal_costs.py",),
             30,
         ),
         Target(
             "costs",
-            "diagrams/soft_priority.py",
+            "diagrams/soft_priority/scenario.py",
             # the goal simulations and their costs (not the CLI, linearization, switching runs)
             ("tests/test_soft_priority_scenarios.py", '-k "cost or goal or initial_policy"'),
             30,

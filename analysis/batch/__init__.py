@@ -1,0 +1,1 @@
+"""Batch regression simulations: suites, runs, golden comparison, bisection, reports."""

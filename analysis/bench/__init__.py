@@ -1,0 +1,1 @@
+"""Benchmarks behind ``primo bench`` (numbers for the README, never assertions)."""

@@ -1,0 +1,1 @@
+"""ANYmal PIDC scenario family (thesis sec. 5.5)."""

@@ -1,0 +1,1 @@
+"""Interference scenario family (thesis ch. 4): shaping, GHC, swaps, extended SoT."""

@@ -1,0 +1,1 @@
+"""Scenario family ``lwr_joint_motion``: ruckig joint motion under joint PD."""

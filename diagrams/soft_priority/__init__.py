@@ -1,0 +1,1 @@
+"""Soft-priority scenario family (thesis ch. 3)."""

@@ -1,0 +1,1 @@
+"""Scenario family ``lwr_toppra_motion``: a toppra time-optimal motion."""

@@ -1,0 +1,1 @@
+"""Torque controllers: the shared interface, joint PD, task terms, and one subpackage per family."""

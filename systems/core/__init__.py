@@ -1,0 +1,1 @@
+"""Infrastructure every system shares: primo's error classes, port helpers, scalar types."""

@@ -1,0 +1,1 @@
+"""Rigid-body model terms: Drake calls (model_terms) and the compiled kinematic forest."""

@@ -1,0 +1,1 @@
+"""Monitors and estimators: object-state estimation, sensor noise."""

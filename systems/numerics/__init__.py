@@ -1,0 +1,1 @@
+"""Scalar-generic dense linear algebra and the numba decorators of the kernels."""

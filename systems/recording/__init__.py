@@ -1,0 +1,1 @@
+"""Recording: the rerun logger."""

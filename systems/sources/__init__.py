@@ -1,0 +1,1 @@
+"""Sources: reference trajectories (ruckig, toppra, ...) and disturbance forces."""
