@@ -1210,6 +1210,21 @@ SOFT_PRIORITY_METRIC_SPECS = (
     MetricSpec("tracking_error_*", "m", "higher", "end-effector tracking error"),
 )
 
+#: planar3_reaching's λ_init run is not smooth in its start: a perturbation of the initial
+#: angles by 1e-13 rad moves b by up to 0.037 N·m·s (two clusters, ≈ 1.403 and ≈ 1.437 over
+#: the 1 s regression run; the same offset over 4 s), d_end by up to 8.0e-5 m (1 s; 3.2e-5 m
+#: over 4 s) and the eq. 3.4 score by 1.8e-4 (eight perturbed runs, 2026-12-20). A bit-level
+#: change anywhere in the tick (another summation order, an FMA) does the same, so these
+#: three are compared at ≈ 3–6× that spread, not at CONTINUOUS_RTOL. d_end still catches a
+#: changed controller: +10 % on λ_EEP or λ_EED moves it by 3.8e-3 / 4.0e-3 m (≈ 19× its
+#: tolerance); b (+0.040 / +0.004) and the score are coarse checks only.
+PLANAR3_REACHING_METRIC_SPECS = (
+    MetricSpec("b", "N·m·s", "higher", "∫ Σ_j |τ_j| dt / D (1e-13 rad spread 0.037)", atol=0.1),
+    MetricSpec("d_end", "m", "higher", "‖x_ee(t_end) − target‖ (spread 8e-5 m)", atol=2e-4),
+    MetricSpec("score", "1", "lower", "eq. 3.4 goal score (spread 1.8e-4)", atol=1e-3),
+    *SOFT_PRIORITY_METRIC_SPECS,
+)
+
 
 def _plot_reaching(built, scenario, root_context, out_dir: Path, plt) -> Path:
     t, x = _log(built, "state", root_context)
@@ -1375,7 +1390,9 @@ def _scenarios():
             build=MakeSoftPriorityDiagram,
             metrics=soft_priority_metrics,
             plots=soft_priority_plots,
-            metric_specs=SOFT_PRIORITY_METRIC_SPECS,
+            metric_specs=PLANAR3_REACHING_METRIC_SPECS
+            if name == "planar3_reaching"
+            else SOFT_PRIORITY_METRIC_SPECS,
             description=text,
         )
         for name, text in description.items()
