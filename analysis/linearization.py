@@ -167,7 +167,7 @@ def RunLinearize(
     ``equilibrium_tolerance`` is the largest ‖ẋ‖∞ accepted at the linearization state;
     ``allow_unstable`` accepts negative gains (to study the unstable loop's poles).
     """
-    from primo.analysis.plots import plot_poles
+    from primo.analysis.plots import plot_poles  # lazy: matplotlib only when a figure is asked for
 
     if not (np.isfinite(equilibrium_tolerance) and equilibrium_tolerance > 0):
         raise ConfigError(

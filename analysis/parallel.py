@@ -285,7 +285,7 @@ def batch_worker_modules() -> tuple[str, ...]:
     return (
         "primo.analysis.batch.run",
         "primo.diagrams.simulate",
-        "primo.diagrams.joint_motion.scenario",
+        "primo.diagrams.joint_motion.entries",
         "primo.models",
     )
 

@@ -22,27 +22,40 @@ from pathlib import Path
 
 import numpy as np
 
+from primo import models
+from primo.analysis.linearization import AnalyzeStability
+from primo.diagrams.interference.build import MakePlanar4GhcDiagram, Planar4GhcBuilt
+from primo.diagrams.interference.equilibria import planar4_target_equilibrium
+from primo.diagrams.interference.schema import Planar4GhcScenario
+from primo.diagrams.interference.tasks import (
+    WEIGHTING_OF_LABEL,
+    planar4_priorities,
+    planar4_tasks,
+    run_label,
+)
+from primo.diagrams.registry import load_scenario
+from primo.systems.controllers.dynghc.priority_projector import dynghc_projector
+from primo.systems.controllers.dynghc.task_spec import make_task
 from primo.systems.core.errors import ConfigError
+from primo.systems.dynamics.model_terms import ModelTerms
 
 SCENARIO_OF = {"planar4": "planar4_ghc", "planar4_ghc": "planar4_ghc"}
 
 
-def _built_for(scenario, weighting: str):
-    from primo.diagrams.interference.scenario import MakePlanar4GhcDiagram
-
+def _built_for(scenario: Planar4GhcScenario, weighting: str) -> Planar4GhcBuilt:
+    """The linearization build of ``planar4_ghc`` for one weighting label (at α_AB = 0)."""
     scenario.linearize_weighting = weighting
     scenario.linearize_alpha = 0.0
     return MakePlanar4GhcDiagram(scenario, linearization=True)
 
 
-def spectral_abscissa_sweep(scenario, weighting: str, alphas: Sequence[float]) -> dict:
+def spectral_abscissa_sweep(
+    scenario: Planar4GhcScenario, weighting: str, alphas: Sequence[float]
+) -> dict:
     """Linearize the loop of ``weighting`` at each α_AB: max Re λ and the eigenvalues."""
-    from primo.analysis.linearization import AnalyzeStability
-    from primo.diagrams.interference.scenario import planar4_priorities, run_label
-
     built = _built_for(scenario, weighting)
     label = run_label(weighting, 0.0)
-    source = built.info["priority_sources"][label]
+    source = built.priority_sources[label]
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
     source_context = source.GetMyMutableContextFromRoot(context)
@@ -57,19 +70,8 @@ def spectral_abscissa_sweep(scenario, weighting: str, alphas: Sequence[float]) -
     return {"alphas": list(map(float, alphas)), "margin": margins, "eigenvalues": eigenvalues}
 
 
-def closed_form_A(scenario, weighting: str, alpha: float) -> np.ndarray:
+def closed_form_A(scenario: Planar4GhcScenario, weighting: str, alpha: float) -> np.ndarray:
     """The linearization at the target equilibrium from the model (see the module docstring)."""
-    from primo import models
-    from primo.diagrams.interference.scenario import (
-        WEIGHTING_OF_LABEL,
-        planar4_priorities,
-        planar4_target_equilibrium,
-        planar4_tasks,
-    )
-    from primo.systems.controllers.dynghc.controller import make_task
-    from primo.systems.controllers.dynghc.projectors import dynghc_projector
-    from primo.systems.dynamics.model_terms import ModelTerms
-
     model = models.load(scenario.model)
     plant = model.plant
     context = plant.CreateDefaultContext()
@@ -93,7 +95,7 @@ def closed_form_A(scenario, weighting: str, alpha: float) -> np.ndarray:
         N = dynghc_projector(W, Psi[i], J_aug, [2, 2])
         # Λ = (J M⁻¹ Jᵀ)⁻¹ of a 2-D task at a regular equilibrium, by a plain inverse: this
         # closed form checks Linearize of the controller, so it must not reuse the controller's
-        # own Λ kernel (primo.systems.controllers.dynghc.controller.task_inertia_pinv).
+        # own Λ kernel (primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv).
         Lambda = np.linalg.inv(J @ M_inv @ J.T)
         stiffness += N @ J.T @ Lambda @ np.diag(np.broadcast_to(spec.kp, (2,))) @ J
         damping += N @ J.T @ Lambda @ np.diag(np.broadcast_to(spec.kd, (2,))) @ J
@@ -123,8 +125,6 @@ def run_stability_map(
     Raises:
         UnknownNameError-like ConfigError: an unsupported scenario; ConfigError: bad alphas.
     """
-    from primo.diagrams.registry import load_scenario
-
     if scenario_name not in SCENARIO_OF:
         raise ConfigError(
             f"stability-map supports {sorted(SCENARIO_OF)}, got {scenario_name!r}",

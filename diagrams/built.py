@@ -17,6 +17,10 @@ MINIMUM_STEP_SIZE = 1e-6  # [s]
 class BuiltDiagram:
     """A built closed-loop diagram with its main subsystems.
 
+    A scenario family whose metrics need more facts (targets, segment timing, run handles)
+    subclasses it with typed fields: ``@dataclass(kw_only=True) class HandBuilt(BuiltDiagram)``
+    in ``diagrams/<family>/build.py``.
+
     Attributes:
         diagram: the Drake ``Diagram``.
         plant: the simulated ``MultibodyPlant``.
@@ -24,7 +28,6 @@ class BuiltDiagram:
         loggers: named ``VectorLogSink``s (and the rerun logger under ``"rerun"``).
         initial_q: initial generalized positions for simulation (``None`` for linearization).
         equilibrium: the plant state [q; v] to linearize about (linearization builds only).
-        info: scenario facts the metrics need (targets, segment timing, ...).
         integrator: ``(name, step [s])`` for Drake's ``ResetIntegratorFromFlags`` when the
             scenario asks for a particular integrator of its continuous plant (``None``:
             Drake's default, error-controlled RK3).
@@ -36,7 +39,6 @@ class BuiltDiagram:
     loggers: dict = field(default_factory=dict)
     initial_q: np.ndarray | None = None
     equilibrium: np.ndarray | None = None
-    info: dict = field(default_factory=dict)
     integrator: tuple[str, float] | None = None
 
     def configure_integrator(self, simulator) -> None:

@@ -13,7 +13,10 @@ from __future__ import annotations
 import os
 import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is imported
+
+from primo.diagrams.registry import get_scenario, load_scenario  # noqa: E402
+from primo.diagrams.simulate import SimulateBuilt  # noqa: E402
 
 # The scenarios whose controllers/estimators call numba kernels
 # (primo.systems.controllers.pidc.contact, .estimators,
@@ -23,9 +26,6 @@ SCENARIOS = ("hand_box_circle", "anymal_circle", "planar3_reaching", "coman_forc
 
 def Precompile(duration: float = 0.02) -> float:
     """Simulates each of :data:`SCENARIOS` for ``duration`` [s]; returns the wall time [s]."""
-    from primo.diagrams.registry import get_scenario, load_scenario
-    from primo.diagrams.simulate import SimulateBuilt
-
     start = time.perf_counter()
     for name in SCENARIOS:
         scenario = load_scenario(name, ["logger.rerun=false"])

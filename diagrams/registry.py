@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from primo.diagrams.config import load_config
-from primo.systems.core.errors import UnknownNameError
+from primo.diagrams.validation import ValidateScenario
+from primo.systems.core.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -36,48 +37,50 @@ class ScenarioEntry:
     metric_specs: tuple = field(default=())
 
 
-# Each scenario module exposes ``SCENARIOS: dict[str, ScenarioEntry]``; list it here with the
-# names it registers (one line per module). The names are listed so that `primo list`, suite
-# checks and the batch's main process know every scenario without importing the modules
-# (Drake, numba and the kernels: ≈ 2.8 s); a module is imported when one of its scenarios is
-# used. tests/test_registry.py checks that each list equals its module's SCENARIOS keys.
+# The scenarios of each family: its ``entries`` module defines ``SCENARIOS: dict[str,
+# ScenarioEntry]``, declared here with the names it registers (one line per module) so that
+# `primo list`, suite checks and the batch's main process know every scenario without importing
+# the modules (Drake, numba and the kernels: ≈ 2.8 s); a module is imported when one of its
+# scenarios is used. tests/test_registry.py checks each line against its module's SCENARIOS.
 SCENARIO_MODULES: dict[str, tuple[str, ...]] = {
-    "primo.diagrams.joint_motion.scenario": ("lwr_joint_motion",),
-    "primo.diagrams.interference.scenario": (
+    "primo.diagrams.joint_motion.entries": ("lwr_joint_motion",),
+    "primo.diagrams.interference.entries": (
         "planar2_shaping", "planar4_ghc", "lwr_priority_swap", "lwr11_extended_sot",
     ),
-    "primo.diagrams.soft_priority.scenario": (
+    "primo.diagrams.soft_priority.entries": (
         "planar3_reaching", "coman_force", "coman_tracking", "coman_switching",
     ),
-    "primo.diagrams.anymal.scenario": ("anymal_circle", "anymal_ramp"),
-    "primo.diagrams.contact.scenario": (
+    "primo.diagrams.anymal.entries": ("anymal_circle", "anymal_ramp"),
+    "primo.diagrams.contact.entries": (
         "lwr_wiping", "hand_box_circle", "hand_cylinder_mass_change", "hand_gravity_assist",
     ),
-    "primo.diagrams.toppra.scenario": ("lwr_toppra_motion",),
+    "primo.diagrams.toppra.entries": ("lwr_toppra_motion",),
 }  # fmt: skip
-
-
-def _module_of(name: str) -> str:
-    for module_name, names in SCENARIO_MODULES.items():
-        if name in names:
-            return module_name
-    raise UnknownNameError("scenario", name, scenario_names())
+SCENARIO_REGISTRY = Registry("scenario", "SCENARIOS", SCENARIO_MODULES)
 
 
 def scenario_names() -> list[str]:
     """All scenario names, sorted (no scenario module is imported)."""
-    return sorted(name for names in SCENARIO_MODULES.values() for name in names)
+    return SCENARIO_REGISTRY.names()
 
 
 def get_scenario(name: str) -> ScenarioEntry:
     """The registry entry of ``name`` (raises listing the valid names); imports its module."""
-    return importlib.import_module(_module_of(name)).SCENARIOS[name]
+    return SCENARIO_REGISTRY.get(name)
+
+
+def register_scenario(name: str, entry: ScenarioEntry) -> None:
+    """Registers a scenario defined outside primo's families (``entry.filename`` absolute)."""
+    SCENARIO_REGISTRY.register(name, entry)
 
 
 def scenario_yaml(name: str) -> Path:
-    """The path of the YAML shipped with scenario ``name`` (in its family's folder)."""
-    module = importlib.import_module(_module_of(name))
-    return Path(module.__file__).parent / module.SCENARIOS[name].filename
+    """The path of the YAML shipped with scenario ``name`` (beside its family's modules)."""
+    filename = Path(get_scenario(name).filename)
+    if filename.is_absolute():
+        return filename
+    module = importlib.import_module(SCENARIO_REGISTRY.module_of(name))
+    return Path(module.__file__).parent / filename
 
 
 def load_scenario(
@@ -92,8 +95,6 @@ def load_scenario(
         ConfigError: unknown key, wrong type or invalid value (named by its dotted key).
         UnknownNameError: unknown scenario name.
     """
-    from primo.diagrams.validation import ValidateScenario
-
     entry = get_scenario(name)
     scenario = load_config(
         entry.schema, filename=filename or scenario_yaml(name), overrides=overrides

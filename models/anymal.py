@@ -29,7 +29,7 @@ copy in the repo), edited in memory and parsed with ``Parser.AddModelsFromString
   i.e. a uniformly denser torso, as Drake's ``RigidBody.SetMass`` does (it keeps the unit
   inertia). It is applied to the URDF text, so it is the plant's *default* mass and every
   context the plant creates sees it (a controller's model with a torso mass error, e.g.
-  ``primo.diagrams.anymal.scenario``' ``controller.base_mass_error``).
+  ``primo.diagrams.anymal.schema``' ``controller.base_mass_error``).
 - **Actuators.** The URDF has no ``<transmission>``, so Drake makes no actuators; one
   :class:`JointActuator` per revolute joint is added here, in the URDF (= Drake ``q``) order
   LF, RF, LH, RH × HAA, HFE, KFE, with the URDF's ``effort`` limit (80 N·m; the URDF's
@@ -78,7 +78,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame
 
 from primo.models import sdf
-from primo.models.registry import ModelParts, register
+from primo.models.registry import ModelEntry, ModelParts
 from primo.systems.core.errors import ConfigError, ModelError
 
 PACKAGE_NAME = "example-robot-data"  # the name the URDF's package:// URIs use
@@ -498,20 +498,17 @@ def add_anymal(
     )
 
 
-register(
-    "anymal",
-    add_anymal,
-    "ANYmal B quadruped, 12 actuated joints, flat ground or 45° ramp (sec. 5.5)",
-)
-
-
 def add_anymal_ramp(plant: MultibodyPlant, **options) -> ModelParts:
     """Registry add function of ``anymal_ramp``: ANYmal standing on the two 45° surfaces."""
     return add_anymal(plant, scene="ramp", **options)
 
 
-register(
-    "anymal_ramp",
-    add_anymal_ramp,
-    "ANYmal B on the two 45° inclined contact surfaces (sec. 5.5.3)",
-)
+# This module's models: the registry (primo.models.registry.MODEL_REGISTRY) declares their names.
+MODELS = {
+    "anymal": ModelEntry(
+        add_anymal, "ANYmal B quadruped, 12 actuated joints, flat ground or 45° ramp (sec. 5.5)"
+    ),
+    "anymal_ramp": ModelEntry(
+        add_anymal_ramp, "ANYmal B on the two 45° inclined contact surfaces (sec. 5.5.3)"
+    ),
+}

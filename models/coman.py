@@ -70,7 +70,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from primo.models import sdf
-from primo.models.registry import ModelParts, register
+from primo.models.registry import ModelEntry, ModelParts
 from primo.systems.core.errors import ConfigError
 
 PELVIS_HEIGHT = 0.521  # [m] pelvis above the ground (source model pose)
@@ -307,8 +307,10 @@ def add_coman_upper(
     return ModelParts(instances={"coman": instance}, frame_names=frames, default_q=None)
 
 
-register(
-    "coman_upper",
-    add_coman_upper,
-    "COMAN humanoid upper body (3 waist + 2x4 arm joints) on a fixed pelvis (thesis Sec. 3.3)",
-)
+# This module's models: the registry (primo.models.registry.MODEL_REGISTRY) declares their names.
+MODELS = {
+    "coman_upper": ModelEntry(
+        add_coman_upper,
+        "COMAN humanoid upper body (3 waist + 2x4 arm joints) on a fixed pelvis (thesis Sec. 3.3)",
+    ),
+}

@@ -62,7 +62,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
 from primo.models import sdf
-from primo.models.registry import ModelParts, register
+from primo.models.registry import ModelEntry, ModelParts
 from primo.systems.core.errors import ModelError, UnknownNameError
 
 # Published kinematic offsets [m]: base→shoulder (A2), shoulder→elbow (A4), elbow→wrist (A6),
@@ -452,23 +452,34 @@ def dh_forward_kinematics(q: Sequence[float]) -> np.ndarray:
     return T
 
 
-def add_lwr(plant: MultibodyPlant, *, tool: bool = True, tool_shape: str = "disc") -> ModelParts:
-    """Registry add function of ``lwr``: one LWR IV+ at the world origin (instance ``lwr``).
+def add_lwr(
+    plant: MultibodyPlant,
+    *,
+    tool: bool = True,
+    tool_shape: str = "disc",
+    instance_name: str = "lwr",
+    X_WB: RigidTransform | None = None,
+) -> ModelParts:
+    """Registry add function of ``lwr``: one LWR IV+ (instance ``lwr`` at the world origin).
 
     Options: ``tool`` (add the flange tool), ``tool_shape`` ``"disc"`` or ``"ball"``
-    (:func:`add_chain`).
+    (:func:`add_chain`); ``instance_name`` and base pose ``X_WB`` (identity if None) to put
+    several arms side by side in one plant (the interference scenarios' runs).
     """
-    instance = add_lwr_arm(plant, "lwr", tool=tool, tool_shape=tool_shape)
+    instance = add_lwr_arm(plant, instance_name, X_WB, tool=tool, tool_shape=tool_shape)
     names = ("ee", "elbow", "shoulder", "tool_tip") if tool else ("ee", "elbow", "shoulder")
     return ModelParts(
-        instances={"lwr": instance},
+        instances={instance_name: instance},
         frame_names={k: (k, instance) for k in names},
         default_q=None,  # the joints' default angles (LWR_DEFAULT_Q)
         description="KUKA LWR IV+, 7 DoF, fixed base (published kinematics + identified masses)",
     )
 
 
-register("lwr", add_lwr, "KUKA LWR IV+, 7 DoF, fixed base, flange tool for table contact")
+# This module's models: the registry (primo.models.registry.MODEL_REGISTRY) declares their names.
+MODELS = {
+    "lwr": ModelEntry(add_lwr, "KUKA LWR IV+, 7 DoF, fixed base, flange tool for table contact"),
+}
 
 
 def with_names(links: Sequence[ChainLink], names: Sequence[str]) -> tuple[ChainLink, ...]:

@@ -36,7 +36,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from primo.models import sdf
 from primo.models.lwr import LWR_LINKS, ChainLink, add_chain, set_default_joint_angles, with_names
-from primo.models.registry import ModelParts, register
+from primo.models.registry import ModelEntry, ModelParts
 
 # LWR link modules (0-based indices into LWR_LINKS) of the 11 joints, base to flange.
 LWR11_MODULES = (0, 1, 2, 3, 2, 3, 2, 3, 4, 5, 6)
@@ -102,4 +102,7 @@ def add_lwr11(plant: MultibodyPlant, *, tool: bool = False) -> ModelParts:
     )
 
 
-register("lwr11", add_lwr11, "artificial 11-joint LWR-like arm (thesis Sec. 4.3, Fig. 4.2)")
+# This module's models: the registry (primo.models.registry.MODEL_REGISTRY) declares their names.
+MODELS = {
+    "lwr11": ModelEntry(add_lwr11, "artificial 11-joint LWR-like arm (thesis Sec. 4.3, Fig. 4.2)"),
+}

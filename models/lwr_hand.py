@@ -70,7 +70,7 @@ from primo.models.lwr import (
     Fingertip,
     add_lwr_arm,
 )
-from primo.models.registry import ModelParts, register
+from primo.models.registry import ModelEntry, ModelParts
 from primo.systems.core.errors import ConfigError, ModelError
 
 NUM_ARMS = 4
@@ -438,6 +438,9 @@ def filter_arm_link_collisions(plant: MultibodyPlant, scene_graph: SceneGraph) -
     return len(inspector.GetCollisionCandidates())
 
 
-register(
-    "lwr_hand", add_lwr_hand, "four LWR IV+ as a four-fingered hand around a free object (Sec. 5.4)"
-)
+# This module's models: the registry (primo.models.registry.MODEL_REGISTRY) declares their names.
+MODELS = {
+    "lwr_hand": ModelEntry(
+        add_lwr_hand, "four LWR IV+ as a four-fingered hand around a free object (Sec. 5.4)"
+    ),
+}

@@ -66,7 +66,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from primo.models import sdf
-from primo.models.registry import ModelParts, register
+from primo.models.registry import ModelEntry, ModelParts
 from primo.systems.core.errors import ConfigError, ModelError
 
 _LINK_COLORS = ((0.85, 0.45, 0.1, 1.0), (0.2, 0.45, 0.8, 1.0))
@@ -336,6 +336,9 @@ def add_planar4(
     return add_planar_chain(plant, chain, **options)
 
 
-register("planar2", add_planar2, PLANAR2.description)
-register("planar3", add_planar3, PLANAR3.description)
-register("planar4", add_planar4, planar4_chain().description)
+# This module's models: the registry (primo.models.registry.MODEL_REGISTRY) declares their names.
+MODELS = {
+    "planar2": ModelEntry(add_planar2, PLANAR2.description),
+    "planar3": ModelEntry(add_planar3, PLANAR3.description),
+    "planar4": ModelEntry(add_planar4, planar4_chain().description),
+}

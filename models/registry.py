@@ -1,10 +1,15 @@
 """The model registry: ``name → plant builder``.
 
-Each robot/scene module registers an *add function* ``add(plant, **options) -> ModelParts``
-that adds its model instances to an unfinalized ``MultibodyPlant`` and names the frames the
-experiments use. :func:`load` creates the plant (inside a ``DiagramBuilder`` with a
-``SceneGraph`` for simulation, or standalone for a controller's own model), calls the add
-function, finalizes and returns a :class:`RobotModel`.
+Each robot/scene module defines ``MODELS = {name: ModelEntry(add, description)}`` with an *add
+function* ``add(plant, **options) -> ModelParts`` that adds its model instances to an
+unfinalized ``MultibodyPlant`` and names the frames the experiments use. :data:`MODEL_REGISTRY`
+(a :class:`~primo.systems.core.registry.Registry`: the one mechanism of models, scenarios and
+experiments) declares which module defines which name. To add a robot: write
+``models/<robot>.py`` with its ``MODELS`` and add one line to :data:`MODEL_REGISTRY`.
+
+:func:`load` creates the plant (inside a ``DiagramBuilder`` with a ``SceneGraph`` for
+simulation, or standalone for a controller's own model), calls the add function, finalizes and
+returns a :class:`RobotModel`.
 
 Example::
 
@@ -28,6 +33,7 @@ from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
 
 from primo.systems.core.errors import UnknownNameError
+from primo.systems.core.registry import Registry
 
 
 @dataclass
@@ -80,37 +86,57 @@ class RobotModel:
 
 
 AddFunction = Callable[..., ModelParts]
-_REGISTRY: dict[str, tuple[AddFunction, str]] = {}
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    """A registered model: its add function and the line ``primo list`` shows.
+
+    Attributes:
+        add: ``add(plant, **options) -> ModelParts`` on an unfinalized plant.
+        description: one line for ``primo list``.
+    """
+
+    add: AddFunction
+    description: str = ""
+
+
+# Module → the models it defines in its ``MODELS`` (one line per module).
+MODEL_REGISTRY = Registry(
+    "model",
+    "MODELS",
+    {
+        "primo.models.anymal": ("anymal", "anymal_ramp"),
+        "primo.models.coman": ("coman_upper",),
+        "primo.models.lwr": ("lwr",),
+        "primo.models.lwr11": ("lwr11",),
+        "primo.models.lwr_hand": ("lwr_hand",),
+        "primo.models.planar": ("planar2", "planar3", "planar4"),
+    },
+)
 
 
 def register(name: str, add: AddFunction, description: str = "") -> None:
-    """Registers ``add(plant, **options) -> ModelParts`` under ``name``."""
-    _REGISTRY[name] = (add, description)
+    """Registers ``add(plant, **options) -> ModelParts`` as ``name`` at run time.
 
-
-def _ensure_loaded() -> None:
-    # Importing the model modules registers them; done lazily to keep `import models` cheap.
-    import primo.models.catalog  # noqa: F401
+    For robots outside primo's own modules (primo's are declared in :data:`MODEL_REGISTRY`).
+    """
+    MODEL_REGISTRY.register(name, ModelEntry(add, description))
 
 
 def names() -> list[str]:
-    """All registered model names, sorted."""
-    _ensure_loaded()
-    return sorted(_REGISTRY)
+    """All registered model names, sorted (imports no model module)."""
+    return MODEL_REGISTRY.names()
 
 
 def describe() -> dict[str, str]:
-    """``name → one-line description`` for ``primo list``."""
-    _ensure_loaded()
-    return {name: _REGISTRY[name][1] for name in sorted(_REGISTRY)}
+    """``name → one-line description`` for ``primo list`` (imports every model module)."""
+    return {name: entry.description for name, entry in MODEL_REGISTRY.items()}
 
 
 def get_add_function(name: str) -> AddFunction:
     """The add function registered as ``name`` (raises listing the valid names)."""
-    _ensure_loaded()
-    if name not in _REGISTRY:
-        raise UnknownNameError("model", name, _REGISTRY)
-    return _REGISTRY[name][0]
+    return MODEL_REGISTRY.get(name).add
 
 
 def load(
@@ -134,7 +160,8 @@ def load(
     Raises:
         UnknownNameError: ``name`` is not registered; the message lists the valid names.
     """
-    add = get_add_function(name)
+    entry = MODEL_REGISTRY.get(name)
+    add = entry.add
     if builder is not None:
         config = MultibodyPlantConfig(time_step=time_step)
         if time_step > 0:
@@ -162,5 +189,5 @@ def load(
         instances=parts.instances,
         frames=frames,
         default_q=default_q,
-        description=parts.description or _REGISTRY[name][1],
+        description=parts.description or entry.description,
     )

@@ -58,7 +58,7 @@ def hand_pidc_inputs(hand, squeeze: float = 60.0) -> dict:
 
 def anymal_feet_pidc_config(**options):
     """PidcConfig of ANYmal's four point feet (normals up), floating-base pose task, posture."""
-    from primo.systems.controllers.pidc.controller import Contact, PidcConfig
+    from primo.systems.controllers.pidc.config import Contact, PidcConfig
 
     base = dict(
         contacts=tuple(

@@ -12,19 +12,15 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from primo import models
-from primo.diagrams.anymal.scenario import (
-    LEGS,
-    BlendFromRest,
-    PushForceSource,
-    first_time_staying_below,
-    foot_normals,
-    smoothstep5,
-)
+from primo.diagrams.anymal.build import LEGS, MakeAnymalDiagram, foot_normals
+from primo.diagrams.anymal.metrics import first_time_staying_below
 from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
 from primo.diagrams.signals import log_arrays
 from primo.diagrams.simulate import RunSimulation, SimulateBuilt
 from primo.models import anymal
 from primo.systems.core.errors import ConfigError
+from primo.systems.sources.blend_from_rest import BlendFromRest, smoothstep5
+from primo.systems.sources.scheduled_force import ScheduledForceSource
 
 GRAVITY = 9.81  # [m/s²]
 
@@ -113,7 +109,7 @@ def test_push_force_source_applies_force_only_in_its_window():
     builder = DiagramBuilder()
     model = models.load("anymal", builder=builder, time_step=1e-3)
     frame = model.frame("base")
-    push = PushForceSource(model.plant, frame, [1.0, -2.0, 3.0], start=0.5, duration=0.25)
+    push = ScheduledForceSource(frame, [(0.5, 0.5 + 0.25, [1.0, -2.0, 3.0])], name="push")
     context = push.CreateDefaultContext()
     for t, expected in ((0.49, 0.0), (0.5, 1.0), (0.74, 1.0), (0.75, 0.0)):
         context.SetTime(t)
@@ -125,9 +121,9 @@ def test_push_force_source_applies_force_only_in_its_window():
         np.testing.assert_array_equal(applied.F_Bq_W.rotational(), np.zeros(3))
         np.testing.assert_array_equal(applied.F_Bq_W.translational(), push.force_at(t))
     with pytest.raises(ConfigError):
-        PushForceSource(model.plant, frame, [1.0, 0.0], start=0.0, duration=1.0)
+        ScheduledForceSource(frame, [(0.0, 1.0, [1.0, 0.0])])
     with pytest.raises(ConfigError):
-        PushForceSource(model.plant, frame, [1.0, 0.0, 0.0], start=-1.0, duration=1.0)
+        ScheduledForceSource(frame, [(-1.0, 0.0, [1.0, 0.0, 0.0])])
 
 
 def test_smoothstep5_derivatives_match_finite_differences():
@@ -323,7 +319,7 @@ def test_base_mass_error_lifts_the_standing_torso_by_the_weight_error_over_k(sta
     def settled_height_error(run):
         built, _, context, _ = run
         t, x = log_arrays(built, "state", context)
-        return float(np.mean(x[6, t >= 1.3] - built.info["p0"][2]))  # [m]
+        return float(np.mean(x[6, t >= 1.3] - built.p0[2]))  # [m]
 
     exact, wrong = (settled_height_error(standing_runs[error]) for error in (0.0, 0.2))
     _, scenario, _, metrics = standing_runs[0.2]
@@ -460,7 +456,6 @@ def test_push_horizontal_direction_sets_a_horizontal_push(direction, magnitude, 
 
     push.force's own direction (here vertical) no longer counts.
     """
-    from primo.diagrams.anymal.scenario import MakeAnymalDiagram
     from primo.diagrams.registry import load_scenario
 
     scenario = load_scenario(
@@ -475,7 +470,7 @@ def test_push_horizontal_direction_sets_a_horizontal_push(direction, magnitude, 
     built = MakeAnymalDiagram(scenario)
     push = built.diagram.GetSubsystemByName("push")
     np.testing.assert_allclose(push.force_at(scenario.push.start + 0.1), expected, atol=1e-12)
-    np.testing.assert_allclose(built.info["push_force_W"], expected, atol=1e-12)
+    np.testing.assert_allclose(built.push_force_W, expected, atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -488,7 +483,6 @@ def test_push_horizontal_direction_sets_a_horizontal_push(direction, magnitude, 
 )
 def test_bad_push_horizontal_direction_raises_naming_the_key(overrides):
     """A direction without a magnitude, of the wrong length, or zero: ConfigError."""
-    from primo.diagrams.anymal.scenario import MakeAnymalDiagram
     from primo.diagrams.registry import load_scenario
 
     scenario = load_scenario("anymal_circle", ["logger.rerun=false", *overrides])

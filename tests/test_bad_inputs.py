@@ -14,7 +14,7 @@ import pytest
 
 from primo.diagrams.cli import main
 from primo.diagrams.config import load_config
-from primo.diagrams.joint_motion.scenario import JointMotionScenario
+from primo.diagrams.joint_motion.schema import JointMotionScenario
 from primo.diagrams.registry import load_scenario, scenario_names
 from primo.diagrams.simulate import json_safe, write_json
 from primo.diagrams.validation import ValidateScenario

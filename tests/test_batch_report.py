@@ -11,6 +11,7 @@ import pytest
 
 from primo.analysis.batch import report as batch_report
 from primo.analysis.batch.compare import Comparison
+from primo.analysis.batch.report_comparison import MAX_METRICS_PER_FIGURE
 from primo.analysis.batch.suite import BatchCase, BatchSuite, Criterion
 from primo.analysis.metrics import wilson_interval
 from primo.diagrams.cli import main
@@ -231,7 +232,7 @@ def test_many_moved_metrics_are_capped_per_figure(tmp_path):
     text = batch_report.WriteBatchReport(tmp_path / "r.html", rows, comparisons, title="t")
     text = text.read_text()
     regressions = sum(not c.ok for c in comparisons)
-    cap = batch_report.MAX_METRICS_PER_FIGURE
+    cap = MAX_METRICS_PER_FIGURE
     assert regressions > cap and f"{regressions} regressions" in text
     assert f"the {cap} largest of the {regressions} regressions" in text
     assert f"the other {120 - cap} quantities that moved" in text

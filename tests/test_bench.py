@@ -8,13 +8,8 @@ import numpy as np
 import pytest
 
 from primo.analysis.bench import runner as bench
-from primo.analysis.bench.runner import (
-    cpu_model,
-    format_table,
-    machine_description,
-    openblas_kernels,
-    result_rows,
-)
+from primo.analysis.bench.runner import format_table, result_rows
+from primo.analysis.machine import cpu_model, machine_description, openblas_kernels
 from primo.diagrams.cli import main
 
 

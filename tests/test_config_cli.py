@@ -4,7 +4,7 @@ import pytest
 
 from primo.diagrams.cli import main
 from primo.diagrams.config import load_config
-from primo.diagrams.joint_motion.scenario import JointMotionScenario
+from primo.diagrams.joint_motion.schema import JointMotionScenario
 from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
 from primo.systems.core.errors import ConfigError, UnknownNameError
 

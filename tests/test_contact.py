@@ -8,26 +8,31 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 from primo import models
 from primo.systems.controllers.pidc.contact import (
     ContactError,
-    ContactNullspace,
-    ContactPoint,
-    ContactSet,
-    FullRankConstraintBasis,
-    PidcProjection,
-    actuated_mask,
-    centroid_contact_forces,
     drake_to_thesis_rows,
-    friction_cone_margins,
     grasp_matrix,
     grasp_nullspace_projector,
     partial_grasp_matrix,
-    pidc_torque,
-    pushing_contact_forces,
-    range_basis,
     relative_constraint_jacobian,
     skew,
 )
+from primo.systems.controllers.pidc.contact_forces import (
+    centroid_contact_forces,
+    friction_cone_margins,
+    pushing_contact_forces,
+)
+from primo.systems.controllers.pidc.contact_nullspace import (
+    ContactNullspace,
+    FullRankConstraintBasis,
+)
+from primo.systems.controllers.pidc.contact_set import ContactPoint, ContactSet
+from primo.systems.controllers.pidc.pidc_projection import (
+    PidcProjection,
+    actuated_mask,
+    pidc_torque,
+)
 from primo.systems.core.errors import UnknownNameError
 from primo.systems.dynamics.model_terms import ModelTerms
+from primo.systems.numerics.linalg import range_basis
 
 FEET = ("LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT")
 
@@ -720,7 +725,10 @@ def test_cholesky_kernel_equals_numpy_and_refuses_a_singular_matrix():
 
     The singular K has an exactly zero pivot (d = 1 − 1 = 0).
     """
-    from primo.systems.controllers.pidc.contact import _cholesky_lower
+    from primo.systems.numerics.compiled import CHOLESKY_PIVOT_RTOL, cholesky_lower
+
+    def _cholesky_lower(K):
+        return cholesky_lower(K, CHOLESKY_PIVOT_RTOL)
 
     rng = np.random.default_rng(3)
     A = rng.normal(size=(5, 5))
@@ -737,7 +745,8 @@ def test_householder_kernel_on_rows_that_need_no_reflection():
 
     Rows e₀, 2e₁ are already triangular; the third is general; Q is orthonormal.
     """
-    from primo.systems.controllers.pidc.contact import _householder_q, _householder_rows
+    from primo.systems.numerics.compiled import householder_q as _householder_q
+    from primo.systems.numerics.compiled import householder_rows as _householder_rows
 
     A = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.3, -0.2, 0.5, 0.7]])
     work, taus = A.copy(), np.empty(3)
@@ -756,10 +765,10 @@ def test_pidc_kernel_rank_test_is_relative_to_the_largest_pivot():
     1e-9): refused as dependent (status 2); scaled to 1, the same verdict. Well-separated rows
     pass (status 0).
     """
-    from primo.systems.controllers.pidc.contact import (
+    from primo.systems.controllers.pidc.pidc_projection import passive_array
+    from primo.systems.controllers.pidc.projection_kernels import (
         FUSED_DEPENDENT,
         FUSED_OK,
-        passive_array,
         pidc_torque_kernel,
     )
 

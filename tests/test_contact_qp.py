@@ -6,16 +6,12 @@ import numpy as np
 import pytest
 
 from primo import models
-from primo.systems.controllers.pidc.contact import (
-    ContactError,
-    ContactPoint,
-    ContactSet,
-    FullRankConstraintBasis,
-    actuated_mask,
+from primo.systems.controllers.pidc.contact import ContactError
+from primo.systems.controllers.pidc.contact_forces import (
     centroid_contact_forces,
     friction_cone_margins,
-    pidc_torque,
 )
+from primo.systems.controllers.pidc.contact_nullspace import FullRankConstraintBasis
 from primo.systems.controllers.pidc.contact_qp import (
     SOLVERS,
     ContactForceQPError,
@@ -23,6 +19,8 @@ from primo.systems.controllers.pidc.contact_qp import (
     distribute_contact_forces,
     friction_pyramid,
 )
+from primo.systems.controllers.pidc.contact_set import ContactPoint, ContactSet
+from primo.systems.controllers.pidc.pidc_projection import actuated_mask, pidc_torque
 from primo.systems.core.errors import UnknownNameError
 from primo.systems.dynamics.model_terms import ModelTerms
 

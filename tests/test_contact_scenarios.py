@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
-from primo.diagrams.contact.scenario import (
+from primo.diagrams.contact.build import (
     MakeContactDiagram,
     MakeHandDiagram,
-    hand_metrics,
-    wiping_metrics,
+    SetFingertipObjectFriction,
 )
+from primo.diagrams.contact.build_wiping import TABLE_SIZE
+from primo.diagrams.contact.control import hand_pidc_config, wiping_pidc_config
+from primo.diagrams.contact.metrics import hand_metrics, wiping_metrics
 from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
 from primo.diagrams.simulate import SimulateBuilt
 from primo.systems.core.errors import ConfigError
@@ -170,7 +172,6 @@ def test_wiping_controller_constrains_only_the_normal():
     from pydrake.multibody.tree import JacobianWrtVariable
 
     from primo import models
-    from primo.diagrams.contact.scenario import wiping_pidc_config
     from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
 
     scenario = load_scenario("lwr_wiping")
@@ -247,7 +248,7 @@ def test_wiping_ball_tool_tip_is_the_contact_point():
 
 def test_normal_force_command_ramp_and_integral():
     """NormalForceCommand: ramped f_ref; PI on f_ref − n·F_meas; clamped at 0 and at ±f_des."""
-    from primo.diagrams.contact.scenario import NormalForceCommand
+    from primo.systems.sources.normal_force_command import NormalForceCommand
 
     open_loop = NormalForceCommand(5.0, 0.2, 0.0, 0.0, 1e-3)
     context = open_loop.CreateDefaultContext()
@@ -432,11 +433,11 @@ def _hand_push(overrides=()):
 def test_hand_push_magnitude_sets_the_applied_force_norm_and_direction():
     """push.magnitude > 0: F_W = magnitude · force/‖force‖ on the object; 0: force as given."""
     built = MakeHandDiagram(_hand_push(["push.force=[1.0, -2.0, 2.0]", "push.magnitude=60.0"]))
-    source = built.info["force"]
+    source = built.force
     expected = np.array([20.0, -40.0, 40.0])  # 60 N · [1, −2, 2] / 3
     np.testing.assert_allclose(source.force_at(0.15), expected, rtol=0, atol=1e-12)
     assert np.linalg.norm(source.force_at(0.15)) == pytest.approx(60.0, abs=1e-12)  # [N]
-    np.testing.assert_array_equal(built.info["push_force_W"], source.force_at(0.15))
+    np.testing.assert_array_equal(built.push_force_W, source.force_at(0.15))
     for t in (0.0, 0.0999, 0.31, 0.4):  # outside [start, start + duration)
         np.testing.assert_array_equal(source.force_at(t), np.zeros(3))
     # The ports the plant reads: the logged force and the spatial force on the object's origin.
@@ -451,7 +452,7 @@ def test_hand_push_magnitude_sets_the_applied_force_norm_and_direction():
     np.testing.assert_allclose(applied.F_Bq_W.translational(), expected, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(applied.F_Bq_W.rotational(), np.zeros(3))
     given = MakeHandDiagram(_hand_push(["push.force=[1.0, -2.0, 2.0]"]))  # magnitude 0
-    np.testing.assert_array_equal(given.info["force"].force_at(0.15), [1.0, -2.0, 2.0])
+    np.testing.assert_array_equal(given.force.force_at(0.15), [1.0, -2.0, 2.0])
 
 
 def test_hand_push_bad_magnitude_raises_config_error_naming_the_key():
@@ -477,7 +478,7 @@ def _friction_of(built, context, names=("object", "fingertip")):
     """
     from pydrake.multibody.tree import BodyIndex
 
-    scene_graph, plant = built.info["scene_graph"], built.plant
+    scene_graph, plant = built.scene_graph, built.plant
     inspector = (
         scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
     ).inspector()
@@ -501,8 +502,6 @@ def test_hand_contact_mu_reaches_the_plant_and_not_the_controller():
     model's own 1.0. The plant reads it: μ = 0.2 lets the box slide out where μ = 1 holds it.
     """
     from pydrake.multibody.plant import CalcContactFrictionFromSurfaceProperties
-
-    from primo.diagrams.contact.scenario import SetFingertipObjectFriction, hand_pidc_config
 
     common = ["duration=0.3", "motion.lift=0.0", "motion.circle_diameter=0.0"]
     scenario = load_scenario("hand_box_circle", ["logger.rerun=false", *common, "contact_mu=0.6"])
@@ -529,7 +528,7 @@ def test_hand_contact_mu_reaches_the_plant_and_not_the_controller():
         load_scenario("hand_box_circle", ["contact_mu=-0.1"])
     assert error.value.key == "contact_mu"
     with pytest.raises(ConfigError) as error:
-        SetFingertipObjectFriction(built.plant, built.info["scene_graph"], float("nan"))
+        SetFingertipObjectFriction(built.plant, built.scene_graph, float("nan"))
     assert error.value.key == "contact_mu"
 
 
@@ -543,9 +542,7 @@ def _table_top(built) -> float:
     """Height of the simulated table's top face [m] from its collision box in the SceneGraph."""
     from pydrake.geometry import Role
 
-    from primo.diagrams.contact.scenario import TABLE_SIZE
-
-    inspector = built.info["scene_graph"].model_inspector()
+    inspector = built.scene_graph.model_inspector()
     (top,) = [
         g
         for g in inspector.GetAllGeometryIds(Role.kProximity)
@@ -566,10 +563,10 @@ def test_wiping_surface_height_error_moves_the_simulated_table_not_the_controlle
     nominal, raised = (
         MakeContactDiagram(_wiping([f"wiping.surface_height_error={e}"])) for e in (0.0, 0.004)
     )
-    assert _table_top(nominal) == pytest.approx(nominal.info["p_tool"][2], abs=1e-15)  # [m]
+    assert _table_top(nominal) == pytest.approx(nominal.p_tool[2], abs=1e-15)  # [m]
     assert _table_top(raised) - _table_top(nominal) == pytest.approx(0.004, abs=1e-15)
     np.testing.assert_allclose(
-        raised.info["p_table_top"] - nominal.info["p_table_top"], [0.0, 0.0, 0.004], atol=1e-15
+        raised.p_table_top - nominal.p_table_top, [0.0, 0.0, 0.004], atol=1e-15
     )
     torques, tool_tips = [], []
     for built in (nominal, raised):
@@ -584,7 +581,7 @@ def test_wiping_surface_height_error_moves_the_simulated_table_not_the_controlle
         torques.append(built.controller.get_torque_output_port().Eval(controller_context).copy())
     np.testing.assert_array_equal(raised.initial_q, nominal.initial_q)
     np.testing.assert_array_equal(tool_tips[0], tool_tips[1])
-    np.testing.assert_array_equal(tool_tips[0], nominal.info["p_tool"])
+    np.testing.assert_array_equal(tool_tips[0], nominal.p_tool)
     np.testing.assert_array_equal(torques[0], torques[1])
     with pytest.raises(ConfigError) as error:
         _wiping(["wiping.surface_height_error=.inf"])

@@ -6,13 +6,12 @@ from pydrake.autodiffutils import InitializeAutoDiff
 from pydrake.systems.framework import DiagramBuilder
 
 from primo import models
-from primo.systems.controllers.dynghc.controller import (
-    DynGhcController,
-    ExtendedStackOfTasks,
-    ShapingError,
-    TaskSpec,
-    coupling_matrix,
-    task_inertia_pinv,
+from primo.systems.controllers.dynghc.controller import DynGhcController
+from primo.systems.controllers.dynghc.extended_sot import ExtendedStackOfTasks, ShapingError
+from primo.systems.controllers.dynghc.prioritized import coupling_matrix
+from primo.systems.controllers.dynghc.priority_projector import (
+    PriorityMatrixError,
+    dynghc_projector,
 )
 from primo.systems.controllers.dynghc.priority_schedule import (
     ActivationRamp,
@@ -20,11 +19,9 @@ from primo.systems.controllers.dynghc.priority_schedule import (
     PriorityTransition,
     sigmoid_transition,
 )
-from primo.systems.controllers.dynghc.projectors import (
-    PriorityMatrixError,
-    augmented_nullspaces,
-    dynghc_projector,
-)
+from primo.systems.controllers.dynghc.projectors import augmented_nullspaces
+from primo.systems.controllers.dynghc.task_inertia import task_inertia_pinv
+from primo.systems.controllers.dynghc.task_spec import TaskSpec
 from primo.systems.controllers.tasks import operational_space_force
 from primo.systems.core.errors import ConfigError
 from primo.systems.core.ports import FixInput
@@ -54,7 +51,7 @@ def _context(controller, x):
 
 def _reference_torque(model, specs, x, Psi, weighting):
     """τ = h + Σ N'_i τ_i with N'_i formed by the literal Alg. 1 (dynghc_projector)."""
-    from primo.systems.controllers.dynghc.controller import make_task
+    from primo.systems.controllers.dynghc.task_spec import make_task
     from primo.systems.dynamics.model_terms import ModelTerms
 
     plant = model.plant
@@ -218,8 +215,8 @@ def test_extended_sot_full_activation_is_classical_sot_and_strict_dynghc(rng):
 @pytest.mark.parametrize("shaping", ["wrench", "acceleration"])
 def test_damped_extended_sot_is_dls_eq_2_31(rng, shaping):
     """Damping z, T = I: τ = h + Σ N_DLS,i J_iᵀ (J_i M⁻¹ J_iᵀ + z² I)⁻¹ ẍ_i (eq. 2.31, 1e-9)."""
-    from primo.systems.controllers.dynghc.controller import make_task
-    from primo.systems.controllers.dynghc.projectors import dls_nullspace
+    from primo.systems.controllers.dynghc.shaped_projectors import dls_nullspace
+    from primo.systems.controllers.dynghc.task_spec import make_task
     from primo.systems.dynamics.model_terms import ModelTerms
 
     model = models.load("planar4")
@@ -433,7 +430,7 @@ def test_each_task_kind_builds_its_term_and_default_reference():
     """
     from scipy.spatial.transform import Rotation
 
-    from primo.systems.controllers.dynghc.controller import make_task
+    from primo.systems.controllers.dynghc.task_spec import make_task
     from primo.systems.controllers.tasks import (
         CartesianOrientationTask,
         CartesianPositionTask,
@@ -638,7 +635,7 @@ def test_forest_tick_keeps_the_drake_path_for_orientation_tasks_and_names_bad_in
 
 def test_cholesky_certified_task_inertia_makes_the_eigenvalue_decision(rng):
     """The trace-bound Cholesky route certifies only full-rank G, with the same Λ bit for bit."""
-    from primo.systems.controllers.dynghc.controller import (
+    from primo.systems.controllers.dynghc.task_inertia import (
         RANK_RTOL,
         _inv_spd,
         _well_conditioned_inverse,
@@ -660,7 +657,7 @@ def test_cholesky_certified_task_inertia_makes_the_eigenvalue_decision(rng):
 @pytest.mark.parametrize("weighted", [True, False])
 def test_compiled_single_group_equals_the_lapack_route(rng, weighted):
     """DynGhcTorque's compiled strict-Ψ route equals its LAPACK route (W given) to 1e-10."""
-    from primo.systems.controllers.dynghc.projectors import DynGhcTorque
+    from primo.systems.controllers.dynghc.fast_torque import DynGhcTorque
 
     D, dims = 7, (3, 2, 7)
     kernel = DynGhcTorque(dims, D)

@@ -9,9 +9,16 @@ import json
 import numpy as np
 import pytest
 
-import primo.diagrams.soft_priority.scenario as sp
 from primo.analysis.learning import experiments as ex
-from primo.analysis.learning.loop import EXPERIMENTS, resolve_experiment, rollout_cost, run_learning
+from primo.analysis.learning.costs import rollout_cost
+from primo.analysis.learning.loop import run_learning
+from primo.analysis.learning.registry import EXPERIMENT_REGISTRY, resolve_experiment
+from primo.diagrams.soft_priority import build as spb
+from primo.diagrams.soft_priority import goal_simulation as spgs
+from primo.diagrams.soft_priority import goals as spg
+from primo.diagrams.soft_priority import run as spr
+from primo.diagrams.soft_priority import schema as spschema
+from primo.diagrams.soft_priority import scores as sps
 
 NAMES = (
     "planar3",
@@ -25,7 +32,7 @@ NAMES = (
 def test_experiments_are_registered_with_the_thesis_settings():
     """Every experiment (and its short version) resolves; K, roll-outs, episodes, trials match."""
     for name in NAMES:
-        assert name in EXPERIMENTS and f"{name}_short" in EXPERIMENTS
+        assert name in EXPERIMENT_REGISTRY and f"{name}_short" in EXPERIMENT_REGISTRY
         assert resolve_experiment(f"{name}_short").name == f"{name}_short"
     planar3 = resolve_experiment("planar3")
     assert (planar3.K, planar3.population_size(), planar3.episodes, planar3.trials) == (
@@ -63,7 +70,7 @@ def test_initial_priorities_reach_and_rest_on_most_training_goals():
     """λ_init (Table 3.1a): ≥ 2/3 of the 32 goals rest within 4 s, none fails, median d < 2 cm."""
     experiment = resolve_experiment("planar3")
     results = [
-        sp.simulate_goal(experiment.config, experiment.lam_init, goal)
+        spgs.simulate_goal(experiment.config, experiment.lam_init, goal)
         for goal in experiment.train_goals
     ]
     assert not any(r["failed"] for r in results)
@@ -76,14 +83,14 @@ def test_initial_priorities_reach_and_rest_on_most_training_goals():
 def test_cached_goal_diagram_gives_the_same_result_as_a_fresh_build():
     """simulate_goal (one diagram reused per worker) equals a freshly built run, goal by goal."""
     experiment = resolve_experiment("planar3_short")
-    scenario = sp._as_scenario(experiment.config)
+    scenario = spschema.as_scenario(experiment.config)
     lam = np.array(experiment.lam_init) * 1.1
     for goal in experiment.train_goals[:3]:
-        cached = sp.simulate_goal(experiment.config, lam, goal)
-        fresh_scenario = sp.with_goal(scenario, lam, goal)
-        built = sp.MakeSoftPriorityDiagram(fresh_scenario)
-        simulator, error = sp.run_built(built, fresh_scenario)
-        fresh = sp.goal_components(built, fresh_scenario, simulator.get_context(), error)
+        cached = spgs.simulate_goal(experiment.config, lam, goal)
+        fresh_scenario = spg.with_goal(scenario, lam, goal)
+        built = spb.MakeSoftPriorityDiagram(fresh_scenario)
+        simulator, error = spr.run_built(built, fresh_scenario)
+        fresh = sps.goal_components(built, fresh_scenario, simulator.get_context(), error)
         for key in ("d_end", "t_end", "b", "score"):
             assert cached[key] == pytest.approx(fresh[key], rel=1e-12, abs=1e-12), key
 

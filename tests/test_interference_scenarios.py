@@ -7,8 +7,10 @@ import pytest
 
 from primo.analysis.linearization import AnalyzeStability, RunLinearize
 from primo.analysis.stability_map import closed_form_A, run_stability_map
+from primo.diagrams.interference.equilibria import planar4_target_equilibrium
 from primo.diagrams.registry import get_scenario, load_scenario
 from primo.diagrams.simulate import RunSimulation, SimulateBuilt
+from primo.diagrams.validation import ValidateScenario
 from primo.systems.core.errors import ConfigError
 
 
@@ -244,24 +246,22 @@ def test_planar4_controller_mass_error_scales_only_the_controller_model():
     """m_ctrl,i = (1 + e_i) m_i in the controller's model; the simulated plant keeps m_i = 3 kg."""
     errors = [0.2, -0.2, 0.1, -0.05]
     built, _ = _planar4_built(errors)
-    (controller,) = built.info["controllers"].values()
+    (controller,) = built.controllers.values()
     ctrl_plant = controller.float_plant()
     ctrl_context = ctrl_plant.CreateDefaultContext()  # as the controller makes its own
     root = built.diagram.CreateDefaultContext()
     plant_context = built.plant.GetMyContextFromRoot(root)
-    (instance,) = built.info["instances"].values()
+    (instance,) = built.instances.values()
     for i, e in enumerate(errors):
         body = ctrl_plant.GetBodyByName(f"link{i + 1}")
         assert body.default_mass() == pytest.approx((1 + e) * 3.0, abs=1e-12)
         assert body.get_mass(ctrl_context) == pytest.approx((1 + e) * 3.0, abs=1e-12)
         true_body = built.plant.GetBodyByName(f"link{i + 1}", instance)
         assert true_body.get_mass(plant_context) == pytest.approx(3.0, abs=1e-12)
-    np.testing.assert_allclose(
-        built.info["controller_masses"], 3.0 * (1 + np.array(errors)), atol=1e-12
-    )
+    np.testing.assert_allclose(built.controller_masses, 3.0 * (1 + np.array(errors)), atol=1e-12)
     # one value: every link
     built, _ = _planar4_built([0.2])
-    (controller,) = built.info["controllers"].values()
+    (controller,) = built.controllers.values()
     masses = [
         controller.float_plant().GetBodyByName(f"link{i}").default_mass() for i in (1, 2, 3, 4)
     ]
@@ -273,8 +273,8 @@ def test_planar4_controller_mass_matrix_with_and_without_error():
     q = np.array([0.3, -0.7, 1.1, 0.4])  # [rad]
     for errors in ([], [0.0], [0.2, -0.2, 0.2, -0.2]):
         built, _ = _planar4_built(errors)
-        (controller,) = built.info["controllers"].values()
-        (instance,) = built.info["instances"].values()
+        (controller,) = built.controllers.values()
+        (instance,) = built.instances.values()
         ctrl_plant = controller.float_plant()
         ctrl_context = ctrl_plant.CreateDefaultContext()
         ctrl_plant.SetPositions(ctrl_context, q)
@@ -292,13 +292,11 @@ def test_planar4_controller_mass_matrix_with_and_without_error():
 
 def test_planar4_controller_holds_its_model_gravity_at_the_target():
     """At rest on both targets the commanded torque is the erroneous model's g(q) (1e-12 rel.)."""
-    from primo.diagrams.interference.scenario import planar4_target_equilibrium
-
     errors = [0.2, -0.2, 0.2, -0.2]
     built, scenario = _planar4_built(errors)
     q_star = planar4_target_equilibrium(scenario)
-    (controller,) = built.info["controllers"].values()
-    (instance,) = built.info["instances"].values()
+    (controller,) = built.controllers.values()
+    (instance,) = built.instances.values()
     root = built.diagram.CreateDefaultContext()
     built.plant.SetPositions(built.plant.GetMyContextFromRoot(root), instance, q_star)
     tau = controller.get_torque_output_port().Eval(controller.GetMyContextFromRoot(root))
@@ -335,8 +333,6 @@ def test_planar4_bad_controller_mass_error_raises(errors):
         get_scenario("planar4_ghc").build(scenario)
     assert raised.value.key == "controller_mass_error"
     if not np.all(np.isfinite(errors)):  # the scenario check refuses it before any build
-        from primo.diagrams.validation import ValidateScenario
-
         with pytest.raises(ConfigError, match="controller_mass_error"):
             ValidateScenario(scenario)
 

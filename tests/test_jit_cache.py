@@ -1,11 +1,11 @@
 """numba's compile cache follows every source a kernel inlines (primo.systems.numerics.jit).
 
 A copy of systems/ in a temporary folder: the PIDC diagnostics kernel
-(systems/controllers/pidc/controller.py) inlines
-``cone_margin`` from systems/controllers/pidc/contact.py. Run once (compiles, caches), run again
-(loads the
-cache), then edit ``cone_margin`` only: the kernel's result must follow the edit. Under numba's
-plain ``cache=True`` the third run returned the old margin (the cache is keyed on pidc.py).
+(systems/controllers/pidc/kernels.py) inlines
+``cone_margin`` from systems/controllers/pidc/contact_forces.py. Run once (compiles, caches), run
+again (loads the cache), then edit ``cone_margin`` only: the kernel's result must follow the edit.
+Under numba's plain ``cache=True`` the third run returned the old margin (the cache is keyed on
+pidc.py).
 """
 
 import shutil
@@ -20,14 +20,14 @@ SCRIPT = textwrap.dedent(
     import sys
     sys.path.insert(0, sys.argv[1])
     import numpy as np
-    from primo.systems.controllers.pidc.controller import _point_diagnostics_kernel
+    from primo.systems.controllers.pidc.kernels import point_diagnostics_kernel
 
     from primo.systems.numerics import jit
     assert jit.__file__.startswith(sys.argv[1]), jit.__file__
     lam = np.array([1.0, 2.0, -10.0])  # [N] pushing 10 N into a floor with normal +z
     normals = np.array([[0.0, 0.0, 1.0]])
     forces, margin, speed = np.zeros((1, 3)), np.zeros(1), np.zeros(1)
-    _point_diagnostics_kernel(
+    point_diagnostics_kernel(
         lam, normals, 0.5, np.zeros((3, 2)), np.zeros(2), np.array([0]), forces, margin, speed
     )
     print(repr(float(margin[0])), jit.cache_dir())
@@ -57,7 +57,7 @@ def test_kernel_follows_an_edit_of_an_inlined_helper(tmp_path):
     again, folder_again = _margin(tmp_path)  # the same sources: the same cache folder
     assert (again, folder_again) == (first, folder)
     assert list((source / "__pycache__" / "numba").glob("primo-*"))
-    contact = source / "controllers" / "pidc" / "contact.py"
+    contact = source / "controllers" / "pidc" / "contact_forces.py"
     text = contact.read_text()
     old = "return -fn_signed, tangential, mu * -fn_signed - tangential"
     assert old in text

@@ -25,19 +25,16 @@ from pydrake.multibody.tree import (
 )
 
 from primo import models
-from primo.diagrams.contact.scenario import FINGERTIP_POINT
+from primo.models.lwr_hand import FINGERTIP_CONTACT_OFFSET as FINGERTIP_POINT
 from primo.systems.core.errors import ModelError
-from primo.systems.dynamics.kinematic_forest import (
-    FLOATING,
-    JOINT_TYPE,
-    Q_INDEX,
-    RPY_FLOATING,
-    KinematicForest,
-    UnsupportedForestError,
+from primo.systems.dynamics.forest_kernels import (
     forest_dynamics_kernel,
     forest_points_kernel,
     free_body_pose_kernel,
 )
+from primo.systems.dynamics.forest_layout import FLOATING, JOINT_TYPE, Q_INDEX, RPY_FLOATING
+from primo.systems.dynamics.forest_topology import UnsupportedForestError
+from primo.systems.dynamics.kinematic_forest import KinematicForest
 
 RTOL = 1e-10  # relative to max(1, max|Drake|) of each compared quantity
 KV = JacobianWrtVariable.kV
@@ -589,3 +586,74 @@ def test_bench_forest_reports_both_models():
         assert row["speedup"] == pytest.approx(
             row["drake_calls_median_us"] / row["forest_kernel_median_us"], rel=1e-12
         )
+
+
+def _fixed_base_plants(rng):
+    """(name, plant) of the fixed-base models with static bodies and the tiny prismatic chain."""
+    for name in ("planar3", "coman_upper", "lwr"):
+        yield name, models.load(name).plant
+    yield "tiny", _tiny_plant(rng)[0]
+
+
+def test_gravity_jacobian_matches_autodiff_of_drake_gravity():
+    """∂g/∂q of the forest = the AutoDiffXd Jacobian of Drake's −τ_g, gravity off the z axis.
+
+    Revolute chains and the tiny prismatic-revolute-weld chain (both branches of the kernel);
+    symmetric (a Hessian). Tolerance as the module's (1e-10 relative).
+    """
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+    rng = np.random.default_rng(21)
+    for name, plant in _fixed_base_plants(rng):
+        gravity = plant.gravity_field().gravity_vector().copy()
+        try:
+            plant.mutable_gravity_field().set_gravity_vector([1.5, -2.0, -9.0])
+            forest = KinematicForest.from_plant(plant)
+            ad = plant.ToAutoDiffXd()
+            ad_context = ad.CreateDefaultContext()
+            for _ in range(3):
+                q = rng.uniform(-1.0, 1.0, plant.num_positions())
+                ad.SetPositions(ad_context, InitializeAutoDiff(q).reshape(-1))
+                expected = ExtractGradient(-ad.CalcGravityGeneralizedForces(ad_context))
+                H = forest.gravity_jacobian(q)
+                _close(H, expected, f"{name}: dg/dq")
+                _close(H, H.T, f"{name}: dg/dq symmetric")
+        finally:
+            plant.mutable_gravity_field().set_gravity_vector(gravity)
+
+
+def test_centroidal_momentum_matches_drake():
+    """A_G v = Drake's spatial momentum about the CoM, rows 3..5 = m J_com, p_WC = Drake's CoM.
+
+    Static (world-welded) bodies count in the CoM as in Drake (node 0 keeps their mass).
+    """
+    rng = np.random.default_rng(22)
+    W = JacobianWrtVariable.kV
+    for name, plant in _fixed_base_plants(rng):
+        forest = KinematicForest.from_plant(plant)
+        context = plant.CreateDefaultContext()
+        for _ in range(3):
+            q = rng.uniform(-1.0, 1.0, plant.num_positions())
+            v = rng.normal(size=plant.num_velocities())
+            plant.SetPositions(context, q)
+            plant.SetVelocities(context, v)
+            A, p_WC = forest.centroidal_momentum(q)
+            expected_p = plant.CalcCenterOfMassPositionInWorld(context)
+            momentum = plant.CalcSpatialMomentumInWorldAboutPoint(context, expected_p)
+            J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(
+                context, W, plant.world_frame(), plant.world_frame()
+            )
+            mass = plant.CalcTotalMass(context)
+            _close(p_WC, expected_p, f"{name}: p_WC")
+            _close(A @ v, np.r_[momentum.rotational(), momentum.translational()], f"{name}: A v")
+            _close(A[3:], mass * J_com, f"{name}: m J_com")
+
+
+def test_gravity_jacobian_and_centroidal_refuse_floating_bases():
+    """The fixed-base terms refuse a floating base by name (their kernels skip its rows)."""
+    forest = KinematicForest.from_plant(models.load("anymal").plant)
+    q = models.load("anymal").default_q
+    with pytest.raises(UnsupportedForestError, match="floating base"):
+        forest.gravity_jacobian(q)
+    with pytest.raises(UnsupportedForestError, match="floating base"):
+        forest.centroidal_momentum(q)

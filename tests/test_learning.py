@@ -1,4 +1,4 @@
-"""Tests of the priority-learning infrastructure (analysis.learning.loop, analysis.parallel).
+"""Tests of the priority-learning infrastructure (analysis.learning.*, analysis.parallel).
 
 Costs and scores are checked against hand-computed values; the learning loop runs a short
 CMA-ES job on the toy reaching experiment (real Drake simulations rebuilt in every worker)
@@ -17,24 +17,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from primo.analysis.learning import loop as learning
-from primo.analysis.learning.loop import (
-    ConfigError,
+from primo.analysis.learning.costs import RestDetector, improvement, rollout_cost
+from primo.analysis.learning.errors import (
     GoalDivergedError,
-    GoalResult,
     LearningError,
-    RestDetector,
     ResultsFileError,
     ResumeMismatchError,
-    evaluate_goal,
-    improvement,
-    make_cma,
-    rollout_cost,
-    run_learning,
 )
+from primo.analysis.learning.experiment import GoalResult, check_priorities
+from primo.analysis.learning.loop import _IsolatedNumpyRandom, make_cma, run_learning
+from primo.analysis.learning.rollouts import evaluate_goal
 from primo.analysis.learning.toy_goal import ToyReachConfig, make_toy_experiment
 from primo.analysis.parallel import SchedulerUnreachableError, local_cluster
-from primo.systems.core.errors import NonFiniteOutputError
+from primo.systems.core.errors import ConfigError, NonFiniteOutputError
 
 REPO = Path(__file__).resolve().parents[1]
 # A coarser plant step and fewer goals than the toy's defaults keep every job here short.
@@ -128,7 +123,7 @@ def test_cma_search_is_immune_to_outside_use_of_numpy_global_random():
     """Consuming np.random between asks (e.g. in-process simulations) leaves the search equal."""
 
     def asks(disturb):
-        rng = learning._IsolatedNumpyRandom()
+        rng = _IsolatedNumpyRandom()
         with rng.active():
             es = make_cma(fast_experiment(), 3)
         out = []
@@ -173,9 +168,9 @@ def test_check_priorities_names_the_offending_objective():
     """A negative or wrong-length λ for evaluation is rejected, naming the objective."""
     experiment = fast_experiment()
     with pytest.raises(ConfigError, match="EED"):
-        learning.check_priorities(experiment, [1.0, -0.1, 1.0])
+        check_priorities(experiment, [1.0, -0.1, 1.0])
     with pytest.raises(ConfigError, match="3 objectives"):
-        learning.check_priorities(experiment, [1.0, 1.0])
+        check_priorities(experiment, [1.0, 1.0])
 
 
 def test_unreachable_scheduler_is_a_clear_error_before_simulating(tmp_path):

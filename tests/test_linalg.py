@@ -130,3 +130,67 @@ def test_block_diag_of_object_blocks_equals_scipy():
     values = np.vectorize(lambda v: v.value() if hasattr(v, "value") else float(v))(out)
     np.testing.assert_array_equal(values, expected)
     np.testing.assert_array_equal(linalg.block_diag([A, B]), expected)
+
+
+def test_cholesky_pivot_floor_refuses_a_matrix_singular_to_roundoff():
+    """pivot_rtol refuses a pivot positive by roundoff only, on both paths; 0 accepts it."""
+    v = np.array([1.0, 2.0, 3.0])
+    A = np.outer(v, v) + np.diag([0.0, 0.0, 1e-14])  # last pivot 1e-14 ≤ 1e-12 · 9
+    linalg.cholesky(A + np.eye(3) * 1e-13)  # positive (by roundoff) without the floor
+    for X in (A + np.eye(3) * 1e-13, _autodiff_matrix(A + np.eye(3) * 1e-13)):
+        with pytest.raises(linalg.LinAlgError):
+            linalg.cholesky(X, pivot_rtol=1e-12)
+    linalg.cholesky(_spd(np.random.default_rng(0), 4), pivot_rtol=1e-12)
+
+
+def test_range_basis_float_and_autodiff_paths_agree():
+    """range_basis: the same rank, permutation and span on both paths (dependent columns)."""
+    rng = np.random.default_rng(11)
+    A = rng.normal(size=(6, 4))
+    A[:, 3] = A[:, 0] - 2.0 * A[:, 1]  # rank 3: the pivoted route
+    floats = linalg.range_basis(A)
+    objects = linalg.range_basis(_autodiff_matrix(A))
+    assert floats.rank == objects.rank == 3
+    np.testing.assert_array_equal(floats.perm, objects.perm)
+    Qf, Qo = floats.Q, _value(objects.Q)
+    np.testing.assert_allclose(Qf @ Qf.T, Qo @ Qo.T, atol=1e-12)
+    np.testing.assert_allclose(floats.pinv_apply(np.eye(6)), np.linalg.pinv(A), atol=1e-10)
+    assert linalg.pivoted_rank(np.array([3.0, 2.0, 1e-12]), 1e-9) == 2
+    with pytest.raises(linalg.LinAlgError):
+        linalg.full_column_rank_pinv(A)
+    np.testing.assert_allclose(
+        linalg.full_column_rank_pinv(A[:, :3]), np.linalg.pinv(A[:, :3]), atol=1e-12
+    )
+
+
+def test_compiled_kernels_equal_the_lapack_building_blocks():
+    """numerics.compiled's Cholesky, solves, SPD inverse and Householder QR = linalg's (1e-12)."""
+    from primo.systems.numerics import compiled
+
+    rng = np.random.default_rng(12)
+    A = _spd(rng, 6)
+    b, B = rng.normal(size=6), rng.normal(size=(6, 3))
+    L, ok = compiled.cholesky_lower(A, compiled.CHOLESKY_PIVOT_RTOL)
+    assert ok
+    np.testing.assert_allclose(L, linalg.cholesky(A), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        compiled.solve_lower(L, b), linalg.solve_triangular(L, b), rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        compiled.solve_lower_columns(L, B), linalg.solve_triangular(L, B), rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        compiled.solve_lower_t(L, b), linalg.solve_triangular(L, b, trans=True), rtol=1e-12
+    )
+    np.testing.assert_allclose(compiled.cho_solve(L, b), linalg.solve_spd(A, b), rtol=1e-12)
+    np.testing.assert_allclose(compiled.spd_inverse_from_factor(L), linalg.inv_spd(A), rtol=1e-12)
+    J = rng.normal(size=(3, 6))  # rows: Householder QR of Jᵀ
+    work, taus, d_min, d_max = compiled.qr_of_rows(J)
+    packed, tau = linalg.householder_qr(J.T)
+    np.testing.assert_allclose(taus, tau, rtol=1e-12)
+    np.testing.assert_allclose(np.triu(work.T[:3]), np.triu(packed[:3]), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(
+        compiled.householder_q(work, taus, 3), linalg.householder_q(packed, tau), atol=1e-14
+    )
+    assert d_min == np.abs(np.diag(packed)).min() and d_max == np.abs(np.diag(packed)).max()
+    assert not compiled.cholesky_lower(np.ones((2, 2)), 0.0)[1]

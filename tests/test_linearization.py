@@ -9,7 +9,7 @@ from primo.analysis.linearization import (
     LinearizeClosedLoop,
     NotAnEquilibriumError,
 )
-from primo.diagrams.joint_motion.scenario import MakeJointMotionDiagram
+from primo.diagrams.joint_motion.build import MakeJointMotionDiagram
 from primo.diagrams.registry import load_scenario
 
 

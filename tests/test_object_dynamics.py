@@ -9,16 +9,13 @@ from primo import models
 from primo.models.lwr_hand import hand_object
 from primo.systems.controllers.pidc.contact import (
     ContactError,
-    ContactNullspace,
-    ContactPoint,
-    ContactSet,
-    actuated_mask,
     drake_to_thesis_rows,
     grasp_matrix,
     partial_grasp_matrix,
-    pidc_torque,
     skew,
 )
+from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
+from primo.systems.controllers.pidc.contact_set import ContactPoint, ContactSet
 from primo.systems.controllers.pidc.object_dynamics import (
     ObjectModel,
     ObjectModelError,
@@ -38,6 +35,7 @@ from primo.systems.controllers.pidc.object_dynamics import (
     system_bias,
     system_inertia,
 )
+from primo.systems.controllers.pidc.pidc_projection import actuated_mask, pidc_torque
 from primo.systems.dynamics.model_terms import ModelTerms
 
 OBJECT_V = slice(28, 34)  # lwr_hand: the free object's velocities [ω_WO; v_WO] in Drake

@@ -1,23 +1,27 @@
-"""Objective controllers of the soft-priority mixture (systems/controllers/soft/objectives.py)."""
+"""The soft-priority objectives: the classes, their chain model and the compiled float tick."""
 
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 
 from primo import models
-from primo.systems.controllers.soft.objectives import (
-    HAVE_FAST_KERNEL,
+from primo.systems.controllers.soft.chain_model import (
     CentroidalModel,
-    EndEffectorReference,
     GravityModel,
-    ObjectiveParameters,
-    ObjectiveTerms,
     centroidal_momentum_matrix,
     gravity_torque_jacobian,
+)
+from primo.systems.controllers.soft.fast_objectives import FastObjectives
+from primo.systems.controllers.soft.mixer import soft_priority_mix
+from primo.systems.controllers.soft.objectives import (
+    EndEffectorReference,
+    ObjectiveParameters,
+    ObjectiveTerms,
     limit_barrier,
     make_objectives,
 )
-from primo.systems.core.errors import ConfigError, UnknownNameError
+from primo.systems.core.errors import ConfigError, ModelError, UnknownNameError
 from primo.systems.dynamics.model_terms import ModelTerms
 
 ALL = ["ME", "JM", "LM", "AM", "JALP", "JALD", "JVLP", "JVLD", "EEP", "EED"]
@@ -102,7 +106,6 @@ def test_centroidal_matrix_matches_drake_spatial_momentum(name, rng):
     p_WC = plant.CalcCenterOfMassPositionInWorld(context)
     h = plant.CalcSpatialMomentumInWorldAboutPoint(context, p_WC)
     np.testing.assert_allclose(A @ v, np.r_[h.rotational(), h.translational()], atol=1e-12)
-    from pydrake.multibody.tree import JacobianWrtVariable
 
     J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(
         context, JacobianWrtVariable.kV, plant.world_frame(), plant.world_frame()
@@ -232,17 +235,9 @@ def test_bad_objective_configuration_raises():
 
 
 # ----------------------------------------------------------------------------------------------
-# The compiled float fast path (FastObjectives)
+# The compiled float tick on the kinematic forest (FastObjectives)
 # ----------------------------------------------------------------------------------------------
-needs_numba = pytest.mark.skipif(
-    not HAVE_FAST_KERNEL,
-    reason="the fast kernel needs numba (optional dependency)",
-)
-
-
 def _fast_setup(name):
-    from primo.systems.controllers.soft.objectives import FastObjectives
-
     model = models.load(name)
     frame = "tip" if name == "planar3" else "ee"
     axes = "yz" if name == "planar3" else "xyz"
@@ -258,12 +253,9 @@ def _fast_setup(name):
     return model, params, FastObjectives(model.plant, ALL, params)
 
 
-@needs_numba
 @pytest.mark.parametrize("name", ["planar3", "coman_upper"])
 def test_fast_kernel_equals_objective_classes(name, rng):
     """FastObjectives gives the classes' weighted torques and Σλ‖τ‖ (1e-10), limit zones too."""
-    from primo.systems.controllers.soft.mixer import soft_priority_mix
-
     model, params, fast_objectives = _fast_setup(name)
     plant = model.plant
     context = plant.CreateDefaultContext()
@@ -285,16 +277,12 @@ def test_fast_kernel_equals_objective_classes(name, rng):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
 
 
-@needs_numba
 @pytest.mark.parametrize("objective", ALL)
 def test_fast_kernel_with_one_objective_equals_its_class(objective, rng):
     """Each objective alone: the kernel's weighted torque equals the class's (1e-10).
 
     The kernel computes M q̇ or the momenta only when an objective needs them (coman_upper).
     """
-    from primo.systems.controllers.soft.mixer import soft_priority_mix
-    from primo.systems.controllers.soft.objectives import FastObjectives
-
     model, params, _ = _fast_setup("coman_upper")
     plant = model.plant
     context = plant.CreateDefaultContext()
@@ -313,31 +301,36 @@ def test_fast_kernel_with_one_objective_equals_its_class(objective, rng):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
 
 
-@needs_numba
 @pytest.mark.parametrize("name", ["planar3", "coman_upper", "lwr", "chain"])
 def test_fast_kernel_kinematics_mass_matrix_gravity_match_drake(name, rng, chain_plant):
-    """The kernel's forward kinematics, M q̇ (JM) and g (GC) equal Drake's (1e-12 / 1e-10)."""
-    from primo.systems.controllers.soft.objectives import FastObjectives
-
+    """The kernel's M q̇ (JM), g (GC) and EE point equal Drake's (1e-10 / 1e-12)."""
     plant = chain_plant if name == "chain" else models.load(name).plant
-    kernel = FastObjectives(plant, ["JM"], ObjectiveParameters())
+    frame = (
+        plant.GetFrameByName("tip")
+        if name == "planar3"
+        else plant.get_body(BodyIndex(plant.num_bodies() - 1)).body_frame()
+    )
+    params = ObjectiveParameters(ee_frame=frame.name(), ee_point=[0.1, -0.2, 0.3], ee_kp=1.0)
+    kernel = FastObjectives(plant, ["JM", "EEP"], params)
     context = plant.CreateDefaultContext()
     nv = plant.num_velocities()
     for _ in range(4):
         x = np.r_[rng.uniform(-1.0, 1.0, nv), rng.normal(size=nv)]
         plant.SetPositionsAndVelocities(context, x)
-        for index, (R, p) in kernel.poses(x[:nv]).items():
-            X_WB = plant.EvalBodyPoseInWorld(context, plant.get_body(index))
-            np.testing.assert_allclose(R, X_WB.rotation().matrix(), atol=1e-12)
-            np.testing.assert_allclose(p, X_WB.translation(), atol=1e-12)
-        _, weighted, _ = kernel.evaluate(x, [1.0])
+        p_WP = plant.CalcPointsPositions(context, frame, [0.1, -0.2, 0.3], plant.world_frame())
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, [0.1, -0.2, 0.3], plant.world_frame(),
+            plant.world_frame(),
+        )  # fmt: skip
+        reference = EndEffectorReference(np.zeros(3), np.zeros(3), None)
+        _, weighted, _ = kernel.evaluate(x, [1.0, 1.0], reference)
+        np.testing.assert_allclose(weighted[2], J.T @ -p_WP.reshape(-1), atol=1e-12)
         np.testing.assert_allclose(
             weighted[0], -plant.CalcGravityGeneralizedForces(context), atol=1e-10
         )
         np.testing.assert_allclose(weighted[1], -plant.CalcMassMatrix(context) @ x[nv:], atol=1e-10)
 
 
-@needs_numba
 @pytest.mark.parametrize("name", ["coman_upper", "chain"])
 def test_fast_kernel_gravity_terms_in_any_direction(name, rng, chain_plant):
     """GC and ME of the kernel = Drake's −τ_g and the ME class, gravity off the z axis.
@@ -345,9 +338,6 @@ def test_fast_kernel_gravity_terms_in_any_direction(name, rng, chain_plant):
     Gravity with all three components (1e-10); LM, AM and JM along.
     A z-only gravity hides which component of the weighted COM a term reads.
     """
-    from primo.systems.controllers.soft.mixer import soft_priority_mix
-    from primo.systems.controllers.soft.objectives import FastObjectives
-
     plant = chain_plant if name == "chain" else models.load(name).plant
     gravity = plant.gravity_field().gravity_vector().copy()
     names = ["ME", "JM", "LM", "AM"]
@@ -406,12 +396,8 @@ def test_me_and_jm_gains_scale_their_torques(rng):
         make_objectives(plant, ["JM"], ObjectiveParameters(jm_gain=-1.0))
 
 
-@needs_numba
 def test_fast_kernel_rejects_unsupported_settings():
     """Operational-space EE terms or feedforward are refused (the classes handle them)."""
-    from primo.systems.controllers.soft.objectives import FastObjectives
-    from primo.systems.core.errors import ModelError
-
     plant = models.load("planar3").plant
     with pytest.raises(ModelError, match="impedance"):
         FastObjectives(plant, ["EEP"], ObjectiveParameters(ee_mode="operational_space"))

@@ -8,22 +8,17 @@ from conftest import anymal_feet_pidc_config, hand_pidc_inputs
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from primo import models
-from primo.systems.controllers.pidc.contact import (
-    ContactError,
-    ContactNullspace,
-    ContactPoint,
-    ContactSet,
-    PidcProjection,
+from primo.systems.controllers.pidc.config import Contact, PidcConfig, object_model_vector
+from primo.systems.controllers.pidc.contact import ContactError, drake_to_thesis_rows
+from primo.systems.controllers.pidc.contact_forces import (
     centroid_contact_forces,
-    drake_to_thesis_rows,
     friction_cone_margins,
 )
+from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
+from primo.systems.controllers.pidc.contact_set import ContactPoint, ContactSet
 from primo.systems.controllers.pidc.controller import (
-    Contact,
-    PidcConfig,
     ProjectedInverseDynamicsController,
     StackOfTasksContactController,
-    object_model_vector,
 )
 from primo.systems.controllers.pidc.object_dynamics import (
     ObjectModelError,
@@ -31,6 +26,7 @@ from primo.systems.controllers.pidc.object_dynamics import (
     object_jacobian,
     object_jacobian_bias,
 )
+from primo.systems.controllers.pidc.pidc_projection import PidcProjection
 from primo.systems.core.errors import ConfigError, NonFiniteInputError, UnknownNameError
 from primo.systems.dynamics.model_terms import ModelTerms
 from primo.systems.monitors.estimators import ObjectStateEstimator, fit_rigid_transform
@@ -571,9 +567,11 @@ def test_estimator_exact_on_rigid_grasp(hand):
 
 
 def _compare_fast_and_generic(controller, context):
-    fast = controller._fast_tick(context)
-    assert fast is not None  # the float fast path applies
-    generic = controller._generic_tick(context)
+    assert controller._provider.compiled, controller.model_terms_reason()
+    fast = controller._run_tick(context, controller._provider)
+    assert fast.projection == "rotated_kernel"  # the compiled float projection applies
+    generic = controller._run_tick(context, controller._generic_provider())
+    assert generic.projection == "nullspace"
     scale = max(1.0, np.abs(generic.tau).max())
     np.testing.assert_allclose(fast.tau, generic.tau, rtol=0, atol=1e-10 * scale)
     np.testing.assert_allclose(fast.u, generic.u, rtol=0, atol=1e-10 * scale)
@@ -679,7 +677,7 @@ def test_qp_force_distribution_keeps_predicted_forces_in_the_cones(hand, solver)
     (1e-9 relative; the QP only changes the internal forces). Float only: the AutoDiffXd tick
     raises ConfigError; SoT with the QP is a ConfigError.
     """
-    from primo.systems.controllers.pidc.contact import ContactNullspace
+    from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
 
     base = dict(mu=0.5, posture_kp=5.0, posture_kd=10.0)
     heuristic = ProjectedInverseDynamicsController(hand, _hand_config(**base))
@@ -877,12 +875,9 @@ def test_a_task_direction_the_contacts_fix_is_an_error_not_a_1e16_torque():
     ~1e-32, a Cholesky pivot positive by roundoff alone; the tick used to return it.
     """
     from primo import models
+    from primo.systems.controllers.pidc.config import Contact, PidcConfig
     from primo.systems.controllers.pidc.contact import ContactError
-    from primo.systems.controllers.pidc.controller import (
-        Contact,
-        PidcConfig,
-        ProjectedInverseDynamicsController,
-    )
+    from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
 
     model = models.load("lwr")
     config = PidcConfig(

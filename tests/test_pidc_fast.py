@@ -1,7 +1,7 @@
 """The compiled float kernels of the PIDC fast tick (controllers/pidc: contact, controller).
 
-The fused kernel :func:`primo.systems.controllers.pidc.contact.rotated_pidc_kernel` against the
-numpy/LAPACK kernels
+The fused kernel :func:`primo.systems.controllers.pidc.projection_kernels.rotated_pidc_kernel`
+against the numpy/LAPACK kernels
 (:class:`FullRankConstraintBasis`, :func:`pidc_torque_from_basis`), its status codes, and the
 fast tick against the generic tick for the motion modes and the bad-input errors.
 """
@@ -12,26 +12,23 @@ from conftest import anymal_feet_pidc_config, hand_pidc_inputs
 from scipy.linalg import lapack
 
 from primo import models
-from primo.systems.controllers.pidc.contact import (
+from primo.systems.controllers.pidc.config import Contact, PidcConfig
+from primo.systems.controllers.pidc.contact import ContactError
+from primo.systems.controllers.pidc.contact_nullspace import FullRankConstraintBasis
+from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
+from primo.systems.controllers.pidc.pidc_projection import pidc_torque_from_basis
+from primo.systems.controllers.pidc.projection_kernels import (
     FUSED_COUPLING,
     FUSED_DEPENDENT,
     FUSED_INERTIA,
     FUSED_NONFINITE,
     FUSED_OK,
     FUSED_TASK,
-    ContactError,
-    FullRankConstraintBasis,
-    _householder_q,
-    _householder_rows,
-    pidc_torque_from_basis,
     rotated_pidc_kernel,
 )
-from primo.systems.controllers.pidc.controller import (
-    Contact,
-    PidcConfig,
-    ProjectedInverseDynamicsController,
-)
 from primo.systems.core.errors import ConfigError, NonFiniteInputError
+from primo.systems.numerics.compiled import householder_q as _householder_q
+from primo.systems.numerics.compiled import householder_rows as _householder_rows
 
 TIPS = tuple(f"arm{i}.fingertip" for i in range(4))
 D, M_ROWS, K_TASK = 34, 12, 6
@@ -159,10 +156,22 @@ def _fix(system, context, values):
         system.GetInputPort(name).FixValue(context, np.atleast_1d(np.asarray(value, float)))
 
 
+def _fast_tick(controller, context):
+    """The tick with the controller's own (compiled, float) model-term provider."""
+    assert controller._provider.compiled, controller.model_terms_reason()
+    return controller._run_tick(context, controller._provider)
+
+
+def _generic_tick(controller, context):
+    """The same tick on pydrake's calls with the scalar-generic stages (the reference)."""
+    return controller._run_tick(context, controller._generic_provider())
+
+
 def _compare(controller, context):
-    fast = controller._fast_tick(context)
-    assert fast is not None
-    generic = controller._generic_tick(context)
+    fast = _fast_tick(controller, context)
+    assert fast.projection == "rotated_kernel"
+    generic = _generic_tick(controller, context)
+    assert generic.projection == "nullspace"
     scale = max(1.0, np.abs(generic.tau).max())
     np.testing.assert_allclose(fast.tau, generic.tau, rtol=0, atol=1e-10 * scale)
     np.testing.assert_allclose(fast.lam, generic.lam, rtol=0, atol=1e-9 * scale)
@@ -265,10 +274,10 @@ def test_fast_tick_bad_input_raises_as_generic(hand, bad):
     controller = _hand_controller(hand)
     context = controller.CreateDefaultContext()
     _fix(controller, context, hand_pidc_inputs(hand))
-    controller._fast_tick(context)  # caches the valid references (rotation, object model)
+    _fast_tick(controller, context)  # caches the valid references (rotation, object model)
     _fix(controller, context, bad)
-    generic = _error_of(controller._generic_tick, context)
-    assert _error_of(controller._fast_tick, context) == generic
+    generic = _error_of(lambda c: _generic_tick(controller, c), context)
+    assert _error_of(lambda c: _fast_tick(controller, c), context) == generic
 
 
 def _assert_same_fast_ticks(controllers, contexts, inputs):
@@ -276,7 +285,7 @@ def _assert_same_fast_ticks(controllers, contexts, inputs):
     ticks = []
     for controller, context in zip(controllers, contexts):
         _fix(controller, context, inputs)
-        ticks.append(controller._fast_tick(context))
+        ticks.append(_fast_tick(controller, context))
     scale = np.abs(ticks[1].tau).max()
     np.testing.assert_allclose(ticks[0].tau, ticks[1].tau, rtol=0, atol=1e-10 * scale)
     np.testing.assert_allclose(ticks[0].lam, ticks[1].lam, rtol=0, atol=1e-10 * scale)
@@ -292,8 +301,8 @@ def test_forest_tick_equals_drake_call_tick(hand, active):
     rng = np.random.default_rng(11)
     posture = dict(posture_kp=5.0, posture_kd=10.0)
     with_forest, drake_calls = _hand_controller(hand, **posture), _hand_controller(hand, **posture)
-    assert with_forest._forest is not None
-    drake_calls._forest = None
+    assert with_forest._provider.name == "forest", with_forest.model_terms_reason()
+    drake_calls._provider = drake_calls._provider.drake  # the forest's Drake-call delegate
     contexts = [c.CreateDefaultContext() for c in (with_forest, drake_calls)]
     for _ in range(10):
         q = hand.default_q.copy()
@@ -369,7 +378,8 @@ def test_pidc_torque_kernel_matches_lapack_basis_and_status_codes():
     Seeded random full-row-rank J_c (12 × 34, six passive coordinates) and the fully actuated
     case; status codes for non-finite input, dependent rows and rank(B) < n_u.
     """
-    from primo.systems.controllers.pidc.contact import pidc_torque_from_basis, pidc_torque_kernel
+    from primo.systems.controllers.pidc.pidc_projection import pidc_torque_from_basis
+    from primo.systems.controllers.pidc.projection_kernels import pidc_torque_kernel
 
     rng = np.random.default_rng(31)
     for passive in (PASSIVE, np.zeros(0, dtype=np.int64)):
@@ -404,7 +414,7 @@ def test_forest_tick_equals_drake_call_tick_anymal(case):
     anymal = models.load("anymal")
     config = anymal_feet_pidc_config()
     with_forest = ProjectedInverseDynamicsController(anymal, config)
-    assert with_forest._forest is not None
+    assert with_forest._provider.name == "forest", with_forest.model_terms_reason()
     rng = np.random.default_rng(13)
     nv = anymal.plant.num_velocities()
     if case == "zero_quaternion":
@@ -429,7 +439,7 @@ def test_forest_tick_equals_drake_call_tick_anymal(case):
             with_forest.get_torque_output_port().Eval(context)
         return
     drake_calls = ProjectedInverseDynamicsController(anymal, config)
-    drake_calls._forest = None
+    drake_calls._provider = drake_calls._provider.drake  # the forest's Drake-call delegate
     contexts = [c.CreateDefaultContext() for c in (with_forest, drake_calls)]
     for k in range(10):
         active = [1.0, 1.0, 1.0 if k % 2 else 0.0, 1.0]
@@ -441,7 +451,7 @@ def test_point_diagnostics_kernel_equals_an_independent_cone_margin(hand):
     """Compiled point-contact diagnostics = μ f_n − ‖n × F‖ and ‖J_c q̇‖ (1e-9 N, 1e-12 m/s).
 
     The reference is written here with the cross product (‖f_t‖ = ‖n × F‖ for a unit n), not
-    with ``contact.cone_margin``'s projection F + f_n n, so a wrong formula in the one kernel
+    with ``contact_forces.cone_margin``'s projection F + f_n n, so a wrong formula in the one kernel
     both production callers share is caught (μ × 1.1 moves a margin by ≈ 0.1 μ f_n ≫ 1e-9 N).
     Seeded random hand states (some with a lifted contact, some pulling: margins < 0).
     """
@@ -489,7 +499,7 @@ def test_point_rows_kernel_equals_numpy_formulas():
     from scipy.spatial.transform import Rotation
 
     from primo.systems.controllers.pidc.contact import skew
-    from primo.systems.controllers.pidc.controller import _point_rows_kernel
+    from primo.systems.controllers.pidc.kernels import point_rows_kernel
 
     rng = np.random.default_rng(11)
     b, nv, ov = 3, 12, 6  # object velocities [ω_O; v_O] at columns 6..11
@@ -506,7 +516,7 @@ def test_point_rows_kernel_equals_numpy_formulas():
         rng.normal(size=3),
     )
     J_in, Jdot_in = J_c.copy(), Jdot.copy()
-    status, p_WC, F_c = _point_rows_kernel(J_c, Jdot, X, offsets, index, p_WO, v, ov, True, True, f)
+    status, p_WC, F_c = point_rows_kernel(J_c, Jdot, X, offsets, index, p_WO, v, ov, True, True, f)
     assert status == 0
     p_expected = np.array([X[k, :, 3] + X[k, :, :3] @ offsets[k] for k in range(b)])
     np.testing.assert_allclose(p_WC, p_expected, atol=1e-14)
@@ -529,9 +539,9 @@ def test_point_rows_kernel_equals_numpy_formulas():
     X2[:, :, 3] = 0.0
     zero = np.zeros((b, 3))
     args = (np.zeros((3 * b, nv)), np.zeros(3 * b))
-    assert _point_rows_kernel(*args, X2, zero, index, p_WO, v, ov, False, True, f)[0] == 1
+    assert point_rows_kernel(*args, X2, zero, index, p_WO, v, ov, False, True, f)[0] == 1
     f_bad = np.array([10.0, -1.0, 30.0])
-    assert _point_rows_kernel(*args, X, offsets, index, p_WO, v, ov, False, True, f_bad)[0] == 2
+    assert point_rows_kernel(*args, X, offsets, index, p_WO, v, ov, False, True, f_bad)[0] == 2
 
 
 def test_point_diagnostics_kernel_without_a_prediction_still_reports_every_speed():
@@ -539,7 +549,7 @@ def test_point_diagnostics_kernel_without_a_prediction_still_reports_every_speed
 
     Forces and margins stay 0; speed[i] = ‖(J_c q̇)_k‖ (numpy, 1e-14) for all, not only the first.
     """
-    from primo.systems.controllers.pidc.controller import _point_diagnostics_kernel
+    from primo.systems.controllers.pidc.kernels import point_diagnostics_kernel
 
     rng = np.random.default_rng(9)
     B, nv = 4, 10
@@ -547,7 +557,7 @@ def test_point_diagnostics_kernel_without_a_prediction_still_reports_every_speed
     J_c, v = rng.normal(size=(3 * indices.size, nv)), rng.normal(size=nv)
     normals = np.tile([0.0, 0.0, 1.0], (indices.size, 1))
     forces, margin, speed = np.zeros((B, 3)), np.zeros(B), np.zeros(B)
-    violation, status = _point_diagnostics_kernel(
+    violation, status = point_diagnostics_kernel(
         np.zeros(0), normals, 0.5, J_c, v, indices, forces, margin, speed
     )
     assert (violation, status) == (False, 0)
@@ -562,18 +572,38 @@ def test_point_diagnostics_kernel_flags_a_pull_at_zero_friction():
 
     A force in the cone must push: f_n > 0.
     """
-    from primo.systems.controllers.pidc.controller import _point_diagnostics_kernel
+    from primo.systems.controllers.pidc.kernels import point_diagnostics_kernel
 
     normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     lam = np.array([0.0, 0.0, -10.0, 0.0, 0.0, 5.0])  # push 10 N; pull 5 N (F along +n)
     forces, margin, speed = np.zeros((2, 3)), np.zeros(2), np.zeros(2)
     J_c, v = np.zeros((6, 3)), np.zeros(3)
-    violation, status = _point_diagnostics_kernel(
+    violation, status = point_diagnostics_kernel(
         lam, normals, 0.0, J_c, v, np.arange(2), forces, margin, speed
     )
     assert status == 0 and violation
     np.testing.assert_array_equal(margin, [0.0, 0.0])
-    violation, _ = _point_diagnostics_kernel(
+    violation, _ = point_diagnostics_kernel(
         lam[:3], normals[:1], 0.0, J_c[:3], v, np.arange(1), forces, margin, speed
     )
     assert not violation  # the pushing one alone is inside (margin 0 at μ = 0)
+
+
+def test_model_terms_provider_is_chosen_at_construction(hand):
+    """One provider per controller, its reason recorded: forest, Drake (float) or generic."""
+    from primo.systems.controllers.pidc.controller import StackOfTasksContactController
+
+    controller = _hand_controller(hand)
+    assert controller.model_terms_reason().startswith("forest: plant is a kinematic forest")
+    assert controller.ToAutoDiffXd().model_terms_reason().startswith("drake (generic stages)")
+    qp = _hand_controller(hand, force_distribution="qp")
+    assert qp._provider.name == "drake" and "QP" in qp.model_terms_reason()
+    lwr = models.load("lwr")
+    config = PidcConfig(
+        contacts=(Contact("ee", "normal", (0.0, 0.0, 1.0)),),
+        motion="task",
+        task_frame="ee",
+        task_axes="xy",
+    )
+    assert ProjectedInverseDynamicsController(lwr, config)._provider.name == "drake_float"
+    assert StackOfTasksContactController(lwr, config)._provider.name == "drake"

@@ -9,14 +9,43 @@ import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
 from primo import models
-from primo.systems.controllers.dynghc import projectors as P
+from primo.systems.controllers.dynghc.fast_torque import DynGhcTorque, dynghc_combine
+from primo.systems.controllers.dynghc.priority_projector import (
+    PriorityMatrixError,
+    dynghc_projector,
+    priority_matrix_check,
+)
+from primo.systems.controllers.dynghc.projectors import (
+    DEFAULT_EPS,
+    augmented_nullspaces,
+    modified_qr,
+    nullspace_projector,
+    range_projector,
+    shaped_augmented_nullspaces,
+    successive_nullspaces,
+    weighted_pinv,
+)
+from primo.systems.controllers.dynghc.shaped_projectors import (
+    FloatOnlyError,
+    acceleration_shaped_task_torque,
+    dls_nullspace,
+    dls_nullspace_qr,
+    dls_nullspace_svd,
+    qr_basis,
+    shaped_projector,
+    shaped_range_projector,
+    shaped_task_torque,
+    svd_basis,
+    task_shaping_direction,
+    task_shaping_svd,
+)
 from primo.systems.core.errors import PrimoError
 from primo.systems.dynamics.model_terms import ModelTerms
 from primo.systems.numerics import linalg
 
 TOL = 1e-9  # fast path vs literal Alg. 1/2, relative to max |τ|
 EXACT = 1e-10  # two closed forms of one operator (backward-stable at these sizes)
-EPS = P.DEFAULT_EPS
+EPS = DEFAULT_EPS
 
 
 # -------------------------------------------------------------------------------------------
@@ -85,8 +114,8 @@ def test_weighted_pinv_matches_closed_form_and_penrose(rng):
     """J^{W,+} via L (J L)⁺ (B.1) equals W Jᵀ (J W Jᵀ)⁻¹ (2.4); W = I gives numpy's pinv."""
     J, W = rng.normal(size=(4, 7)), _spd(rng, 7)
     closed = W @ J.T @ np.linalg.inv(J @ W @ J.T)
-    assert _rel(P.weighted_pinv(J, W), closed) < EXACT
-    assert _rel(P.weighted_pinv(J), np.linalg.pinv(J)) < EXACT
+    assert _rel(weighted_pinv(J, W), closed) < EXACT
+    assert _rel(weighted_pinv(J), np.linalg.pinv(J)) < EXACT
 
 
 def test_weighted_pinv_rank_deficient_is_L_pinv_JL(rng):
@@ -94,7 +123,7 @@ def test_weighted_pinv_rank_deficient_is_L_pinv_JL(rng):
     J, W = rng.normal(size=(4, 6)), _spd(rng, 6)
     J[2] = J[0] - 0.5 * J[1]
     L = np.linalg.cholesky(W)
-    result = P.weighted_pinv(J, W)
+    result = weighted_pinv(J, W)
     assert np.all(np.isfinite(result))
     # rank 3 by construction: the reference cuts at 1e-10 σ₁ (σ₄ is rounding, ≈ 4e-17 σ₁, about
     # a decade below numpy's default cutoff — a CPU-dependent decision without it)
@@ -105,21 +134,21 @@ def test_range_and_nullspace_projectors_eqs_2_17_to_2_26(rng):
     """H (2.17), H^W_q̇ (2.23), H^W_τ (2.24) closed forms; idempotent; N Jᵀ = 0, H Jᵀ = Jᵀ."""
     J, W = rng.normal(size=(3, 6)), _spd(rng, 6)
     eye = np.eye(6)
-    H = P.range_projector(J)
+    H = range_projector(J)
     assert _rel(H, J.T @ np.linalg.inv(J @ J.T) @ J) < EXACT
     assert _rel(H, H.T) < EXACT
-    H_tau = P.range_projector(J, W)
-    H_qd = P.range_projector(J, W, kind="velocity")
+    H_tau = range_projector(J, W)
+    H_qd = range_projector(J, W, kind="velocity")
     G_inv = np.linalg.inv(J @ W @ J.T)
     assert _rel(H_tau, J.T @ G_inv @ J @ W) < EXACT
     assert _rel(H_qd, W @ J.T @ G_inv @ J) < EXACT
-    N_tau = P.nullspace_projector(J, W)
+    N_tau = nullspace_projector(J, W)
     assert _rel(N_tau, eye - H_tau) < EXACT
     assert _rel(N_tau @ N_tau, N_tau) < EXACT
     assert np.max(np.abs(N_tau @ J.T)) < EXACT  # eq. 2.25
     assert _rel(H_tau @ J.T, J.T) < EXACT  # eq. 2.26
-    N_qd = P.nullspace_projector(J, W, kind="velocity")
-    assert np.max(np.abs(N_qd @ P.weighted_pinv(J, W))) < EXACT  # eq. 2.25, velocity form
+    N_qd = nullspace_projector(J, W, kind="velocity")
+    assert np.max(np.abs(N_qd @ weighted_pinv(J, W))) < EXACT  # eq. 2.25, velocity form
 
 
 def test_successive_and_augmented_nullspaces(rng):
@@ -128,8 +157,8 @@ def test_successive_and_augmented_nullspaces(rng):
     Js = [rng.normal(size=(2, D)), rng.normal(size=(2, D)), rng.normal(size=(3, D))]
     M = _spd(rng, D)
     W = np.linalg.inv(M)
-    succ = P.successive_nullspaces(Js, W)
-    aug = P.augmented_nullspaces(Js, W)
+    succ = successive_nullspaces(Js, W)
+    aug = augmented_nullspaces(Js, W)
     assert _rel(succ[0], np.eye(D)) < EXACT and _rel(aug[0], np.eye(D)) < EXACT
     N1 = np.eye(D) - Js[0].T @ np.linalg.inv(Js[0] @ W @ Js[0].T) @ Js[0] @ W
     N2 = np.eye(D) - Js[1].T @ np.linalg.inv(Js[1] @ W @ Js[1].T) @ Js[1] @ W
@@ -148,10 +177,10 @@ def test_shaped_augmented_nullspaces_eq_4_24(rng):
     Js = [rng.normal(size=(3, D)), rng.normal(size=(2, D)), rng.normal(size=(2, D))]
     W = _spd(rng, D)
     eyes = [np.eye(3), np.eye(2), np.eye(2)]
-    for a, b in zip(P.shaped_augmented_nullspaces(Js, eyes, W), P.augmented_nullspaces(Js, W)):
+    for a, b in zip(shaped_augmented_nullspaces(Js, eyes, W), augmented_nullspaces(Js, W)):
         assert _rel(a, b) < EXACT
     select = [np.diag([1.0, 0.0, 1.0]), np.diag([0.0, 1.0]), np.eye(2)]
-    N = P.shaped_augmented_nullspaces(Js, select, W)[2]
+    N = shaped_augmented_nullspaces(Js, select, W)[2]
     kept = np.vstack([Js[0][[0, 2]], Js[1][[1]]])
     released = np.vstack([Js[0][[1]], Js[1][[0]]])
     assert _rel(N @ N, N) < 1e-9  # idempotent T ⇒ a proper (oblique) projector
@@ -161,7 +190,7 @@ def test_shaped_augmented_nullspaces_eq_4_24(rng):
     flat = InitializeAutoDiff(np.concatenate([J.reshape(-1) for J in Js])).reshape(-1)
     J_ad = [flat[:18].reshape(3, D), flat[18:30].reshape(2, D), flat[30:].reshape(2, D)]
     select_ad = [np.array(T, dtype=object) * J_ad[0][0, 0] ** 0 for T in select]
-    N_ad = P.shaped_augmented_nullspaces(J_ad, select_ad, W)[2]
+    N_ad = shaped_augmented_nullspaces(J_ad, select_ad, W)[2]
     N_values = np.asarray(ExtractValue(N_ad), dtype=float).reshape(N.shape)
     assert _rel(N_values, N) < 1e-12
 
@@ -174,7 +203,7 @@ def test_svd_basis_eqs_4_5_to_4_8(rng):
     """Jᵀ = V S Uᵀ (4.5), J⁺ = V S⁻¹ Uᵀ (4.7), H = V Vᵀ (4.8), incl. rank deficiency."""
     J = rng.normal(size=(4, 7))
     J[3] = J[0] + J[1]
-    b = P.svd_basis(J)
+    b = svd_basis(J)
     assert b.rank == 3
     U_r = b.U[:, : b.rank]
     assert _rel(b.V @ np.diag(b.s) @ U_r.T, J.T) < EXACT
@@ -182,19 +211,19 @@ def test_svd_basis_eqs_4_5_to_4_8(rng):
     # rank 3 by construction: σ₄ is rounding (≈ 1e-16 σ₁, a decade from numpy's default cutoff
     # 1e-15 σ₁), so the reference pinv gets a cutoff between it and σ₃ (≈ 0.1 σ₁)
     assert _rel(b.V @ np.diag(1 / b.s) @ U_r.T, np.linalg.pinv(J, rcond=1e-10)) < 1e-9
-    assert _rel(b.V @ b.V.T, P.range_projector(J)) < 1e-9
+    assert _rel(b.V @ b.V.T, range_projector(J)) < 1e-9
 
 
 def test_qr_basis_eqs_4_9_to_4_12(rng):
     """Jᵀ P = Q R (4.9), positive non-increasing diag; J⁺ = Q R⁻ᵀ Pᵀ (4.11); H = Q Qᵀ (4.12)."""
     J = rng.normal(size=(3, 6))
-    b = P.qr_basis(J)
+    b = qr_basis(J)
     assert _rel(b.Q @ b.R, J.T[:, b.perm]) < EXACT
     d = np.diag(b.R)
     assert np.all(d > 0) and np.all(np.diff(d) <= 1e-12)
     Pm = np.eye(3)[:, b.perm]  # Jᵀ Pm = Q R
     assert _rel(b.Q @ np.linalg.inv(b.R.T) @ Pm.T, np.linalg.pinv(J)) < EXACT
-    assert _rel(b.Q @ b.Q.T, P.range_projector(J)) < EXACT
+    assert _rel(b.Q @ b.Q.T, range_projector(J)) < EXACT
 
 
 def test_shaped_projector_eq_4_2(rng):
@@ -203,10 +232,10 @@ def test_shaped_projector_eq_4_2(rng):
     basis = rng.normal(size=(3, 3))
     a = np.array([1.0, 0.4, 0.0])
     T = basis @ np.diag(a) @ np.linalg.inv(basis)
-    eig = np.sort(np.linalg.eigvals(P.shaped_projector(B, T)).real)
+    eig = np.sort(np.linalg.eigvals(shaped_projector(B, T)).real)
     assert np.allclose(eig, np.sort(np.r_[a, 0, 0, 0]), atol=1e-9)
     T_idem = basis @ np.diag([1.0, 1.0, 0.0]) @ np.linalg.inv(basis)
-    H = P.shaped_projector(B, T_idem)
+    H = shaped_projector(B, T_idem)
     assert _rel(H @ H, H) < 1e-9
 
 
@@ -214,39 +243,39 @@ def test_svd_and_direction_shaping_closed_forms(rng):
     """Sec. 4.1.6: H'_SVD = V S A (SᵀS)⁻¹ Sᵀ Vᵀ = B A Bᵀ, H'_QRD = Q R Pᵀ A P (RᵀR)⁻¹ Rᵀ Qᵀ."""
     J = rng.normal(size=(3, 6))
     a = np.array([0.9, 0.3, 0.0])
-    b = P.svd_basis(J)
+    b = svd_basis(J)
     S = np.diag(b.s)
     closed = b.V @ S @ np.diag(a) @ np.linalg.inv(S.T @ S) @ S.T @ b.V.T
-    H_svd = P.shaped_range_projector(J, P.task_shaping_svd(J, a))
+    H_svd = shaped_range_projector(J, task_shaping_svd(J, a))
     assert _rel(H_svd, closed) < EXACT
-    assert _rel(H_svd, P.shaped_projector(b.V, np.diag(a))) < EXACT
-    q = P.qr_basis(J)
+    assert _rel(H_svd, shaped_projector(b.V, np.diag(a))) < EXACT
+    q = qr_basis(J)
     Pm = np.eye(3)[:, q.perm]
-    A = P.task_shaping_direction(a)
+    A = task_shaping_direction(a)
     closed_qr = q.Q @ q.R @ Pm.T @ A @ Pm @ np.linalg.inv(q.R.T @ q.R) @ q.R.T @ q.Q.T
-    assert _rel(P.shaped_range_projector(J, A), closed_qr) < EXACT
+    assert _rel(shaped_range_projector(J, A), closed_qr) < EXACT
 
 
 def test_three_interpretations_of_task_shaping_eq_4_3(rng):
     """τ = H Jᵀ T F equals Jᵀ (T F) (i), (Jᵀ T) F (ii) and H' Jᵀ F (iii); weighted (4.16) too."""
     J, F, W = rng.normal(size=(3, 6)), rng.normal(size=3), _spd(rng, 6)
-    T = P.task_shaping_svd(J, [1.0, 0.5, 0.2])
-    tau = P.shaped_task_torque(J, T, F)
+    T = task_shaping_svd(J, [1.0, 0.5, 0.2])
+    tau = shaped_task_torque(J, T, F)
     assert _rel(tau, J.T @ (T @ F)) < EXACT
-    assert _rel(tau, P.shaped_range_projector(J, T) @ (J.T @ F)) < EXACT
-    H_w = P.shaped_range_projector(J, T, W)
+    assert _rel(tau, shaped_range_projector(J, T) @ (J.T @ F)) < EXACT
+    H_w = shaped_range_projector(J, T, W)
     assert _rel(H_w, J.T @ T @ np.linalg.inv(J @ W @ J.T) @ J @ W) < EXACT  # eq. 4.16
-    assert _rel(P.shaped_task_torque(J, T, F, W), H_w @ (J.T @ F)) < EXACT
+    assert _rel(shaped_task_torque(J, T, F, W), H_w @ (J.T @ F)) < EXACT
 
 
 def test_acceleration_shaping_eqs_4_17_and_4_31(rng):
     """J M⁻¹ τ = T ẍ for eq. 4.17, and J M⁻¹ (I − H^{M⁻¹}') τ = (I − T) J M⁻¹ τ (eq. 4.31)."""
     J, M, xdd = rng.normal(size=(3, 7)), _spd(rng, 7), rng.normal(size=3)
-    T = P.task_shaping_direction([1.0, 0.3, 0.0])
+    T = task_shaping_direction([1.0, 0.3, 0.0])
     Minv = np.linalg.inv(M)
-    tau = P.acceleration_shaped_task_torque(J, M, T, xdd)
+    tau = acceleration_shaped_task_torque(J, M, T, xdd)
     assert _rel(J @ Minv @ tau, T @ xdd) < 1e-9
-    H = P.shaped_range_projector(J, T, Minv, shaping="acceleration")
+    H = shaped_range_projector(J, T, Minv, shaping="acceleration")
     assert _rel(J.T @ np.linalg.inv(J @ Minv @ J.T) @ T @ J @ Minv, H) < EXACT
     tau0 = rng.normal(size=7)
     lhs = J @ Minv @ (np.eye(7) - H) @ tau0
@@ -263,14 +292,14 @@ def test_dls_equals_shaped_projectors_eqs_2_31_4_14_4_15(rng, weighted, deficien
             J[1] = 2.0 * J[3]
         z = rng.uniform(0.05, 2.0)
         W = _spd(rng, 7) if weighted else None
-        N = P.dls_nullspace(J, z, W)
+        N = dls_nullspace(J, z, W)
         Wm = np.eye(7) if W is None else W
         # cond(J W Jᵀ + z² I) ≤ (σ_max² + z²) / z² ≈ 1e4 for z ≥ 0.05: 1e-9 leaves 3 decades
         # above the solve's rounding, and a 10 % error in N (or z² → 1.21 z²) is ≫ 1e-9
         reference = np.eye(7) - J.T @ np.linalg.solve(J @ Wm @ J.T + z**2 * np.eye(4), J @ Wm)
         assert _rel(N, reference) < 1e-9
-        assert _rel(P.dls_nullspace_svd(J, z, W), N) < 1e-9
-        assert _rel(P.dls_nullspace_qr(J, z, W), N) < 1e-9
+        assert _rel(dls_nullspace_svd(J, z, W), N) < 1e-9
+        assert _rel(dls_nullspace_qr(J, z, W), N) < 1e-9
 
 
 # -------------------------------------------------------------------------------------------
@@ -281,7 +310,7 @@ def test_modified_qr_skips_dependent_and_surplus_columns(rng):
     """Alg. 2: X[:, p] = Q R, Q orthonormal, dependent column skipped, stop at r = n rows."""
     X = rng.normal(size=(4, 7))
     X[:, 2] = X[:, 0] - 3 * X[:, 1]
-    Q, R, p, r = P.modified_qr(X, EPS)
+    Q, R, p, r = modified_qr(X, EPS)
     assert r == 4 and list(p) == [0, 1, 3, 4]
     assert _rel(Q.T @ Q, np.eye(4)) < EXACT
     assert _rel(Q @ R, X[:, p]) < EXACT
@@ -296,12 +325,11 @@ def test_dynghc_projector_matches_literal(rng):
     W = np.linalg.inv(_spd(rng, 6))
     for alpha in (rng.uniform(size=3), np.array([0.0, 1.0, 0.5]), np.array([1.0, 1.0, 0.2])):
         assert (
-            _rel(P.dynghc_projector(W, alpha, J, dims), _literal_projector(W, alpha, J, dims))
-            < EXACT
+            _rel(dynghc_projector(W, alpha, J, dims), _literal_projector(W, alpha, J, dims)) < EXACT
         )
         assert (
             _rel(
-                P.dynghc_projector(None, alpha, J, dims),
+                dynghc_projector(None, alpha, J, dims),
                 _literal_projector(np.eye(6), alpha, J, dims),
             )
             < EXACT
@@ -322,7 +350,7 @@ def test_dynghc_projector_level_sum_formula(rng):
         for hi, lo in zip(levels[:-1], levels[1:]):
             X = L.T @ J[a >= hi].T
             N = N - (hi - lo) * np.linalg.inv(L.T) @ X @ np.linalg.pinv(X) @ L.T
-        assert _rel(P.dynghc_projector(W, alpha, J, dims), N) < 1e-9
+        assert _rel(dynghc_projector(W, alpha, J, dims), N) < 1e-9
 
 
 # -------------------------------------------------------------------------------------------
@@ -351,7 +379,7 @@ def test_fast_path_takes_no_exact_route_on_full_rank_stacks(rng, D, dims):
     exact route (fallbacks = 0).
     """
     K, H = len(dims), sum(dims)
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     for trial in range(12):
         M, J, T = _spd(rng, D, 3.0), rng.normal(size=(H, D)), rng.normal(size=(D, K))
         Psi = [
@@ -383,7 +411,7 @@ def test_pivot_test_is_relative_to_the_row_norm(rng, strict):
         J = 40.0 * rng.normal(size=(10, D))
         basis, _ = np.linalg.qr(J[[0, 1, 2]].T, mode="complete")
         J[3] = J[0] - J[2] + delta * basis[:, 3]  # residual exactly δ against rows 0–2 (W = I)
-        engine = P.DynGhcTorque(dims, D)
+        engine = DynGhcTorque(dims, D)
         tau = engine(Psi, J, T)
         assert _rel(tau, _literal_tau(Psi, J, T, dims, np.eye(D))) < TOL
         assert (engine.fallbacks > 0) == exact_route, delta
@@ -396,7 +424,7 @@ def test_reused_engine_after_an_exact_group_equals_literal(rng):
     """
     D, dims = 7, [3, 3, 7]
     Psi = np.array([[0.0, 0.4, 0.1], [0.8, 0.0, 0.2], [0.9, 0.6, 0.0]])
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     M, T = _spd(rng, D), rng.normal(size=(D, 3))
     good = rng.normal(size=(13, D))
     # This Ψ's plan has three groups: rows 0–5 (for task 3), 0–2 + 6–12 (task 2), 3–12 (task 1).
@@ -414,14 +442,14 @@ def test_all_zero_psi_gives_the_sum_of_task_torques(rng):
     """Ψ = 0: every N'_i = I, τ = Σ_i τ_i (D ≠ K, so a sum over the wrong axis cannot pass)."""
     D, dims = 7, [3, 2]
     T = rng.normal(size=(D, 2))
-    tau = P.DynGhcTorque(dims, D)(np.zeros((2, 2)), rng.normal(size=(5, D)), T, M=_spd(rng, D))
+    tau = DynGhcTorque(dims, D)(np.zeros((2, 2)), rng.normal(size=(5, D)), T, M=_spd(rng, D))
     np.testing.assert_array_equal(tau, T[:, 0] + T[:, 1])
 
 
 def test_same_psi_reuses_its_plan(rng, monkeypatch):
     """Ψ unchanged (bit for bit) between ticks: the sort-order plan is not looked up again."""
     D, dims = 7, [3, 3, 7]
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     calls = []
     plan = engine._plan
     monkeypatch.setattr(engine, "_plan", lambda orders: calls.append(orders) or plan(orders))
@@ -436,7 +464,7 @@ def test_same_psi_reuses_its_plan(rng, monkeypatch):
 @pytest.mark.parametrize("shape", [(12, 7), (14, 7), (13, 6), (13, 8)])
 def test_wrong_stack_shape_is_refused_by_name(rng, shape):
     """A J_aug of the wrong size (rows or columns, fewer or more) raises, naming the sizes."""
-    engine = P.DynGhcTorque([3, 3, 7], 7)
+    engine = DynGhcTorque([3, 3, 7], 7)
     with pytest.raises(ValueError, match="expected J_aug 13×7"):
         engine(np.zeros((3, 3)), rng.normal(size=shape), rng.normal(size=(7, 3)))
 
@@ -444,7 +472,7 @@ def test_wrong_stack_shape_is_refused_by_name(rng, shape):
 @pytest.mark.parametrize("shape", [(7, 2), (7, 4), (6, 3), (8, 3)])
 def test_wrong_torques_shape_is_refused_by_name(rng, shape):
     """Task torques not D × K (fewer or more joints or tasks) raise, naming the sizes."""
-    engine = P.DynGhcTorque([3, 3, 7], 7)
+    engine = DynGhcTorque([3, 3, 7], 7)
     with pytest.raises(ValueError, match="torques 7×3"):
         engine(np.zeros((3, 3)), rng.normal(size=(13, 7)), rng.normal(size=shape))
 
@@ -453,7 +481,7 @@ def test_zero_jacobian_pinv_is_zero_of_the_transposed_shape(rng):
     """J = 0 (2 × 3): J⁺ = 0 (3 × 2), unweighted and weighted (no NaN from the empty range)."""
     J = np.zeros((2, 3))
     for W in (None, _spd(rng, 3)):
-        pinv = P.weighted_pinv(J, W)
+        pinv = weighted_pinv(J, W)
         assert pinv.shape == (3, 2)
         np.testing.assert_array_equal(pinv, 0.0)
 
@@ -479,7 +507,7 @@ def test_fast_path_rank_deficient_stacks(rng):
     """Dependent rows, duplicated tasks, more rows than joints, zero rows: finite, = literal."""
     for name, dims, J, M in _rank_deficient_cases(rng):
         K, D = len(dims), J.shape[1]
-        engine = P.DynGhcTorque(dims, D)
+        engine = DynGhcTorque(dims, D)
         for Psi in (rng.uniform(size=(K, K)), _strict_psi(range(K)), np.ones((K, K)) * 0.5):
             T = rng.normal(size=(D, K))
             tau = engine(Psi, J, T, M=M)
@@ -496,7 +524,7 @@ def test_fast_path_eps_decision_matches_alg2(rng, factor):
     J[3] = J[0] - J[2] + factor * EPS * basis[:, 3]
     Psi = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.9, 0.6, 0.0]])
     T = rng.normal(size=(D, 3))
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     tau = engine(Psi, J, T)
     assert _rel(tau, _literal_tau(Psi, J, T, dims, np.eye(D))) < TOL
     assert engine.fallbacks > 0  # the nearly dependent row was decided by the exact route
@@ -537,7 +565,7 @@ def test_fast_path_on_model_jacobians(rng, name):
         dims = [J.shape[0] for J in Js]
         J = np.vstack(Js)
         D, K = J.shape[1], len(dims)
-        engine = P.DynGhcTorque(dims, D)
+        engine = DynGhcTorque(dims, D)
         for Psi in (rng.uniform(size=(K, K)), _strict_psi([0, 1, 2]), _strict_psi([1, 0, 2])):
             T = rng.normal(size=(D, K)) * 10.0
             tau = engine(Psi, Js, list(T.T), M=M)
@@ -554,12 +582,12 @@ def test_strict_psi_is_dynamically_consistent_sot(rng):
     M, Js = _model_problem("lwr", rng)
     dims = [J.shape[0] for J in Js]
     Minv = np.linalg.inv(M)
-    engine = P.DynGhcTorque(dims, 7)
+    engine = DynGhcTorque(dims, 7)
     for order in ([0, 1, 2], [1, 0, 2], [2, 0, 1]):
         Psi = _strict_psi(order)
         T = rng.normal(size=(7, 3)) * 10
         stack = [Js[k] for k in order]
-        N_aug = P.augmented_nullspaces(stack, Minv)
+        N_aug = augmented_nullspaces(stack, Minv)
         sot = sum(N_aug[level] @ T[:, task] for level, task in enumerate(order))
         assert _rel(engine(Psi, Js, T, M=M), sot) < TOL
         for level, task in enumerate(order):
@@ -585,7 +613,7 @@ def test_two_task_closed_form_eq_4_33(rng):
         Psi = np.array([[0.0, a_ab], [a_ba, 0.0]])
         T = np.column_stack([JA.T @ FA, JB.T @ FB])
         kwargs = {"M": M} if weighting == "M" else {}
-        assert _rel(P.dynghc_combine(Psi, [JA, JB], T, **kwargs), expected) < TOL
+        assert _rel(dynghc_combine(Psi, [JA, JB], T, **kwargs), expected) < TOL
 
 
 def test_alpha_ii_one_removes_task(rng):
@@ -597,7 +625,7 @@ def test_alpha_ii_one_removes_task(rng):
     Psi[1, 1] = 1.0
     T = rng.normal(size=(D, 4))
     T[:, 1] = J[3:6].T @ F
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     T_only = np.zeros((D, 4))
     T_only[:, 1] = T[:, 1]
     assert np.max(np.abs(engine(Psi, J, T_only, M=M))) < 1e-9 * np.max(np.abs(T[:, 1]))
@@ -605,7 +633,7 @@ def test_alpha_ii_one_removes_task(rng):
     Psi[1, 1] = 1.0
     keep = [0, 2, 3]
     rows = np.r_[0:3, 6:15]
-    reduced = P.DynGhcTorque([3, 2, 7], D)(Psi[np.ix_(keep, keep)], J[rows], T[:, keep], M=M)
+    reduced = DynGhcTorque([3, 2, 7], D)(Psi[np.ix_(keep, keep)], J[rows], T[:, keep], M=M)
     assert _rel(engine(Psi, J, T, M=M), reduced) < TOL
 
 
@@ -615,7 +643,7 @@ def test_tau_is_continuous_in_psi_across_a_sort_order_change(rng):
     J, M, T = rng.normal(size=(16, D)), _spd(rng, D), rng.normal(size=(D, 4))
     Psi = rng.uniform(0.1, 0.9, size=(4, 4))
     c = Psi[0, 2]
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
 
     def tau(alpha):
         Psi_a = Psi.copy()
@@ -644,8 +672,8 @@ def test_identity_weighting_is_ghc(rng):
         index = np.argsort(-a, kind="stable")
         Q, _ = np.linalg.qr(J[index].T)
         expected += (np.eye(D) - Q @ np.diag(a[index]) @ Q.T) @ T[:, i]
-    assert _rel(P.dynghc_combine(Psi, np.split(J, [2, 5]), T), expected) < TOL
-    assert _rel(P.dynghc_combine(Psi, np.split(J, [2, 5]), T, W=np.eye(D)), expected) < TOL
+    assert _rel(dynghc_combine(Psi, np.split(J, [2, 5]), T), expected) < TOL
+    assert _rel(dynghc_combine(Psi, np.split(J, [2, 5]), T, W=np.eye(D)), expected) < TOL
 
 
 def test_equal_soft_alpha_is_weighted_mixture(rng):
@@ -654,7 +682,7 @@ def test_equal_soft_alpha_is_weighted_mixture(rng):
     J, M, T = rng.normal(size=(13, D)), _spd(rng, D), rng.normal(size=(D, 3))
     a = np.array([0.2, 0.5, 0.9])
     Psi = np.repeat(a[:, None], 3, axis=1)
-    tau = P.DynGhcTorque(dims, D)(Psi, J, T, M=M)
+    tau = DynGhcTorque(dims, D)(Psi, J, T, M=M)
     assert _rel(tau, T @ (1.0 - a)) < TOL
 
 
@@ -663,13 +691,13 @@ def test_plan_cache_is_consistent(rng):
     D, dims = 7, [3, 3, 7]
     J, M, T = rng.normal(size=(13, D)), _spd(rng, D), rng.normal(size=(D, 3))
     Psis = [rng.uniform(size=(3, 3)) for _ in range(3)] + [_strict_psi([2, 0, 1])]
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     first = [engine(Psi, J, T, M=M) for Psi in Psis]
     again = [engine(Psi, J, T, M=M) for Psi in Psis[::-1]][::-1]
     J_copy, T_copy = J.copy(), T.copy()
     for a, b, Psi in zip(first, again, Psis):
         assert np.array_equal(a, b)
-        assert np.array_equal(a, P.DynGhcTorque(dims, D)(Psi, J, T, M=M))
+        assert np.array_equal(a, DynGhcTorque(dims, D)(Psi, J, T, M=M))
     assert np.array_equal(J, J_copy) and np.array_equal(T, T_copy)  # inputs untouched
 
 
@@ -686,22 +714,22 @@ def test_plan_cache_is_consistent(rng):
 )
 def test_bad_priority_matrix_raises(Psi, index):
     """Wrong shape, entries outside [0, 1] or NaN raise PriorityMatrixError naming the entry."""
-    engine = P.DynGhcTorque([2, 2], 4)
-    with pytest.raises(P.PriorityMatrixError) as info:
+    engine = DynGhcTorque([2, 2], 4)
+    with pytest.raises(PriorityMatrixError) as info:
         engine(Psi, np.ones((4, 4)), np.ones((4, 2)))
     assert isinstance(info.value, PrimoError) and isinstance(info.value, ValueError)
     assert info.value.index == index
     if index is not None:
         assert f"Psi[{index[0]}, {index[1]}]" in str(info.value)
         assert "(alpha_{%d,%d}; 1 bad entry)" % index in str(info.value)
-    with pytest.raises(P.PriorityMatrixError):
-        P.priority_matrix_check(Psi, 2)
+    with pytest.raises(PriorityMatrixError):
+        priority_matrix_check(Psi, 2)
 
 
 def test_bad_priority_matrix_counts_its_bad_entries():
     """The message counts the bad entries (first one named): "3 bad entries"."""
-    with pytest.raises(P.PriorityMatrixError, match=r"Psi\[0, 1\] = 2.0 .*; 3 bad entries\)"):
-        P.priority_matrix_check(np.array([[0.0, 2.0], [-1.0, np.inf]]), 2)
+    with pytest.raises(PriorityMatrixError, match=r"Psi\[0, 1\] = 2.0 .*; 3 bad entries\)"):
+        priority_matrix_check(np.array([[0.0, 2.0], [-1.0, np.inf]]), 2)
 
 
 # -------------------------------------------------------------------------------------------
@@ -727,7 +755,7 @@ def _autodiff_problem(rng):
 def test_autodiff_path_values_and_derivatives(rng):
     """The AutoDiffXd path equals the float fast path (1e-12) and central differences (1e-6)."""
     dims, D, Psi, inputs = _autodiff_problem(rng)
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     x0 = np.array([0.1, -0.2])
     x_ad = InitializeAutoDiff(x0).reshape(-1)
     M, J, T = inputs(x_ad)
@@ -753,7 +781,7 @@ def test_autodiff_priority_derivative(rng):
     dims, D, Psi, inputs = _autodiff_problem(rng)
     M, J, T = inputs(np.zeros(2))
     Psi_ad = InitializeAutoDiff(Psi.reshape(-1)).reshape(3, 3)
-    engine = P.DynGhcTorque(dims, D)
+    engine = DynGhcTorque(dims, D)
     grad = ExtractGradient(engine(Psi_ad, J, T, M=M))
     h = 1e-6
     for k in (1, 3, 7):
@@ -773,24 +801,24 @@ def test_autodiff_generic_projectors_match_float(rng):
     def val(X):
         return np.asarray(ExtractValue(X), dtype=float).reshape(np.shape(X))
 
-    assert _rel(val(P.weighted_pinv(J_ad, W_ad)), P.weighted_pinv(J, W)) < 1e-12
-    assert _rel(val(P.nullspace_projector(J_ad, W_ad)), P.nullspace_projector(J, W)) < 1e-12
-    assert _rel(val(P.dls_nullspace(J_ad, 0.3, W_ad)), P.dls_nullspace(J, 0.3, W)) < 1e-12
-    aug_ad = P.augmented_nullspaces([J_ad[:1], J_ad[1:]], W_ad)
-    assert _rel(val(aug_ad[1]), P.augmented_nullspaces([J[:1], J[1:]], W)[1]) < 1e-12
-    Q_ad, R_ad, p_ad, r_ad = P.modified_qr(J_ad.T)
-    Q, R, p, r = P.modified_qr(J.T)
+    assert _rel(val(weighted_pinv(J_ad, W_ad)), weighted_pinv(J, W)) < 1e-12
+    assert _rel(val(nullspace_projector(J_ad, W_ad)), nullspace_projector(J, W)) < 1e-12
+    assert _rel(val(dls_nullspace(J_ad, 0.3, W_ad)), dls_nullspace(J, 0.3, W)) < 1e-12
+    aug_ad = augmented_nullspaces([J_ad[:1], J_ad[1:]], W_ad)
+    assert _rel(val(aug_ad[1]), augmented_nullspaces([J[:1], J[1:]], W)[1]) < 1e-12
+    Q_ad, R_ad, p_ad, r_ad = modified_qr(J_ad.T)
+    Q, R, p, r = modified_qr(J.T)
     assert r_ad == r and list(p_ad) == list(p) and _rel(val(Q_ad), Q) < 1e-12
     assert _rel(val(R_ad), R) < 1e-12 and not np.tril(val(R_ad), -1).any()  # zeros below
-    with pytest.raises(P.FloatOnlyError):
-        P.svd_basis(J_ad)
+    with pytest.raises(FloatOnlyError):
+        svd_basis(J_ad)
 
 
 def test_non_positive_definite_inertia_raises(rng):
     """An indefinite M raises LinAlgError instead of returning NaN torques."""
     M = -np.eye(4)
     with pytest.raises(linalg.LinAlgError):
-        P.DynGhcTorque([2, 2], 4)(
+        DynGhcTorque([2, 2], 4)(
             np.array([[0.0, 0.5], [0.5, 0.0]]),
             rng.normal(size=(4, 4)),
             rng.normal(size=(4, 2)),
@@ -805,8 +833,8 @@ def test_torque_and_velocity_range_projectors_are_transposes(rng):
     """
     J, W = rng.normal(size=(2, 5)), _spd(rng, 5)
     pinv = W @ J.T @ np.linalg.inv(J @ W @ J.T)
-    torque = P.range_projector(J, W, kind="torque")
-    velocity = P.range_projector(J, W, kind="velocity")
+    torque = range_projector(J, W, kind="torque")
+    velocity = range_projector(J, W, kind="velocity")
     assert _rel(torque, J.T @ pinv.T) < EXACT and _rel(velocity, pinv @ J) < EXACT
     assert np.abs(torque - velocity).max() > 0.1
 
@@ -814,7 +842,7 @@ def test_torque_and_velocity_range_projectors_are_transposes(rng):
 def test_single_jacobian_stack_has_only_the_identity(rng):
     """One task: the (shaped) augmented nullspaces are [I] (nothing above it)."""
     J = rng.normal(size=(2, 4))
-    for result in (P.augmented_nullspaces([J]), P.shaped_augmented_nullspaces([J], [np.eye(2)])):
+    for result in (augmented_nullspaces([J]), shaped_augmented_nullspaces([J], [np.eye(2)])):
         assert len(result) == 1
         np.testing.assert_array_equal(result[0], np.eye(4))
 
@@ -823,7 +851,7 @@ def test_qr_basis_has_a_positive_diagonal_at_any_scale(rng):
     """R_jj > 0 (the thesis' sign convention) for entries of scale 0.01 as well as 100."""
     for scale in (0.01, 100.0):
         J = scale * rng.normal(size=(3, 6))
-        basis = P.qr_basis(J)
+        basis = qr_basis(J)
         R = np.asarray(basis.R)
         assert np.all(np.diag(R)[: basis.rank] > 0), scale
 
@@ -836,4 +864,4 @@ def test_unknown_projector_kind_is_refused(rng):
     J = rng.normal(size=(2, 4))
     for kind in ("acceleration", "wrench"):
         with pytest.raises(ValueError, match=repr(kind)):
-            P.range_projector(J, kind=kind)
+            range_projector(J, kind=kind)

@@ -97,18 +97,44 @@ def test_eq_2_12_loop_on_every_fixed_base_model(name):
     np.testing.assert_allclose(data[:nq] - q0[:, None], expected, atol=0.03 * np.abs(e0).max())
 
 
-def test_the_registry_lists_exactly_the_scenarios_each_module_registers():
-    """SCENARIO_MODULES names each module's scenarios; they equal its SCENARIOS keys."""
+@pytest.mark.parametrize("registry_path", [
+    "primo.models.registry:MODEL_REGISTRY",
+    "primo.diagrams.registry:SCENARIO_REGISTRY",
+    "primo.analysis.learning.registry:EXPERIMENT_REGISTRY",
+])  # fmt: skip
+def test_each_registry_declares_exactly_what_its_modules_define(registry_path):
+    """Models, scenarios, experiments: one mechanism; declared names = each module's table."""
     import importlib
 
-    from primo.diagrams.registry import SCENARIO_MODULES, get_scenario, scenario_names
-
-    for module_name, names in SCENARIO_MODULES.items():
-        module = importlib.import_module(module_name)
-        assert sorted(module.SCENARIOS) == sorted(names), module_name
+    module_name, attribute = registry_path.split(":")
+    registry = getattr(importlib.import_module(module_name), attribute)
+    assert registry.mismatches() == []
+    for module_name, names in registry.modules.items():
+        table = getattr(importlib.import_module(module_name), registry.table_name)
         for name in names:
-            assert get_scenario(name) is module.SCENARIOS[name]
-    assert len(scenario_names()) == len(set(scenario_names()))
+            assert registry.get(name) is table[name]
+    assert len(registry.names()) == len(set(registry.names())) > 0
+
+
+def test_a_registry_reports_undeclared_and_missing_names_and_takes_run_time_entries():
+    """Registry.mismatches names both directions; register() adds, refuses a taken name."""
+    from primo.systems.core.errors import UnknownNameError
+    from primo.systems.core.registry import Registry, RegistryError
+
+    registry = Registry("model", "MODELS", {"primo.models.lwr": ("lwr", "no_such_arm")})
+    assert registry.mismatches() == ["primo.models.lwr does not define model 'no_such_arm'"]
+    assert Registry("model", "MODELS", {"primo.models.planar": ("planar2",)}).mismatches() == [
+        "primo.models.planar defines undeclared model 'planar3'",
+        "primo.models.planar defines undeclared model 'planar4'",
+    ]
+    with pytest.raises(RegistryError, match="no_such_arm"):
+        registry.get("no_such_arm")
+    with pytest.raises(UnknownNameError, match="lwr"):
+        registry.get("lwr12")
+    registry.register("mine", object)
+    assert registry.get("mine") is object and registry.names() == ["lwr", "mine", "no_such_arm"]
+    with pytest.raises(RegistryError, match="already registered"):
+        registry.register("lwr", object)
 
 
 def test_listing_scenarios_imports_no_scenario_module():

@@ -64,7 +64,7 @@ def test_hand_runs_with_encoder_noise_and_a_model_error(tmp_path, capsys):
     The controller's object model is the true one + 1.5 kg (inertia × 2); noise changes the
     run reproducibly (same seed → same metrics).
     """
-    from primo.diagrams.contact.scenario import MakeHandDiagram
+    from primo.diagrams.contact.build import MakeHandDiagram
     from primo.diagrams.registry import load_scenario
 
     scenario = load_scenario(

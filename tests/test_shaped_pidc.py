@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 
 from primo import models
-from primo.systems.controllers.dynghc.controller import DynGhcController, TaskSpec, make_task
-from primo.systems.controllers.pidc.contact import FUSED_OK, passive_array, rotated_pidc_kernel
-from primo.systems.controllers.pidc.controller import (
-    Contact,
-    PidcConfig,
-    ProjectedInverseDynamicsController,
-)
+from primo.systems.controllers.dynghc.controller import DynGhcController
+from primo.systems.controllers.dynghc.task_spec import TaskSpec, make_task
+from primo.systems.controllers.pidc.config import Contact, PidcConfig
+from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
+from primo.systems.controllers.pidc.pidc_projection import passive_array
+from primo.systems.controllers.pidc.projection_kernels import FUSED_OK, rotated_pidc_kernel
 from primo.systems.controllers.pidc.shaped_pidc import (
     ShapedPidcTorque,
     TaskAcceleration,

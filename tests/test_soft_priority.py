@@ -286,6 +286,37 @@ def test_controller_falls_back_to_the_classes_where_the_kernel_refuses(rng):
     np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize(
+    "name, frame, axes", [("planar3", "tip", "yz"), ("coman_upper", "ee", "xyz")]
+)
+def test_scenario_models_use_the_compiled_kernel(name, frame, axes, rng):
+    """The soft-priority scenarios' models take the compiled tick on the kinematic forest.
+
+    (A forest refusal would fall back to the classes silently, several times slower.) The
+    float controller's torque equals the classes' g + Σ λ_i τ_i (1e-10).
+    """
+    model = models.load(name)
+    plant = model.plant
+    params = ObjectiveParameters(ee_frame=model.frame(frame).name(), ee_axes=axes)
+    controller = SoftPriorityController(plant, NAMES, LAMBDA, params)
+    assert controller.uses_fast_kernel()
+    context = controller.CreateDefaultContext()
+    nv = plant.num_velocities()
+    x = np.r_[model.default_q + rng.uniform(-0.3, 0.3, nv), rng.normal(size=nv)]
+    m = len(axes)
+    reference = EndEffectorReference(*(rng.normal(0.0, 0.3, m) for _ in range(2)), np.zeros(m))
+    FixInput(controller.get_state_input_port(), context, x)
+    for port, value in zip(("position", "velocity", "acceleration"), vars(reference).values()):
+        FixInput(controller.GetInputPort(f"ee_{port}_desired"), context, value)
+    tau = controller.get_torque_output_port().Eval(context)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(plant_context, x)
+    tick = ObjectiveTerms(ModelTerms(plant, plant_context), reference)
+    torques = [o.torque(tick) for o in make_objectives(plant, NAMES, params)]
+    expected = torques[0] + sum(w * t for w, t in zip(LAMBDA, torques[1:]))
+    np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-10)
+
+
 def test_zero_priorities_are_allowed_on_the_port(rng):
     """λ_i = 0 switches an objective off (≥ 0 is the rule): the torque is then GC alone."""
     plant, controller = _controller()

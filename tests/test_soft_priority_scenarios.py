@@ -5,9 +5,16 @@ import json
 import numpy as np
 import pytest
 
-import primo.diagrams.soft_priority.scenario as sp
 from primo.diagrams.registry import load_scenario, scenario_names
+from primo.diagrams.soft_priority import build as spb
+from primo.diagrams.soft_priority import goal_simulation as spgs
+from primo.diagrams.soft_priority import goals as spg
+from primo.diagrams.soft_priority import run as spr
+from primo.diagrams.soft_priority import schema as spschema
+from primo.diagrams.soft_priority import scores as sps
+from primo.diagrams.soft_priority import switching as spw
 from primo.systems.core.errors import ConfigError, UnknownNameError
+from primo.systems.monitors.stop_rules import StopOutcome
 
 SCENARIOS = ("planar3_reaching", "coman_force", "coman_tracking", "coman_switching")
 
@@ -31,7 +38,7 @@ def test_scenarios_are_registered_and_load():
 def test_goal_sets_sizes_targets_and_configurations():
     """32 training / 48 test goals: targets in the disc, 2³ displacements, disjoint sets."""
     scenario = load_scenario("planar3_reaching")
-    train, test = sp.planar3_training_goals(scenario), sp.planar3_test_goals(scenario)
+    train, test = spg.planar3_training_goals(scenario), spg.planar3_test_goals(scenario)
     assert len(train) == 32 and len(test) == 48
     for goals, n_targets in ((train, 4), (test, 6)):
         targets = {tuple(np.round(g["target"], 12)) for g in goals}
@@ -49,9 +56,9 @@ def test_goal_sets_sizes_targets_and_configurations():
 def test_planar3_goal_simulation_returns_components():
     """A short planar3 goal simulation returns finite d_end, t_end, b and the eq. 3.4 score."""
     scenario = load_scenario("planar3_reaching", ["duration=0.4"])
-    goal = sp.planar3_training_goals(scenario)[5]
-    result = sp.simulate_planar3_goal(
-        sp.scenario_to_dict(scenario), scenario.controller.priorities, goal
+    goal = spg.planar3_training_goals(scenario)[5]
+    result = spgs.simulate_planar3_goal(
+        spschema.scenario_to_dict(scenario), scenario.controller.priorities, goal
     )
     assert not result["failed"], result["reason"]
     assert result["t_end"] == pytest.approx(0.4)
@@ -69,7 +76,7 @@ def test_goal_simulation_reports_failures_without_raising():
     scenario = load_scenario("planar3_reaching", ["duration=0.5", "time_step=0.001"])
     lam = np.array(scenario.controller.priorities)
     lam[-2] = 3000.0  # a very stiff EE spring: the velocity limit is violated at once
-    result = sp.simulate_goal(scenario, lam, sp.planar3_training_goals(scenario)[0])
+    result = spgs.simulate_goal(scenario, lam, spg.planar3_training_goals(scenario)[0])
     assert result["failed"] and "velocity limit" in result["reason"]
     assert result["score"] == pytest.approx(-(15 * 2.0 + 4.0 + 0.005 * 80.0))
     # stopped at the first step (one sample): the components are the worst values, not NaN
@@ -77,30 +84,47 @@ def test_goal_simulation_reports_failures_without_raising():
     assert not result["converged"] and not result["at_rest"]
     lam[:] = 1e308  # the weighted sum overflows: a non-finite torque (limits not checked)
     scenario.stop_on_limits = False
-    result = sp.simulate_goal(scenario, lam, sp.planar3_training_goals(scenario)[0])
+    result = spgs.simulate_goal(scenario, lam, spg.planar3_training_goals(scenario)[0])
     assert result["failed"] and "non-finite" in result["reason"].lower()
+
+
+def test_stop_rules_keep_their_verdict_in_the_context():
+    """One built diagram, two contexts: the failed run's verdict stays in its own context."""
+    scenario = load_scenario("planar3_reaching", ["duration=0.5", "time_step=0.001"])
+    lam = np.array(scenario.controller.priorities)
+    lam[-2] = 3000.0  # a very stiff EE spring: the velocity limit is violated at once
+    scenario = spg.with_goal(scenario, lam, spg.planar3_training_goals(scenario)[0])
+    built = spb.MakeSoftPriorityDiagram(scenario, log_signals=("state", "torque"))
+    simulator, error = spr.run_built(built, scenario)
+    monitor = built.stop_rules
+    verdict = monitor.outcome(monitor.GetMyContextFromRoot(simulator.get_context()))
+    assert not error and verdict.failed and "velocity limit" in verdict.reason
+    port = monitor.get_outcome_output_port()
+    assert port.Eval(monitor.GetMyContextFromRoot(simulator.get_context())) == verdict
+    fresh = monitor.GetMyContextFromRoot(built.diagram.CreateDefaultContext())
+    assert monitor.outcome(fresh) == StopOutcome()  # nothing kept on the system object
 
 
 def test_invalid_configuration_raises_before_simulating():
     """A negative λ, an unknown objective or goal key raises before any simulation."""
     scenario = load_scenario("planar3_reaching")
     with pytest.raises(ConfigError):
-        sp.simulate_goal(scenario, scenario.controller.priorities, {"bogus": 1})
+        spgs.simulate_goal(scenario, scenario.controller.priorities, {"bogus": 1})
     lam = list(scenario.controller.priorities)
     lam[0] = -1.0
     from primo.systems.controllers.soft.mixer import NegativePriorityError
 
     with pytest.raises(NegativePriorityError):
-        sp.simulate_goal(scenario, lam, {})
+        spgs.simulate_goal(scenario, lam, {})
     bad = load_scenario("coman_force", ["controller.objectives=[ME, XX, JALP, JALD, JVLP, JVLD]"])
     with pytest.raises(UnknownNameError, match="objective 'XX'"):
-        sp.MakeSoftPriorityDiagram(bad)
+        spb.MakeSoftPriorityDiagram(bad)
 
 
 def test_coman_force_short_run_cost_eq_3_5():
     """A 0.5 s coman_force run: eq. 3.5 cost = ee + q + γ reg terms, all positive, no failure."""
     scenario = load_scenario("coman_force", ["duration=0.5"])
-    result = sp.simulate_goal(scenario, scenario.controller.priorities, {"seed": 3})
+    result = spgs.simulate_goal(scenario, scenario.controller.priorities, {"seed": 3})
     assert not result["failed"], result["reason"]
     assert min(result["ee_term"], result["q_term"], result["reg_term"]) > 0
     assert result["cost"] == pytest.approx(
@@ -111,10 +135,10 @@ def test_coman_force_short_run_cost_eq_3_5():
 def test_coman_tracking_short_run_cost_eq_3_6():
     """1 s of coman_tracking: eq. 3.6 cost terms; the learned λ_A tracks better than λ_init."""
     scenario = load_scenario("coman_tracking", ["duration=1.0"])
-    result = sp.simulate_goal(scenario, scenario.controller.priorities, {})
+    result = spgs.simulate_goal(scenario, scenario.controller.priorities, {})
     assert not result["failed"], result["reason"]
     learned = load_scenario("coman_switching").controller.priorities  # Table 3.3, with R.
-    tuned = sp.simulate_goal(scenario, learned, {})
+    tuned = spgs.simulate_goal(scenario, learned, {})
     assert tuned["tracking_error_max"] < 0.02 < result["tracking_error_max"]
     assert result["cost"] == pytest.approx(
         result["tracking_term"] + result["jerk_term"] + result["reg_term"]
@@ -127,10 +151,10 @@ def test_tracking_trajectory_is_feasible_by_inverse_kinematics():
     from pydrake.solvers import Solve
 
     scenario = load_scenario("coman_tracking")
-    built = sp.MakeSoftPriorityDiagram(scenario)
+    built = spb.MakeSoftPriorityDiagram(scenario)
     root = built.diagram.CreateDefaultContext()
-    port = built.info["ee_reference_ports"]["position"]
-    ctrl_model = built.info["ctrl_model"]
+    port = built.ee_reference_ports["position"]
+    ctrl_model = built.ctrl_model
     plant = ctrl_model.plant
     times = np.linspace(0.0, scenario.duration, 140)
     q_guess = np.asarray(scenario.initial_q)
@@ -166,8 +190,8 @@ def test_switching_sigmoid_has_lower_peak_torque_rate_than_hard_switch():
             "switching.window_margin=0.15",
         ],
     )
-    hard = sp.run_switching(scenario, "hard")
-    soft = sp.run_switching(scenario, "sigmoid")
+    hard = spw.run_switching(scenario, "hard")
+    soft = spw.run_switching(scenario, "sigmoid")
     assert not hard["components"]["failed"] and not soft["components"]["failed"]
     assert soft["peak_torque_rate"] < 0.5 * hard["peak_torque_rate"]
     assert hard["blend"] == "hard" and soft["blend"] == "sigmoid"
@@ -195,7 +219,7 @@ def test_linearize_planar3_reaching_at_its_rest_configuration():
     from primo.analysis.linearization import AnalyzeStability, FiniteDifferenceA
 
     scenario = load_scenario("planar3_reaching")
-    built = sp.MakeSoftPriorityDiagram(scenario, linearization=True)
+    built = spb.MakeSoftPriorityDiagram(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
     report = AnalyzeStability(built.diagram, context)
@@ -219,7 +243,7 @@ def test_linearize_coman_force_in_its_flat_rest_valley():
     )
 
     scenario = load_scenario("coman_force")
-    built = sp.MakeSoftPriorityDiagram(scenario, linearization=True)
+    built = spb.MakeSoftPriorityDiagram(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
     with pytest.raises(NotAnEquilibriumError, match="--equilibrium-tolerance"):
@@ -256,10 +280,10 @@ def test_planar3_initial_policy_on_training_goals():
     asserts ≥ 20, so a policy that stops reaching (a sign or gain error) fails.
     """
     scenario = load_scenario("planar3_reaching")
-    config = sp.scenario_to_dict(scenario)
-    goals = sp.planar3_training_goals(scenario)
+    config = spschema.scenario_to_dict(scenario)
+    goals = spg.planar3_training_goals(scenario)
     assert len(goals) == 32  # 2³ initial postures × 4 targets
-    results = [sp.simulate_goal(config, scenario.controller.priorities, g) for g in goals]
+    results = [spgs.simulate_goal(config, scenario.controller.priorities, g) for g in goals]
     d_max, t_max, b_max = scenario.score.d_max, scenario.score.t_max, scenario.score.b_max
     assert not any(r["failed"] for r in results), [r["reason"] for r in results if r["failed"]]
     for r in results:
@@ -275,15 +299,13 @@ def test_planar3_initial_policy_on_training_goals():
 def _drake_ee(built, q, v=None, vdot=None, frame_key="ee"):
     """EE position (and ẍ = J q̈ + J̇ q̇) over samples from Drake's own frame kinematics.
 
-    Independent of primo.diagrams.soft_priority.scenario's ``_ee_series``/``_full_ee_series`` (which
-    go
-    through primo.systems.dynamics.model_terms): CalcPointsPositions and
-    CalcJacobianTranslationalVelocity /
-    CalcBiasTranslationalAcceleration on a separate context.
+    Independent of primo.diagrams.soft_priority.scores' ``ee_series``/``full_ee_series`` (which
+    go through primo.systems.dynamics.model_terms): CalcPointsPositions and
+    CalcJacobianTranslationalVelocity / CalcBiasTranslationalAcceleration on a separate context.
     """
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    model = built.info["ctrl_model"]
+    model = built.ctrl_model
     plant, frame = model.plant, model.frame(frame_key)
     context, world = plant.CreateDefaultContext(), plant.world_frame()
     xs, xdds = [], []
@@ -311,17 +333,17 @@ def test_eq_3_4_reaching_goal_components_from_the_logs_by_hand():
     1/D in b moves them far beyond 1e-9.
     """
     base = load_scenario("planar3_reaching", ["logger.rerun=false"])
-    goal = sp.planar3_training_goals(base)[1]  # one that converges (at rest near the target)
-    scenario = sp.with_goal(base, base.controller.priorities, goal)
-    built = sp.MakeSoftPriorityDiagram(scenario)
-    simulator, error = sp.run_built(built, scenario)
+    goal = spg.planar3_training_goals(base)[1]  # one that converges (at rest near the target)
+    scenario = spg.with_goal(base, base.controller.priorities, goal)
+    built = spb.MakeSoftPriorityDiagram(scenario)
+    simulator, error = spr.run_built(built, scenario)
     context = simulator.get_context()
-    result = sp.goal_components(built, scenario, context, error)
+    result = sps.goal_components(built, scenario, context, error)
     assert not result["failed"], result["reason"]
     state = built.loggers["state"].FindLog(context)
     t, x = state.sample_times(), state.data()
     u = built.loggers["torque"].FindLog(context).data()
-    nq, D = built.info["nq"], built.plant.num_velocities()
+    nq, D = built.nq, built.plant.num_velocities()
     dt = float(np.median(np.diff(t)))
     x_tip, _ = _drake_ee(built, x[:nq, -1:], frame_key="tip")
     d_end = float(np.linalg.norm(x_tip[1:, 0] - np.asarray(goal["target"])))
@@ -332,16 +354,16 @@ def test_eq_3_4_reaching_goal_components_from_the_logs_by_hand():
     converged = result["at_rest"] and d_end <= scenario.reaching.converged_distance
     assert result["converged"] == converged and converged
     # At rest but farther than a (tighter) converged distance: not converged.
-    tight = sp.with_goal(
+    tight = spg.with_goal(
         load_scenario(
             "planar3_reaching", ["logger.rerun=false", f"reaching.converged_distance={0.5 * d_end}"]
         ),
         base.controller.priorities,
         goal,
     )
-    built = sp.MakeSoftPriorityDiagram(tight)
-    simulator, error = sp.run_built(built, tight)
-    result = sp.goal_components(built, tight, simulator.get_context(), error)
+    built = spb.MakeSoftPriorityDiagram(tight)
+    simulator, error = spr.run_built(built, tight)
+    result = sps.goal_components(built, tight, simulator.get_context(), error)
     assert result["at_rest"] and not result["converged"]
 
 
@@ -352,13 +374,13 @@ def test_eq_3_5_cost_terms_from_the_logs_by_hand():
     in α or β (or a doubled weight) moves a term by ≥ 10 %, far above 1e-9.
     """
     scenario = load_scenario("coman_force", ["duration=0.3", "logger.rerun=false"])
-    built = sp.MakeSoftPriorityDiagram(scenario)
-    simulator, error = sp.run_built(built, scenario)
-    result = sp.goal_components(built, scenario, simulator.get_context(), error)
+    built = spb.MakeSoftPriorityDiagram(scenario)
+    simulator, error = spr.run_built(built, scenario)
+    result = sps.goal_components(built, scenario, simulator.get_context(), error)
     assert not result["failed"], result["reason"]
     log = built.loggers["state"].FindLog(simulator.get_context())
     t, data = log.sample_times(), log.data()
-    nq, D = built.info["nq"], built.plant.num_velocities()
+    nq, D = built.nq, built.plant.num_velocities()
     q = data[:nq]
     dt = float(np.median(np.diff(t)))
     x, _ = _drake_ee(built, q)
@@ -380,18 +402,18 @@ def test_eq_3_6_cost_terms_from_the_logs_by_hand():
     x, ẍ = J q̈ + J̇ q̇ from Drake's own kinematics and the logged q̈; α = 25, β = 0.06.
     """
     scenario = load_scenario("coman_tracking", ["duration=0.5", "logger.rerun=false"])
-    built = sp.MakeSoftPriorityDiagram(scenario)
-    simulator, error = sp.run_built(built, scenario)
+    built = spb.MakeSoftPriorityDiagram(scenario)
+    simulator, error = spr.run_built(built, scenario)
     context = simulator.get_context()
-    result = sp.goal_components(built, scenario, context, error)
+    result = sps.goal_components(built, scenario, context, error)
     assert not result["failed"], result["reason"]
     t = built.loggers["state"].FindLog(context).sample_times()
     data = built.loggers["state"].FindLog(context).data()
     vdot = built.loggers["acceleration"].FindLog(context).data()
     x_des = built.loggers["ee_position_desired"].FindLog(context).data()
-    nq, D = built.info["nq"], built.plant.num_velocities()
+    nq, D = built.nq, built.plant.num_velocities()
     dt = float(np.median(np.diff(t)))
-    rows = built.info["ee_parameters"]
+    rows = built.ee_parameters
     x, xdd = _drake_ee(built, data[:nq], data[nq:], vdot, frame_key=rows.ee_frame)
     axes = ["xyz".index(a) for a in rows.ee_axes]
     x, xdd = x[axes], xdd[axes]

@@ -12,7 +12,10 @@ from primo import models
 from primo.diagrams.registry import get_scenario, load_scenario, scenario_names
 from primo.diagrams.signals import log_arrays
 from primo.diagrams.simulate import SimulateBuilt
-from primo.diagrams.toppra import scenario as ts
+from primo.diagrams.toppra import build as tb
+from primo.diagrams.toppra import metrics as tm
+from primo.diagrams.toppra import planning as tp
+from primo.diagrams.toppra import schema as tschema
 from primo.models.lwr import dh_forward_kinematics
 from primo.systems.controllers.joint_pd import InverseDynamicsPdController
 from primo.systems.core.errors import ConfigError
@@ -50,7 +53,7 @@ def test_scenario_is_registered_and_its_yaml_loads_typed():
     """The scenario is listed; its YAML loads into the schema and overrides are typed."""
     assert NAME in scenario_names()
     scenario = load_scenario(NAME, ["limits.torque_scale=0.35", "limits.max_acceleration=15"])
-    assert isinstance(scenario, ts.ToppraMotionScenario)
+    assert isinstance(scenario, tschema.ToppraMotionScenario)
     assert np.asarray(scenario.path.waypoints).shape == (6, 7)
     assert scenario.limits.torque_scale == 0.35 and scenario.limits.max_acceleration == [15.0]
 
@@ -82,7 +85,7 @@ def test_bad_configs_raise_config_error_naming_the_key(overrides, key):
     """Waypoints outside the limits, of the wrong length or count, bad limits: ConfigError(key)."""
     scenario = load_scenario(NAME, overrides)
     with pytest.raises(ConfigError) as error:
-        ts.MakeToppraMotionDiagram(scenario)
+        tb.MakeToppraMotionDiagram(scenario)
     assert error.value.key == key, str(error.value)
 
 
@@ -107,12 +110,12 @@ def test_a_torque_scale_below_gravity_names_the_key_and_the_bound(lwr_plant):
     """τ_max below the static torque on the path: ConfigError with the smallest feasible scale."""
     scenario = load_scenario(NAME, ["limits.torque_scale=0.2"])
     with pytest.raises(ConfigError, match=r"needs torque_scale > 0\.2[0-9]") as error:
-        ts.MakeToppraSource(scenario, lwr_plant)
+        tp.MakeToppraSource(scenario, lwr_plant)
     assert error.value.key == "limits.torque_scale"
     # The bound is the gravity torque: with a scale 1 % above it toppra finds a motion.
     bound = float(str(error.value).rsplit("> ", 1)[1])
     feasible = load_scenario(NAME, [f"limits.torque_scale={1.01 * bound}"])
-    assert ts.MakeToppraSource(feasible, lwr_plant).duration() > 0.0
+    assert tp.MakeToppraSource(feasible, lwr_plant).duration() > 0.0
 
 
 # -- the plan: inverse dynamics, time-optimality, the torque constraint ---------------------
@@ -120,7 +123,7 @@ def test_a_torque_scale_below_gravity_names_the_key_and_the_bound(lwr_plant):
 
 def test_inverse_dynamics_equals_the_eq_2_12_command_at_zero_error(lwr_plant):
     """ID(q, q̇, q̈) (CalcInverseDynamics + gravity) = eq. 2.12's M q̈ + h at q_des = q (1e-9)."""
-    inverse_dynamics = ts.plant_inverse_dynamics(lwr_plant)
+    inverse_dynamics = tp.plant_inverse_dynamics(lwr_plant)
     controller = InverseDynamicsPdController(lwr_plant, kp=400.0, kd=40.0)
     context = controller.CreateDefaultContext()
     rng = np.random.default_rng(11)
@@ -137,15 +140,15 @@ def test_inverse_dynamics_equals_the_eq_2_12_command_at_zero_error(lwr_plant):
 def test_toppra_reference_is_time_optimal_some_limit_active_at_almost_every_instant(run):
     """The toppra motion keeps its limits (+2 %), saturates one, rides one ≥ 90 % of the time."""
     built, scenario, _, metrics = run
-    plans = built.info["plans"]
-    assert 0.9 <= metrics["toppra.saturation"] <= 1.0 + ts.SATURATION_MARGIN
+    plans = built.plans
+    assert 0.9 <= metrics["toppra.saturation"] <= 1.0 + tm.SATURATION_MARGIN
     for kind in ("velocity", "acceleration", "torque"):
-        assert metrics[f"toppra.peak_{kind}_ratio"] <= 1.0 + ts.SATURATION_MARGIN, kind
+        assert metrics[f"toppra.peak_{kind}_ratio"] <= 1.0 + tm.SATURATION_MARGIN, kind
     # A time-optimal parameterization rides a constraint at (almost) every instant: ṡ on the
     # maximum-velocity curve or s̈ at its bound. Measured: 96.9 % of the samples have some
     # ratio ≥ 0.95 (the rest: the switches between velocity and acceleration limits).
     source, limits = plans["source"], plans["limits"]
-    inverse_dynamics = ts.plant_inverse_dynamics(models.load("lwr").plant)
+    inverse_dynamics = tp.plant_inverse_dynamics(models.load("lwr").plant)
     times = source.start_time + np.linspace(0.0, source.duration(), 2001)[1:-1]
     q, v, a = (np.array([source.evaluate(t, k) for t in times]) for k in range(3))
     tau = np.array([inverse_dynamics(*sample) for sample in zip(q, v, a)])
@@ -161,20 +164,20 @@ def test_the_torque_constraint_binds(run, lwr_plant):
     # Shipped scale 0.4: A2's torque rides its limit and the motion takes 2.6 % longer.
     assert metrics["toppra.peak_torque_ratio_per_joint"][1] >= 0.99
     assert metrics["toppra.torque_limit_slowdown"] >= 1.01
-    free = ts.MakeToppraSource(scenario, lwr_plant, torque_limit=False)
-    limits = ts.limits_of(scenario, lwr_plant)
+    free = tp.MakeToppraSource(scenario, lwr_plant, torque_limit=False)
+    limits = tp.limits_of(scenario, lwr_plant)
     times = free.start_time + np.linspace(0.0, free.duration(), 1001)
     q, v, a = (np.array([free.evaluate(t, k) for t in times]) for k in range(3))
-    peaks = ts._peak_ratios(q, v, a, limits, ts.plant_inverse_dynamics(lwr_plant))
+    peaks = tp.peak_ratios(q, v, a, limits, tp.plant_inverse_dynamics(lwr_plant))
     assert peaks["torque"].max() >= 1.2  # measured 1.27 (A2) without the constraint
     # A tighter scale slows the motion further (measured 2.48 s at 0.35 vs 2.39 s at 0.4).
     tight = load_scenario(NAME, ["limits.torque_scale=0.35"])
-    assert ts.MakeToppraSource(tight, lwr_plant).duration() >= 1.03 * metrics["toppra.duration"]
+    assert tp.MakeToppraSource(tight, lwr_plant).duration() >= 1.03 * metrics["toppra.duration"]
 
 
 def test_toppra_source_torque_arguments_come_together(lwr_plant):
     """Only one of inverse_dynamics / max_torque is a ConfigError; the limits read back."""
-    from primo.systems.sources.trajectories import ToppraTrajectorySource
+    from primo.systems.sources.toppra_source import ToppraTrajectorySource
 
     waypoints = np.array([[0.0] * 7, [0.5] * 7])
     with pytest.raises(ConfigError, match="together"):
@@ -186,13 +189,13 @@ def test_toppra_source_torque_arguments_come_together(lwr_plant):
             waypoints,
             max_velocity=1.0,
             max_acceleration=5.0,
-            inverse_dynamics=ts.plant_inverse_dynamics(lwr_plant),
+            inverse_dynamics=tp.plant_inverse_dynamics(lwr_plant),
         )
     source = ToppraTrajectorySource(
         waypoints,
         max_velocity=1.0,
         max_acceleration=5.0,
-        inverse_dynamics=ts.plant_inverse_dynamics(lwr_plant),
+        inverse_dynamics=tp.plant_inverse_dynamics(lwr_plant),
         max_torque=100.0,
     )
     assert np.all(source.max_torque() == 100.0) and np.all(source.max_velocity() == 1.0)
@@ -201,11 +204,11 @@ def test_toppra_source_torque_arguments_come_together(lwr_plant):
 def test_end_effector_reference_is_the_forward_kinematics_of_toppra(run, lwr_model):
     """x_des = DH forward kinematics of q_des (1e-9 m); ẋ_des, ẍ_des = FD of x_des, ẋ_des."""
     built, _, _, _ = run
-    source = built.info["plans"]["source"]
+    source = built.plans["source"]
     rng = np.random.default_rng(5)
     times = source.start_time + rng.uniform(0.05, source.duration() - 0.05, 8)
     h = 1e-6  # [s]; toppra's q̈ jumps at its grid points, ≈ 10 ms apart
-    reference = ts.frame_reference(
+    reference = tp.frame_reference(
         lwr_model.plant,
         lwr_model.frame("ee"),
         source,
@@ -225,7 +228,7 @@ def test_ruckig_online_motion_is_the_planned_one_stopping_at_every_waypoint(run)
     """The online ruckig source reproduces the planned samples (1e-9 rad) and rests at waypoints."""
     built, scenario, context, _ = run
 
-    plan = built.info["plans"]["ruckig"]
+    plan = built.plans["ruckig"]
     t_plan, q_plan, v_plan, _ = plan["samples"]
     t_log, q_log = log_arrays(built, "ruckig.position", context)
     index = np.rint(t_plan / scenario.logger.signal_period).astype(int)
@@ -248,11 +251,11 @@ def test_ruckig_online_motion_is_the_planned_one_stopping_at_every_waypoint(run)
 def test_executed_motions_keep_the_limits(run):
     """|q̇|, |τ| ≤ (1 + 2 %) limit and |q̈| ≤ (1 + 6 %) a_max along all three executed motions."""
     _, scenario, _, metrics = run
-    for prefix in ts.RUNS:
-        assert metrics[f"{prefix}.peak_velocity_ratio"] <= 1.0 + ts.LIMIT_TOLERANCE, prefix
-        assert metrics[f"{prefix}.peak_acceleration_ratio"] <= 1.0 + ts.ACCELERATION_TOLERANCE
+    for prefix in tb.RUNS:
+        assert metrics[f"{prefix}.peak_velocity_ratio"] <= 1.0 + tm.LIMIT_TOLERANCE, prefix
+        assert metrics[f"{prefix}.peak_acceleration_ratio"] <= 1.0 + tm.ACCELERATION_TOLERANCE
     for prefix in ("toppra_pd", "toppra_dynghc"):
-        assert metrics[f"{prefix}.peak_torque_ratio"] <= 1.0 + ts.LIMIT_TOLERANCE, prefix
+        assert metrics[f"{prefix}.peak_torque_ratio"] <= 1.0 + tm.LIMIT_TOLERANCE, prefix
     # The acceleration excess of the eq. 2.12 runs is the PD feedback K e + D ė on top of the
     # reference's q̈ (same model: no model error), bounded by the measured errors.
     K, D = scenario.pd.kp[0], scenario.pd.kd[0]
@@ -267,8 +270,8 @@ def test_executed_motions_keep_the_limits(run):
 def test_executed_durations_are_the_planned_ones(run):
     """Each executed motion takes its plan's duration to within 2 %: toppra's is time-optimal."""
     _, _, _, metrics = run
-    for prefix in ts.RUNS:
-        assert abs(metrics[f"{prefix}.duration_ratio"] - 1.0) <= ts.DURATION_MARGIN, prefix
+    for prefix in tb.RUNS:
+        assert abs(metrics[f"{prefix}.duration_ratio"] - 1.0) <= tm.DURATION_MARGIN, prefix
 
 
 def test_toppra_is_faster_than_ruckig_and_keeps_the_torque_ruckig_exceeds(run):
@@ -279,8 +282,8 @@ def test_toppra_is_faster_than_ruckig_and_keeps_the_torque_ruckig_exceeds(run):
     assert metrics["duration_ratio_ruckig_over_toppra"] >= 1.05
     assert metrics["executed_duration_ratio_ruckig_over_toppra"] >= 1.05
     # ruckig knows no torque limit: its motion needs 1.41 τ_max on A2 (measured).
-    assert metrics["ruckig.peak_torque_ratio"] > 1.0 + ts.LIMIT_TOLERANCE
-    assert metrics["ruckig_pd.peak_torque_ratio"] > 1.0 + ts.LIMIT_TOLERANCE
+    assert metrics["ruckig.peak_torque_ratio"] > 1.0 + tm.LIMIT_TOLERANCE
+    assert metrics["ruckig_pd.peak_torque_ratio"] > 1.0 + tm.LIMIT_TOLERANCE
 
 
 def test_tracking_errors_are_small_and_the_arms_settle(run):
@@ -294,8 +297,8 @@ def test_tracking_errors_are_small_and_the_arms_settle(run):
     assert metrics["toppra_dynghc.ee_error_max"] <= 1.5e-3
     assert metrics["toppra_dynghc.posture_error_max"] <= 5e-3
     last = np.asarray(scenario.path.waypoints[-1])
-    for prefix in ts.RUNS:
-        t, q, v, _ = ts._run_arrays(built, prefix, context)
+    for prefix in tb.RUNS:
+        t, q, v, _ = tm.run_arrays(built, prefix, context)
         # 0.5 s after the motion (e^{−20·0.5} ≈ 5e-5 of the ≤ 1e-3 rad lag): ≤ 1e-6 rad.
         assert np.max(np.abs(q[:, -1] - last)) <= 1e-6, prefix
         assert np.max(np.abs(v[:, -1])) <= 1e-4, prefix
@@ -325,7 +328,7 @@ def test_linearized_loops_have_the_double_pole_of_their_gains(controller, waypoi
     scenario = load_scenario(
         NAME, [f"linearize_controller={controller}", f"linearize_waypoint={waypoint}"]
     )
-    built = ts.MakeToppraMotionDiagram(scenario, linearization=True)
+    built = tb.MakeToppraMotionDiagram(scenario, linearization=True)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
     report = AnalyzeStability(built.diagram, context)

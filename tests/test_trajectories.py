@@ -7,14 +7,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
-from primo.systems.core.errors import ConfigError, NonFiniteInputError, PortSizeError
-from primo.systems.sources.trajectories import (
-    CircleSource,
-    MinimumJerkSource,
-    RuckigTrajectorySource,
-    ToppraTrajectorySource,
+from primo.systems.core.errors import (
+    ConfigError,
+    NonFiniteInputError,
+    PortSizeError,
     TrajectoryGenerationError,
 )
+from primo.systems.sources.closed_form_references import CircleSource, MinimumJerkSource
+from primo.systems.sources.ruckig_source import RuckigTrajectorySource
+from primo.systems.sources.toppra_source import ToppraTrajectorySource
 
 DT = 1e-3  # [s]
 VMAX = np.array([1.0, 0.8, 1.2])  # [rad/s]
@@ -339,7 +340,8 @@ def test_tabulated_reference_exact_at_knots_and_close_between():
     Between the knots (h = 5 ms) the Hermite position is within 1e-9 m and the linear
     acceleration within 1e-3 m/s² of the closed form; bad times → ConfigError.
     """
-    from primo.systems.sources.trajectories import CircleSource, MakeTabulatedReference
+    from primo.systems.sources.closed_form_references import CircleSource
+    from primo.systems.sources.tabulated_reference import MakeTabulatedReference
 
     circle = CircleSource([0.1, 0.0, 0.3], 0.05, frequency=0.2, phase=0.3)
     knots = 0.005 * np.arange(401)

@@ -21,8 +21,6 @@ whose outcomes alternate (a success past a failure) is reported: ``monotone`` is
 
 from __future__ import annotations
 
-import math
-
 from primo.analysis.batch.suite import BatchCase, Run
 
 
@@ -122,41 +120,3 @@ def breaking_point(case: BatchCase, rows: list[dict]) -> dict:
             {"value": v, "succeeded": s, "run": r} for v, s, r in state["evaluated"]
         ],  # fmt: skip
     }
-
-
-def check_breaking_point(case: BatchCase, where: str) -> None:
-    """Finite, distinct ends; tolerance ≥ 0; ≥ 1 point and ≥ 0 rounds; no random parameters.
-
-    Raises:
-        ConfigError: naming the case and the field.
-    """
-    from primo.systems.core.errors import ConfigError
-
-    spec = case.breaking_point
-    key = f"{where}.breaking_point"
-    if not spec.parameter:
-        raise ConfigError(f"case {case.id!r}: breaking_point needs a parameter", key=key)
-    if case.parameters:
-        raise ConfigError(
-            f"case {case.id!r}: a breaking_point case searches one key; move the random "
-            "parameters to a study case of their own",
-            key=f"{where}.parameters",
-        )
-    if not (math.isfinite(spec.survives) and math.isfinite(spec.fails)):
-        raise ConfigError(
-            f"case {case.id!r}: breaking_point.survives and .fails must be finite, got "
-            f"{spec.survives!r}, {spec.fails!r}",
-            key=key,
-        )
-    if spec.survives == spec.fails:
-        raise ConfigError(f"case {case.id!r}: breaking_point ends are equal", key=key)
-    if not (math.isfinite(spec.tolerance) and spec.tolerance >= 0):
-        raise ConfigError(
-            f"case {case.id!r}: breaking_point.tolerance must be ≥ 0, got {spec.tolerance!r}",
-            key=f"{key}.tolerance",
-        )
-    if spec.points_per_round < 1 or spec.max_rounds < 0:
-        raise ConfigError(
-            f"case {case.id!r}: breaking_point needs points_per_round ≥ 1 and max_rounds ≥ 0",
-            key=key,
-        )

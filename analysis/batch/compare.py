@@ -21,6 +21,10 @@ from pathlib import Path
 
 import yaml
 
+from primo.diagrams.metric_spec import FindMetricSpec
+from primo.diagrams.registry import get_scenario
+from primo.systems.core.errors import UnknownNameError
+
 RTOL = 1e-6  # relative tolerance of a metric against its golden value
 ATOL = 1e-9  # absolute tolerance (metrics that are 0 in the golden run)
 
@@ -75,9 +79,6 @@ def load_golden(path: str | Path) -> dict:
 
 def _specs(scenario: str) -> tuple:
     """The scenario's declared metric specs (none for an unknown scenario)."""
-    from primo.diagrams.registry import get_scenario
-    from primo.systems.core.errors import UnknownNameError
-
     try:
         return get_scenario(scenario).metric_specs
     except UnknownNameError:
@@ -102,8 +103,6 @@ def compare_rows(
     (tolerance, direction); ``rtol`` / ``atol`` (when given) replace every declared tolerance.
     A metric no spec covers uses :data:`RTOL` / :data:`ATOL`, two-sided, ``declared=False``.
     """
-    from primo.diagrams.metric_spec import FindMetricSpec
-
     by_case = {r["case"]: r for r in rows}
     result = []
     for case, entry in golden["cases"].items():

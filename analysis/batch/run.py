@@ -33,7 +33,14 @@ import threading
 import time
 from pathlib import Path
 
+from primo.analysis.batch.bisect import next_runs
 from primo.analysis.batch.suite import BatchSuite, Run, expand_cases
+from primo.analysis.machine import cpu_model
+from primo.analysis.metrics import wilson_interval
+from primo.analysis.parallel import batch_worker_modules, make_evaluator
+from primo.diagrams.simulate import SimulateScenarioMetrics
+from primo.diagrams.wall_time import WallTimeLimit
+from primo.systems.core.errors import ConfigError, SimulationError, WallTimeExceeded
 
 RESULTS = "results.jsonl"
 PARQUET = "results.parquet"
@@ -61,7 +68,6 @@ def provenance() -> dict:
     """Primo's commit (and whether the tree is dirty), versions, host and CPU model."""
     import numpy
 
-    from primo.analysis.bench.runner import cpu_model
 
     def _version(package):
         from importlib.metadata import PackageNotFoundError, version
@@ -105,10 +111,6 @@ def _scalar_metrics(metrics: dict) -> dict:
 
 def run_case(case: dict) -> dict:
     """Simulates one case (a :class:`BatchCase` as a dict) and returns its row (never raises)."""
-    from primo.diagrams.simulate import SimulateScenarioMetrics
-    from primo.diagrams.wall_time import WallTimeLimit
-    from primo.systems.core.errors import SimulationError, WallTimeExceeded
-
     row = {"case": case["id"], "scenario": case["scenario"], "overrides": case["overrides"]}
     row.update(sample=case.get("sample", 0), parameters=case.get("parameters", {}))
     row.update(status="ok", error="", wall_time=None, realtime_factor=None, metrics={})
@@ -239,9 +241,6 @@ def RunBatch(
     Raises:
         ConfigError: an existing journal without ``resume``, or bad evaluator options.
     """
-    from primo.analysis.parallel import batch_worker_modules, make_evaluator
-    from primo.systems.core.errors import ConfigError
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     journal = out / RESULTS
@@ -296,8 +295,6 @@ def _search_rounds(ev, searches, handle, done, suite, origin, bar) -> list[str]:
 
     All searches' points of a round run at once; the ids are in search and round order.
     """
-    from primo.analysis.batch.bisect import next_runs
-
     while True:
         pending = [run for case in searches for run in next_runs(case, done)]
         if not pending:
@@ -371,8 +368,6 @@ def study(rows: list[dict], case_id: str, criteria: list[dict] | None = None) ->
     (None if every run succeeds). ``criteria`` are the case's success criteria as dicts
     (``metric``, ``min``, ``max``); without them the unmet metrics' count ranks the runs.
     """
-    from primo.analysis.metrics import wilson_interval
-
     runs = [r for r in rows if r["case"].split("/")[0] == case_id and "/bisect/" not in r["case"]]
     successes = sum(bool(r.get("success")) and r["status"] == "ok" for r in runs)
     low, high = wilson_interval(successes, len(runs))

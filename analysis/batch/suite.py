@@ -24,6 +24,7 @@ import pydrake.common.schema as schema
 from pydrake.common import RandomGenerator
 from pydrake.common.yaml import yaml_load_typed
 
+from primo.diagrams.registry import scenario_names
 from primo.systems.core.errors import ConfigError
 
 #: A random (or fixed) parameter: Drake's stochastic schema types, e.g. in YAML
@@ -175,8 +176,6 @@ def check_suite(suite: BatchSuite) -> BatchSuite:
     Raises:
         ConfigError: naming the case and the field.
     """
-    from primo.diagrams.registry import scenario_names
-
     known = set(scenario_names())
     if not suite.cases:
         raise ConfigError(f"batch suite {suite.name!r} has no cases", key="cases")
@@ -201,9 +200,7 @@ def check_suite(suite: BatchSuite) -> BatchSuite:
                 value=case.samples,
             )
         if case.is_search:
-            from primo.analysis.batch.bisect import check_breaking_point
-
-            check_breaking_point(case, where)
+            _check_breaking_point(case, where)
             if not case.success:
                 raise ConfigError(
                     f"case {case.id!r}: a breaking_point search needs success criteria",
@@ -218,6 +215,42 @@ def check_suite(suite: BatchSuite) -> BatchSuite:
                     value=value,
                 )
     return suite
+
+
+def _check_breaking_point(case: BatchCase, where: str) -> None:
+    """Finite, distinct ends; tolerance ≥ 0; ≥ 1 point and ≥ 0 rounds; no random parameters.
+
+    Raises:
+        ConfigError: naming the case and the field.
+    """
+    spec = case.breaking_point
+    key = f"{where}.breaking_point"
+    if not spec.parameter:
+        raise ConfigError(f"case {case.id!r}: breaking_point needs a parameter", key=key)
+    if case.parameters:
+        raise ConfigError(
+            f"case {case.id!r}: a breaking_point case searches one key; move the random "
+            "parameters to a study case of their own",
+            key=f"{where}.parameters",
+        )
+    if not (math.isfinite(spec.survives) and math.isfinite(spec.fails)):
+        raise ConfigError(
+            f"case {case.id!r}: breaking_point.survives and .fails must be finite, got "
+            f"{spec.survives!r}, {spec.fails!r}",
+            key=key,
+        )
+    if spec.survives == spec.fails:
+        raise ConfigError(f"case {case.id!r}: breaking_point ends are equal", key=key)
+    if not (math.isfinite(spec.tolerance) and spec.tolerance >= 0):
+        raise ConfigError(
+            f"case {case.id!r}: breaking_point.tolerance must be ≥ 0, got {spec.tolerance!r}",
+            key=f"{key}.tolerance",
+        )
+    if spec.points_per_round < 1 or spec.max_rounds < 0:
+        raise ConfigError(
+            f"case {case.id!r}: breaking_point needs points_per_round ≥ 1 and max_rounds ≥ 0",
+            key=key,
+        )
 
 
 @dataclass

@@ -22,6 +22,9 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from primo.diagrams.registry import get_scenario, load_scenario
+from primo.diagrams.simulate import SimulateBuilt
+
 TARGET_REALTIME_FACTOR = 3.0  # issue 5: `primo bench pidc` target on the ANYmal scenario
 
 
@@ -77,9 +80,6 @@ def bench_anymal_realtime(
         ``openblas_threads`` (the process's OPENBLAS_NUM_THREADS).
     """
     import tempfile
-
-    from primo.diagrams.registry import get_scenario, load_scenario
-    from primo.diagrams.simulate import SimulateBuilt
 
     entry = get_scenario(scenario_name)
     scenario = load_scenario(scenario_name, list(overrides))

@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from primo.analysis.batch.run import read_rows
+
 QUICK_SUITE = """name: bench_quick
 cases:
 - {id: planar4_ghc, scenario: planar4_ghc, duration: 0.2}
@@ -43,8 +45,6 @@ def run_bench_batch(repeats: int = 3, *, quick: bool = False) -> dict:
         "speedup", "case_work_speedup", "startup_s", "per_case": {"build_s", "simulate_s",
         "metrics_s", "overhead_fraction"}}`` (per-case sums of the last 1-worker run).
     """
-    from primo.analysis.batch.run import read_rows
-
     with tempfile.TemporaryDirectory(prefix="primo-bench-batch-") as folder:
         folder = Path(folder)
         suite = "regression"

@@ -1,12 +1,12 @@
 """Benchmark of the DynGHC torque kernel (``primo bench dynghc``; numbers, never assertions).
 
-Times one control tick of :class:`primo.systems.controllers.dynghc.projectors.DynGhcTorque` — the
-projectors of thesis
-Alg. 1 / eq. 4.28 for all K tasks and τ = Σ N'_i τ_i (eq. 4.26), weighting W = M⁻¹ — on random
-SPD M and random Jacobians (task dimensions 6, 3, 6, 3, …, with a posture task of dimension D
-last), for (D, K) = (7, 3), (18, 4), (34, 4), the growth with K at D = 18, and the speed-up over
-the literal Alg. 1/2 (:func:`primo.systems.controllers.dynghc.projectors.dynghc_projector` per task,
-then Σ N'_i τ_i).
+Times one control tick of :class:`primo.systems.controllers.dynghc.fast_torque.DynGhcTorque` — the
+projectors of thesis Alg. 1 / eq. 4.28 for all K tasks and τ = Σ N'_i τ_i (eq. 4.26), weighting W =
+M⁻¹ — on random SPD M and random Jacobians (task dimensions 6, 3, 6, 3, …, with a posture task of
+dimension D last), for (D, K) = (7, 3), (18, 4), (34, 4), the growth with K at D = 18, and the
+speed-up over the literal Alg. 1/2
+(:func:`primo.systems.controllers.dynghc.priority_projector.dynghc_projector` per task, then Σ N'_i
+τ_i).
 
 Three kinds of priority matrix per case: ``strict`` (a stack in task order, eq. 4.34's
 pattern: one shared factorization, Ψ constant), ``soft`` (random α_{i,j} ∈ ]0, 1[ whose values
@@ -26,6 +26,8 @@ import os
 import time
 
 import numpy as np
+
+from primo.systems.controllers.dynghc.priority_projector import dynghc_projector
 
 CASES = ((7, 3), (18, 4), (34, 4))
 KINDS = ("strict", "soft", "soft_new_order")
@@ -61,7 +63,7 @@ def _psis(rng: np.random.Generator, K: int, count: int, kind: str) -> list[np.nd
 
 
 def _time_fast(dims, D, Ms, Js, Ts, Psis, repeats: int) -> np.ndarray:
-    from primo.systems.controllers.dynghc.projectors import DynGhcTorque
+    from primo.systems.controllers.dynghc.fast_torque import DynGhcTorque  # lazy: numba start-up
 
     engine = DynGhcTorque(dims, D)
     count = len(Ms)
@@ -79,8 +81,6 @@ def _time_fast(dims, D, Ms, Js, Ts, Psis, repeats: int) -> np.ndarray:
 
 
 def _time_literal(dims, D, Ms, Js, Ts, Psis, repeats: int) -> np.ndarray:
-    from primo.systems.controllers.dynghc.projectors import dynghc_projector
-
     count = len(Ms)
     times = np.empty(repeats)
     for k in range(repeats):

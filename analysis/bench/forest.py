@@ -1,7 +1,7 @@
 """Benchmark of the kinematic forest against the pydrake calls it replaces.
 
 :func:`bench_forest`: for the lwr_hand (four fingertip points) and ANYmal (four feet), the
-median µs per call of :func:`primo.systems.dynamics.kinematic_forest.forest_dynamics_kernel` and of
+median µs per call of :func:`primo.systems.dynamics.forest_kernels.forest_dynamics_kernel` and of
 the
 pydrake calls of the controller tick's Drake path (set the state, ``CalcMassMatrix``,
 ``CalcBiasTerm`` − ``CalcGravityGeneralizedForces``, per point
@@ -18,6 +18,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from primo import models  # noqa: E402
+from primo.systems.dynamics.forest_kernels import forest_dynamics_kernel
+from primo.systems.dynamics.kinematic_forest import KinematicForest
 
 _CASES = {
     "lwr_hand": ([f"arm{i}.fingertip" for i in range(4)], "object"),
@@ -38,8 +40,6 @@ def _median_us(function, states, rounds: int) -> float:
 def bench_forest(repeats: int = 5000, seed: int = 0) -> dict:
     """Median µs per call: forest kernel vs the Drake calls, per model, and their ratio."""
     from pydrake.multibody.tree import JacobianWrtVariable
-
-    from primo.systems.dynamics.kinematic_forest import KinematicForest, forest_dynamics_kernel
 
     rng = np.random.default_rng(seed)
     results = {}

@@ -4,7 +4,7 @@ Each goal simulation is one real planar3 reaching goal of the ``planar3`` experi
 sec. 3.2: the soft-priority closed loop, up to 4 s simulated with a 2 ms semi-explicit Euler
 step, stopped at rest or at a limit violation; :mod:`primo.analysis.learning.experiments`) through
 the same
-path the learning loop uses (:func:`primo.analysis.learning.loop.evaluate_rollouts` over an
+path the learning loop uses (:func:`primo.analysis.learning.rollouts.evaluate_rollouts` over an
 :class:`~primo.analysis.parallel.Evaluator`), for λ near λ_init on the 32 training goals. Worker
 start-up (spawning, importing pydrake, compiling/loading the numba kernel, building the
 diagram) is measured separately by a warm-up batch and excluded from the rate. A benchmark,
@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-from primo.analysis.learning.loop import Rollout, evaluate_rollouts
+from primo.analysis.learning.registry import resolve_experiment
+from primo.analysis.learning.rollouts import Rollout, evaluate_rollouts
 from primo.analysis.parallel import make_evaluator
 
 
@@ -58,8 +59,6 @@ def bench_goal_simulations(
     Returns:
         ``goal_sims_per_s``, ``goal_sims``, ``wall_time_s``, ``startup_s``, ``evaluator``.
     """
-    from primo.analysis.learning.loop import resolve_experiment
-
     experiment = experiment or resolve_experiment("planar3")
     rng = np.random.default_rng(0)
     lams = [

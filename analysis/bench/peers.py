@@ -34,7 +34,7 @@ a primo controller and one tick of the TSID (Del Prete et al., github.com/stack-
   TSID's in pinocchio's LF, LH, RF, RH).
 
 One tick: primo = ``FixValue`` of the new state on the controller's ``state`` port + ``Eval`` of
-``torque`` (:func:`primo.analysis.bench.runner.time_controller_ticks`); TSID =
+``torque`` (:func:`primo.analysis.bench.timing.time_controller_ticks`); TSID =
 ``computeProblemData(t, q, v)``
 + ``SolverHQuadProgFast.solve`` + ``getActuatorForces``. Both run on their own model: primo on
 the Drake plant of ``primo.models.load``, TSID on pinocchio's model of the same robot (the LWR from
@@ -58,6 +58,17 @@ import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+from primo import models
+from primo.diagrams.registry import get_scenario, load_scenario
+from primo.diagrams.toppra.build import PSI_EE_ABOVE_POSTURE
+from primo.diagrams.toppra.schema import DynGhcTrackingConfig
+from primo.models import anymal
+from primo.models.lwr import LWR_DEFAULT_Q
+from primo.models.lwr_urdf import lwr_urdf
+from primo.systems.controllers.dynghc.controller import DynGhcController
+from primo.systems.controllers.dynghc.task_spec import TaskSpec
+from primo.systems.controllers.joint_pd import InverseDynamicsPdController
 
 INSTALL_HINT = "pip install -e '.[peers]'"
 EE_WEIGHT = 1.0  # TSID weight of the end-effector task (weighted variant)
@@ -240,7 +251,6 @@ def tsid_lwr(
         q0: a configuration to size the solver.
     """
     pin, tsid = import_peers()
-    from primo.models.lwr_urdf import lwr_urdf
 
     model = pin.buildModelFromXML(lwr_urdf())
     robot = tsid.RobotWrapper(model, tsid.FIXED_BASE_SYSTEM, False)
@@ -277,8 +287,6 @@ def tsid_lwr(
 
 def lwr_states(count: int, seed: int = 0) -> np.ndarray:
     """``count`` random LWR states [q; v]: q = default + N(0, 0.3²) [rad], v ~ N(0, 0.5²)."""
-    from primo.models.lwr import LWR_DEFAULT_Q
-
     rng = np.random.default_rng(seed)
     q = np.asarray(LWR_DEFAULT_Q) + 0.3 * rng.normal(size=(count, 7))
     return np.hstack([q, 0.5 * rng.normal(size=(count, 7))])
@@ -286,11 +294,6 @@ def lwr_states(count: int, seed: int = 0) -> np.ndarray:
 
 def bench_lwr_ee_posture(repeats: int, blocks: int, warmup: int, seed: int = 0) -> dict:
     """Cases ``lwr_ee_posture`` (ee task a TSID constraint) and ``..._weighted`` (module doc)."""
-    from primo import models
-    from primo.diagrams.toppra.scenario import PSI_EE_ABOVE_POSTURE, DynGhcTrackingConfig
-    from primo.models.lwr import LWR_DEFAULT_Q
-    from primo.systems.controllers.dynghc.controller import DynGhcController, TaskSpec
-
     gains = DynGhcTrackingConfig()
     lwr = models.load("lwr")
     plant = lwr.plant
@@ -350,10 +353,6 @@ def bench_lwr_ee_posture(repeats: int, blocks: int, warmup: int, seed: int = 0) 
 
 def bench_lwr_joint_pd(repeats: int, blocks: int, warmup: int, seed: int = 0) -> dict:
     """Case ``lwr_joint_pd``: eq. 2.12 vs TSID's posture task alone (module docstring)."""
-    from primo import models
-    from primo.diagrams.registry import load_scenario
-    from primo.systems.controllers.joint_pd import InverseDynamicsPdController
-
     scenario = load_scenario("lwr_joint_motion")
     kp, kd = scenario.controller.kp, scenario.controller.kd
     plant = models.load(scenario.model).plant
@@ -425,8 +424,6 @@ def primo_anymal(scenario_name: str = "anymal_circle"):
     ``state`` is fixed to the value the scenario's diagram feeds it at t = 0 (torso reference,
     orientation, desired contact forces), x0 the scenario's initial (standing) plant state.
     """
-    from primo.diagrams.registry import get_scenario, load_scenario
-
     scenario = load_scenario(scenario_name)
     built = get_scenario(scenario_name).build(scenario)
     root = built.diagram.CreateDefaultContext()
@@ -447,7 +444,6 @@ def primo_anymal(scenario_name: str = "anymal_circle"):
 def tsid_anymal(scenario, plant, x0: np.ndarray) -> tuple[TsidController, object]:
     """TSID standing formulation of ANYmal (module docstring) at the state x0 (Drake order)."""
     pin, tsid = import_peers()
-    from primo.models import anymal
 
     model = pin.buildModelFromUrdf(str(anymal.urdf_path()), pin.JointModelFreeFlyer())
     offset = pin.SE3(np.eye(3), np.asarray(anymal.FOOT_SPHERE_OFFSET, dtype=float))

@@ -6,10 +6,9 @@ factor of the hand scenarios.
 - :func:`bench_pidc_projection`: ``pidc_torque`` alone [µs] (target ≤ 40 µs median).
 - :func:`bench_hand_controller_tick`: one ``FixValue`` of a new state + the ``torque``
   evaluation of
-  :class:`primo.systems.controllers.pidc.controller.ProjectedInverseDynamicsController` for the hand
-  (model
-  terms, object model, constraint, object PD, eq. 5.7, diagnostics) [µs] (targets ≤ 150 µs
-  median, ≤ 400 µs p99).
+  :class:`primo.systems.controllers.pidc.controller.ProjectedInverseDynamicsController` for the
+  hand (model terms from the provider it chose, object model, constraint, object PD, eq. 5.7,
+  diagnostics) [µs] (targets ≤ 150 µs median, ≤ 400 µs p99).
 - :func:`bench_hand_realtime`: simulated time / wall time of a hand scenario (target ≥ 5×).
 - :func:`bench_pidc`: all of them plus the ANYmal closed loop
   (:func:`primo.analysis.bench.anymal.bench_anymal_realtime`, target ≥ 3×) and a target summary.
@@ -30,12 +29,13 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from primo import models  # noqa: E402
-from primo.systems.controllers.pidc.contact import (  # noqa: E402
-    ContactPoint,
-    ContactSet,
-    actuated_mask,
-    pidc_torque,
-)
+from primo.analysis.bench.anymal import bench_anymal_realtime
+from primo.analysis.bench.runner import time_controller_ticks
+from primo.diagrams.registry import get_scenario, load_scenario
+from primo.diagrams.simulate import SimulateBuilt
+from primo.systems.controllers.pidc.contact_set import ContactPoint, ContactSet  # noqa: E402
+from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
+from primo.systems.controllers.pidc.pidc_projection import actuated_mask, pidc_torque  # noqa: E402
 from primo.systems.dynamics.model_terms import ModelTerms  # noqa: E402
 
 
@@ -81,8 +81,8 @@ def bench_pidc_projection(repeats: int = 5000, seed: int = 0) -> dict:
 
 def bench_hand_controller_tick(repeats: int = 3000, seed: int = 0) -> dict:
     """Median/p99 µs of the hand controller tick (object PD of hand_box_circle, estimator off)."""
-    from primo.diagrams.contact.scenario import ContactScenario, hand_pidc_config
-    from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
+    from primo.diagrams.contact.control import hand_pidc_config  # lazy: bench-only import
+    from primo.diagrams.contact.schema import HandScenario as ContactScenario  # lazy: bench-only
 
     model = models.load("lwr_hand")
     controller = ProjectedInverseDynamicsController(model, hand_pidc_config(ContactScenario()))
@@ -102,10 +102,11 @@ def bench_hand_controller_tick(repeats: int = 3000, seed: int = 0) -> dict:
     states = np.tile(x0, (repeats, 1))
     states[:, :28] += 1e-3 * rng.normal(size=(repeats, 28))
     states[:, 35:63] += 1e-2 * rng.normal(size=(repeats, 28))
-    from primo.analysis.bench.runner import time_controller_ticks
 
     # The warm-up also loads (first run: compiles, ~20 s) the numba kernels of the fast tick.
     result = time_controller_ticks(controller, context, states, warmup=300)
+    # The provider of the tick's model terms, chosen at construction ("forest", "drake_float").
+    result["model_terms"] = controller.model_terms_reason().split(":")[0]
     result["load_average_1min"] = os.getloadavg()[0]  # the VM is shared: context for the numbers
     return result
 
@@ -119,9 +120,6 @@ def bench_hand_realtime(
     ``overrides`` applied, after a 0.2 s warm-up run, and reports those settings with the
     factor.
     """
-    from primo.diagrams.registry import get_scenario, load_scenario
-    from primo.diagrams.simulate import SimulateBuilt
-
     scenario = load_scenario(scenario_name, list(overrides) + ["logger.rerun=false"])
     scenario.duration = float(duration)
     built = get_scenario(scenario_name).build(scenario)
@@ -163,8 +161,6 @@ def bench_pidc(
     whether it is met. ``quick`` (500 ticks, 1 s simulations), or ``repeats`` ticks and
     ``duration`` [s] simulations given explicitly (``primo bench pidc --quick``: a smoke run).
     """
-    from primo.analysis.bench.anymal import bench_anymal_realtime
-
     repeats = repeats or (500 if quick else 5000)
     load_before = os.getloadavg()[0]
     projection = bench_pidc_projection(repeats=repeats)

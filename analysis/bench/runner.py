@@ -12,68 +12,12 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import platform
 import sys
-import time
 
 import numpy as np
 
-
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``; ``platform`` where that file is missing)."""
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def openblas_kernels() -> dict[str, str]:
-    """The OpenBLAS kernel each loaded OpenBLAS runs (``{library file: core name}``).
-
-    numpy and scipy each bundle an OpenBLAS that picks its kernel from the CPU at load time, or
-    from ``OPENBLAS_CORETYPE``; the kernel changes timings and the last bits of results, so a
-    benchmark names it. Empty where no OpenBLAS is loaded or the maps are unreadable.
-    """
-    import ctypes
-
-    import numpy  # noqa: F401 - loads numpy's OpenBLAS
-    import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS
-
-    kernels = {}
-    try:
-        with open("/proc/self/maps") as handle:
-            paths = sorted({line.split()[-1] for line in handle if "openblas" in line.lower()})
-    except OSError:
-        return kernels
-    for path in paths:
-        library = ctypes.CDLL(path)
-        for symbol in (
-            "scipy_openblas_get_corename64_",
-            "scipy_openblas_get_corename",
-            "openblas_get_corename64_",
-            "openblas_get_corename",
-        ):
-            function = getattr(library, symbol, None)
-            if function is not None:
-                function.restype = ctypes.c_char_p
-                kernels[os.path.basename(path)] = function().decode()
-                break
-    return kernels
-
-
-def machine_description() -> str:
-    """CPU model, core count, OpenBLAS kernel(s), 1-min load and Python version of this machine."""
-    kernels = sorted(set(openblas_kernels().values())) or ["none loaded"]
-    coretype = os.environ.get("OPENBLAS_CORETYPE")
-    forced = f" (OPENBLAS_CORETYPE={coretype})" if coretype else ""
-    return (
-        f"{cpu_model()}, {os.cpu_count()} cores, OpenBLAS kernel {'/'.join(kernels)}{forced}, "
-        f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}"
-    )
+from primo.analysis.bench.timing import time_controller_ticks
+from primo.analysis.machine import machine_description
 
 
 def bench_controller_tick(scenario_name: str = "lwr_joint_motion", repeats: int = 2000) -> dict:
@@ -98,30 +42,6 @@ def bench_controller_tick(scenario_name: str = "lwr_joint_motion", repeats: int 
         controller.GetInputPort(name).FixValue(context, rng.normal(size=size))
     states = rng.normal(scale=0.5, size=(repeats, nq + nv))
     return time_controller_ticks(controller, context, states, warmup=500)
-
-
-def time_controller_ticks(controller, context, states: np.ndarray, *, warmup: int = 300) -> dict:
-    """Median/p99 [µs] of one controller tick: FixValue of a new ``state`` + ``torque`` Eval.
-
-    Each row of ``states`` is one tick; the first ``warmup`` rows are run untimed first.
-    """
-    state_port, torque_port = controller.get_state_input_port(), controller.get_torque_output_port()
-    repeats = len(states)
-    for k in range(min(warmup, repeats)):  # warm-up (caches, allocator, branch predictors)
-        state_port.FixValue(context, states[k])
-        torque_port.Eval(context)
-    times = np.empty(repeats)
-    for k in range(repeats):
-        start = time.perf_counter()
-        state_port.FixValue(context, states[k])
-        torque_port.Eval(context)
-        times[k] = time.perf_counter() - start
-    times *= 1e6
-    return {
-        "median_us": float(np.median(times)),
-        "p99_us": float(np.percentile(times, 99)),
-        "repeats": repeats,
-    }
 
 
 def bench_demo_realtime(
@@ -190,7 +110,7 @@ def _bench_learn(quick: bool = False) -> dict:
     from primo.analysis.bench.learn import run_bench_learn
 
     if quick:
-        from primo.analysis.learning.loop import resolve_experiment
+        from primo.analysis.learning.registry import resolve_experiment
 
         return run_bench_learn(rollouts=1, experiment=resolve_experiment("toy_reach"))
     return run_bench_learn()

@@ -1,4 +1,4 @@
-"""The learning experiments of thesis ch. 3, each a registered ``Experiment`` (learning.loop).
+"""The learning experiments of thesis ch. 3, each a registered ``Experiment`` (learning.registry).
 
 =========================  ===========================================================
 name                       experiment
@@ -18,9 +18,9 @@ name                       experiment
                            episodes, 1 trial, fewer goals, shorter runs)
 =========================  ===========================================================
 
-Each goal simulation is :func:`primo.diagrams.soft_priority.scenario.simulate_goal` (the scenario's
-closed
-loop, built once per worker process and reused for every goal). The goal score is
+Each goal simulation is :func:`primo.diagrams.soft_priority.goal_simulation.simulate_goal`
+(the scenario's closed loop, built once per worker process and reused for every goal). The goal
+score is
 
 - reaching: eq. 3.4, s = −α d_end − β t_end − γ b, with the worst score −(α d_max + β t_max +
   γ b_max) for a limit violation and d_end = d_max when the arm is not at rest after 4 s;
@@ -50,7 +50,18 @@ from pathlib import Path
 
 import numpy as np
 
-from primo.analysis.learning.loop import Experiment, GoalResult, register_experiment
+from primo.analysis.learning.experiment import Experiment, GoalResult
+from primo.analysis.learning.outputs import _write_table
+from primo.analysis.learning.registry import resolve_experiment
+from primo.diagrams.registry import load_scenario
+from primo.diagrams.soft_priority.build import MakeSoftPriorityDiagram
+from primo.diagrams.soft_priority.goal_simulation import simulate_goal
+from primo.diagrams.soft_priority.goals import planar3_test_goals, planar3_training_goals, with_goal
+from primo.diagrams.soft_priority.metrics import torque_shares as _torque_shares
+from primo.diagrams.soft_priority.plots import plot_reaching as _plot_reaching
+from primo.diagrams.soft_priority.run import run_built
+from primo.diagrams.soft_priority.schema import as_scenario as _as_scenario
+from primo.diagrams.soft_priority.schema import scenario_to_dict
 
 SIMULATE = {
     "reaching": "primo.analysis.learning.experiments:simulate_reaching_goal",
@@ -68,8 +79,6 @@ REPORT = "primo.analysis.learning.experiments:write_report"
 # ----------------------------------------------------------------------------------------------
 def simulate_reaching_goal(config: dict, lam, goal: dict) -> GoalResult:
     """Eq. 3.4 score of one planar3 reaching goal (components d_end, t_end, b)."""
-    from primo.diagrams.soft_priority.scenario import simulate_goal
-
     result = simulate_goal(config, lam, goal)
     components = {key: float(result[key]) for key in ("d_end", "t_end", "b")}
     return GoalResult(float(result["score"]), components, bool(result["failed"]), result["reason"])
@@ -82,8 +91,6 @@ def simulate_cost_goal(config: dict, lam, goal: dict) -> GoalResult:
     middle), the criteria (``ee_term`` and ``q_term``, or ``tracking_term`` and ``jerk_term``)
     and ``reg_term`` (the integrated (1/D) Σ λ_i ‖τ_i‖ before γ).
     """
-    from primo.diagrams.soft_priority.scenario import simulate_goal
-
     result = simulate_goal(config, lam, goal)
     terms = ("ee_term", "q_term") if "ee_term" in result else ("tracking_term", "jerk_term")
     cost = float(result["cost"])
@@ -98,14 +105,10 @@ def simulate_cost_goal(config: dict, lam, goal: dict) -> GoalResult:
 # Experiment factories
 # ----------------------------------------------------------------------------------------------
 def _scenario(kind: str, overrides=()):
-    from primo.diagrams.registry import load_scenario
-
     return load_scenario(SCENARIO[kind], list(overrides))
 
 
 def _config(scenario) -> dict:
-    from primo.diagrams.soft_priority.scenario import scenario_to_dict
-
     config = scenario_to_dict(scenario)
     config["logger"]["rerun"] = False
     return config
@@ -132,8 +135,6 @@ def make_planar3_experiment(
         overrides: scenario overrides (``key=value``).
         **settings: other :class:`Experiment` fields (e.g. ``seed``).
     """
-    from primo.diagrams.soft_priority.scenario import planar3_test_goals, planar3_training_goals
-
     scenario = _scenario("reaching", overrides)
     train, test = planar3_training_goals(scenario), planar3_test_goals(scenario)
     train, test = _thin(train, train_goals), _thin(test, test_goals)
@@ -277,20 +278,22 @@ def coman_tracking_noreg_short() -> Experiment:
     )
 
 
-EXPERIMENT_FACTORIES = (
-    "planar3",
-    "planar3_short",
-    "coman_force",
-    "coman_force_noreg",
-    "coman_tracking",
-    "coman_tracking_noreg",
-    "coman_force_short",
-    "coman_force_noreg_short",
-    "coman_tracking_short",
-    "coman_tracking_noreg_short",
-)
-for _name in EXPERIMENT_FACTORIES:
-    register_experiment(_name, f"primo.analysis.learning.experiments:{_name}")
+# The registry (learning.registry.EXPERIMENT_REGISTRY) declares these names for this module.
+EXPERIMENTS = {
+    factory.__name__: factory
+    for factory in (
+        planar3,
+        planar3_short,
+        coman_force,
+        coman_force_noreg,
+        coman_tracking,
+        coman_tracking_noreg,
+        coman_force_short,
+        coman_force_noreg_short,
+        coman_tracking_short,
+        coman_tracking_noreg_short,
+    )
+}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -298,14 +301,6 @@ for _name in EXPERIMENT_FACTORIES:
 # ----------------------------------------------------------------------------------------------
 def torque_shares(config: dict, lam, goal: dict) -> dict[str, float]:
     """Per objective: share of Σ_t Σ_j |λ_i τ_i,j| over one run [%] (Tables 3.2/3.3 "τ")."""
-    from primo.diagrams.soft_priority.scenario import (
-        MakeSoftPriorityDiagram,
-        _as_scenario,
-        _torque_shares,
-        run_built,
-        with_goal,
-    )
-
     scenario = with_goal(_as_scenario(config), lam, goal)
     scenario.logger = dataclasses.replace(scenario.logger, rerun=False)
     built = MakeSoftPriorityDiagram(scenario)
@@ -322,8 +317,6 @@ def write_report(out_dir, experiment: Experiment | str | None = None) -> dict[st
     Returns:
         The written files by name.
     """
-    from primo.analysis.learning.loop import resolve_experiment
-
     out = Path(out_dir)
     summary = json.loads((out / "summary.json").read_text())
     experiment = resolve_experiment(experiment or summary["experiment"])
@@ -336,7 +329,6 @@ def write_report(out_dir, experiment: Experiment | str | None = None) -> dict[st
         [name, f"{lam0:.3g}", f"{init_shares[name]:.1f}", f"{lam1:.3g}", f"{best_shares[name]:.1f}"]
         for name, lam0, lam1 in zip(experiment.objective_names, experiment.lam_init, best)
     ]
-    from primo.analysis.learning.loop import _write_table
 
     files = {"torque_shares": _write_table(out, "torque_shares", header, rows)}
     if experiment.simulate_goal == SIMULATE["reaching"]:
@@ -350,14 +342,6 @@ def plot_reaching_trajectory(experiment: Experiment, lam, out_dir) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from primo.diagrams.soft_priority.scenario import (
-        MakeSoftPriorityDiagram,
-        _as_scenario,
-        _plot_reaching,
-        run_built,
-        with_goal,
-    )
 
     scenario = with_goal(_as_scenario(experiment.config), lam, experiment.test_goals[0])
     built = MakeSoftPriorityDiagram(scenario)

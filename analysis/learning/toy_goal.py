@@ -20,8 +20,8 @@ A goal simulation (:func:`simulate_goal`) is scored with eq. 3.4 exactly as sec.
 - not at rest after ``t_max``: d_end = d_max, t_end = t_max;
 - a joint angle or velocity limit exceeded: it stops at once with the worst score
   s(d_max, t_max, b_max);
-- a non-finite state: :class:`~primo.analysis.learning.loop.GoalDivergedError` (the worker gives the
-  worst score and logs the reason).
+- a non-finite state: :class:`~primo.analysis.learning.errors.GoalDivergedError` (the worker
+  gives the worst score and logs the reason).
 
 d_max is the largest possible tip-target distance (reach 2 m + 2 m for a target in the
 workspace); b_max = t_max · (effort limit) (every joint at its effort limit all the time).
@@ -37,15 +37,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 from primo import models
-from primo.analysis.learning.loop import (
+from primo.analysis.learning.costs import (
     REACHING_ALPHA,
     REACHING_BETA,
     REACHING_GAMMA,
-    Experiment,
-    GoalDivergedError,
-    GoalResult,
     RestDetector,
 )
+from primo.analysis.learning.errors import GoalDivergedError
+from primo.analysis.learning.experiment import Experiment, GoalResult
 from primo.systems.controllers.interface import TorqueControllerMixin
 from primo.systems.controllers.soft.goal_costs import EnergyTerm, ReachingScore
 from primo.systems.core.ports import Connect, FixInput
@@ -238,3 +237,7 @@ def make_toy_experiment(**overrides) -> Experiment:
     )
     settings.update(overrides)
     return Experiment(**settings)
+
+
+# The registry (learning.registry.EXPERIMENT_REGISTRY) declares this name for this module.
+EXPERIMENTS = {"toy_reach": make_toy_experiment}

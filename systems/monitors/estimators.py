@@ -37,21 +37,17 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from primo.systems.controllers.pidc.contact import (
     ContactError,
-    _cho_solve,
-    _cholesky_lower,
     grasp_matrix,
-    njit,
     partial_grasp_matrix,
 )
 from primo.systems.controllers.pidc.object_dynamics import estimate_object_twist
 from primo.systems.core.errors import UnknownNameError
 from primo.systems.core.ports import EvalFiniteVector
-from primo.systems.dynamics.kinematic_forest import (
-    KinematicForest,
-    UnsupportedForestError,
-    _quaternion_rotation,
-    forest_points_kernel,
-)
+from primo.systems.dynamics.forest_kernels import _quaternion_rotation, forest_points_kernel
+from primo.systems.dynamics.forest_topology import UnsupportedForestError
+from primo.systems.dynamics.kinematic_forest import KinematicForest
+from primo.systems.numerics import compiled
+from primo.systems.numerics.jit import njit
 
 SOURCES = ("estimated", "true")
 _LEVI_CIVITA = np.array([np.cross(e, np.eye(3)).T.reshape(9) for e in np.eye(3)])  # S(r) = r @ ·
@@ -78,54 +74,6 @@ def fit_rigid_transform(p_A: np.ndarray, p_W: np.ndarray) -> tuple[np.ndarray, n
     if rigid_grasp_estimate_kernel(p_A - c_A, c_A, p_W, np.zeros_like(p_W), R, p, twist, quat):
         raise ContactError("fit_rigid_transform: the points are collinear")
     return R, p
-
-
-@njit
-def _symmetric_eigen_jacobi(A):
-    """(eigenvalues, eigenvectors as columns) of a small symmetric matrix (cyclic Jacobi, numba).
-
-    Rotations until the off-diagonal part is below 1e-15 of the Frobenius norm (≤ 30 sweeps;
-    quadratic convergence, 4 × 4 needs ≈ 5).
-    """
-    n = A.shape[0]
-    A = A.copy()
-    V = np.eye(n)
-    scale = 0.0
-    for i in range(n):
-        for j in range(n):
-            scale += A[i, j] * A[i, j]
-    tol = 1e-30 * max(scale, 1e-300)
-    for _ in range(30):
-        off = 0.0
-        for i in range(n):
-            for j in range(i + 1, n):
-                off += A[i, j] * A[i, j]
-        if off <= tol:
-            break
-        for p in range(n):
-            for q in range(p + 1, n):
-                if A[p, q] == 0.0:
-                    continue
-                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
-                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
-                c = 1.0 / math.sqrt(t * t + 1.0)
-                s = t * c
-                for k in range(n):  # A ← A J (columns p, q)
-                    akp, akq = A[k, p], A[k, q]
-                    A[k, p] = c * akp - s * akq
-                    A[k, q] = s * akp + c * akq
-                for k in range(n):  # A ← Jᵀ A (rows p, q)
-                    apk, aqk = A[p, k], A[q, k]
-                    A[p, k] = c * apk - s * aqk
-                    A[q, k] = s * apk + c * aqk
-                for k in range(n):
-                    vkp, vkq = V[k, p], V[k, q]
-                    V[k, p] = c * vkp - s * vkq
-                    V[k, q] = s * vkp + c * vkq
-    w = np.empty(n)
-    for i in range(n):
-        w[i] = A[i, i]
-    return w, V
 
 
 @njit
@@ -168,7 +116,7 @@ def rigid_grasp_estimate_kernel(q_OC, c_OC, p_WC, v_WC, R_out, p_out, twist_out,
             [xy - yx, zx + xz, yz + zy, -xx - yy + zz],
         ]
     )
-    w, V = _symmetric_eigen_jacobi(K)
+    w, V = compiled.symmetric_eigen_jacobi(K)
     top, second = 0, 1
     if w[1] > w[0]:
         top, second = 1, 0
@@ -229,10 +177,10 @@ def rigid_grasp_estimate_kernel(q_OC, c_OC, p_WC, v_WC, R_out, p_out, twist_out,
         for b in range(3):
             N[3 + a, b] = S[a][b]
             N[a, 3 + b] = -S[a][b]
-    L, ok = _cholesky_lower(N)
+    L, ok = compiled.cholesky_lower(N, compiled.CHOLESKY_PIVOT_RTOL)
     if not ok:
         return 1
-    twist_out[:] = _cho_solve(L, rhs)
+    twist_out[:] = compiled.cho_solve(L, rhs)
     return 0
 
 

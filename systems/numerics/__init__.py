@@ -1,1 +1,1 @@
-"""Scalar-generic dense linear algebra and the numba decorators of the kernels."""
+"""Dense linear algebra once: scalar-generic (linalg), numba kernels (compiled), decorators."""

@@ -213,7 +213,8 @@ def PushForce(force_W, magnitude: float = 0.0, *, key: str = "push") -> np.ndarr
     direction of ``force_W`` counts: F_W = magnitude · force_W / ‖force_W‖. A batch draws the
     direction from an isotropic Gaussian (``!GaussianVector`` with equal standard deviations,
     zero in z for a horizontal push), whose normalized samples are uniform on the sphere (the
-    circle); the magnitude is drawn on its own.
+    circle); the magnitude is drawn on its own. The scenarios apply it on a time window with
+    :class:`primo.systems.sources.scheduled_force.ScheduledForceSource`.
 
     Raises:
         ConfigError: a force that is not a finite 3-vector, a negative or non-finite magnitude,

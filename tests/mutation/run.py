@@ -77,6 +77,16 @@ class Target:
     jit: bool = False
 
 
+# The tests that own the contact kernels (systems/controllers/pidc/contact*.py and the PIDC
+# projection modules split from contact.py).
+_CONTACT_TESTS = (
+    "tests/test_contact.py",
+    "tests/test_pidc_fast.py",
+    "tests/test_contact_qp.py",
+    "tests/test_object_dynamics.py",
+    "tests/test_pidc.py",
+)
+
 # The test files that own each module, fastest first (pytest -x stops at the first failure).
 TARGETS = {
     t.name: t
@@ -84,6 +94,24 @@ TARGETS = {
         Target(
             "projectors",
             "systems/controllers/dynghc/projectors.py",
+            ("tests/test_projectors.py", "tests/test_dynghc.py"),
+            30,
+        ),
+        Target(
+            "shaped_projectors",
+            "systems/controllers/dynghc/shaped_projectors.py",
+            ("tests/test_projectors.py", "tests/test_dynghc.py"),
+            30,
+        ),
+        Target(
+            "priority_projector",
+            "systems/controllers/dynghc/priority_projector.py",
+            ("tests/test_projectors.py", "tests/test_dynghc.py"),
+            30,
+        ),
+        Target(
+            "fast_torque",
+            "systems/controllers/dynghc/fast_torque.py",
             ("tests/test_projectors.py", "tests/test_dynghc.py"),
             30,
         ),
@@ -98,16 +126,65 @@ TARGETS = {
             30,
         ),
         Target(
-            "contact",
-            "systems/controllers/pidc/contact.py",
+            "extended_sot",
+            "systems/controllers/dynghc/extended_sot.py",
             (
-                "tests/test_contact.py",
-                "tests/test_pidc_fast.py",
-                "tests/test_contact_qp.py",
-                "tests/test_object_dynamics.py",
-                "tests/test_pidc.py",
+                "tests/test_dynghc.py",
+                "tests/test_linearization.py",
+                "tests/test_interference_scenarios.py",
             ),
             30,
+        ),
+        Target(
+            "prioritized",
+            "systems/controllers/dynghc/prioritized.py",
+            (
+                "tests/test_dynghc.py",
+                "tests/test_linearization.py",
+                "tests/test_interference_scenarios.py",
+            ),
+            30,
+        ),
+        Target(
+            "task_spec",
+            "systems/controllers/dynghc/task_spec.py",
+            (
+                "tests/test_dynghc.py",
+                "tests/test_linearization.py",
+                "tests/test_interference_scenarios.py",
+            ),
+            30,
+        ),
+        Target(
+            "task_inertia",
+            "systems/controllers/dynghc/task_inertia.py",
+            (
+                "tests/test_dynghc.py",
+                "tests/test_linearization.py",
+                "tests/test_interference_scenarios.py",
+            ),
+            30,
+        ),
+        Target(
+            "forest_task_kernel",
+            "systems/controllers/dynghc/forest_task_kernel.py",
+            (
+                "tests/test_dynghc.py",
+                "tests/test_linearization.py",
+                "tests/test_interference_scenarios.py",
+            ),
+            30,
+        ),
+        *(
+            Target(name, f"systems/controllers/pidc/{name}.py", _CONTACT_TESTS, 30)
+            for name in (
+                "contact",
+                "contact_nullspace",
+                "pidc_projection",
+                "projection_kernels",
+                "contact_set",
+                "contact_forces",
+            )
         ),
         Target(
             "pidc",
@@ -146,11 +223,11 @@ TARGETS = {
         ),
         Target(
             "costs",
-            "diagrams/soft_priority/scenario.py",
+            "diagrams/soft_priority/scores.py",
             # the goal simulations and their costs (not the CLI, linearization, switching runs)
             ("tests/test_soft_priority_scenarios.py", '-k "cost or goal or initial_policy"'),
             30,
-            functions=("goal_components", "reaching_score", "_ee_series", "_full_ee_series"),
+            functions=("goal_components", "reaching_score", "ee_series", "full_ee_series"),
             jit=True,
         ),
     )

@@ -29,7 +29,10 @@ from pydrake.math import cos
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from primo.systems.controllers.dynghc.projectors import PriorityMatrixError, priority_matrix_check
+from primo.systems.controllers.dynghc.priority_projector import (
+    PriorityMatrixError,
+    priority_matrix_check,
+)
 from primo.systems.core.errors import ConfigError
 
 __all__ = [

@@ -2,7 +2,7 @@
 
 The thesis commands F_c with a heuristic (forces toward the contact centroid, or pushing along
 the normals, of configured magnitudes; sec. 5.4.1,
-:func:`primo.systems.controllers.pidc.contact.centroid_contact_forces`)
+:func:`primo.systems.controllers.pidc.contact_forces.centroid_contact_forces`)
 and notes that "friction cones are not considered for simplicity … because inequality
 constraints cannot be solved analytically by projection operations" (sec. 5.6). It points to the
 optimization of the contact wrenches as a quadratic program: for the fully actuated PIDC in
@@ -39,9 +39,9 @@ of the analytical projection:
               λ = A F + b
 
    with the outward unit normals n_i of the contacted surfaces (the convention of
-   :func:`primo.systems.controllers.pidc.contact.friction_cone_margins` and
-   :func:`primo.systems.controllers.pidc.contact.pushing_contact_forces`: λ is the force the robot
-   exerts *on* the
+   :func:`primo.systems.controllers.pidc.contact_forces.friction_cone_margins` and
+   :func:`primo.systems.controllers.pidc.contact_forces.pushing_contact_forces`: λ is the force the
+   robot exerts *on* the
    surface, so it pushes along −n_i, and f_n > 0 means pushing), and a linearized friction
    pyramid of k facets (unit tangential facet normals d_ij, equally spaced) inscribed in the
    Coulomb cone ‖f_t‖ ≤ μ f_n: μ_eff = μ cos(π/k). The pyramid with margin m lies inside the
@@ -82,15 +82,12 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
 
-from primo.systems.controllers.pidc.contact import (
-    COUPLING_ATOL,
-    ContactError,
-    FullRankConstraintBasis,
-    friction_cone_margins,
-    pidc_torque,
-    range_basis,
-)
+from primo.systems.controllers.pidc.contact import COUPLING_ATOL, ContactError
+from primo.systems.controllers.pidc.contact_forces import friction_cone_margins
+from primo.systems.controllers.pidc.contact_nullspace import FullRankConstraintBasis
+from primo.systems.controllers.pidc.pidc_projection import pidc_torque
 from primo.systems.core.errors import UnknownNameError
+from primo.systems.numerics.linalg import range_basis
 
 SOLVERS = ("osqp", "clarabel", "clarabel_socp")
 DEFAULT_FACETS = 4  # friction pyramid facets k
@@ -147,16 +144,16 @@ def contact_force_map(
     (unpivoted QR) and
     B = Q₁[passive] (B⁺B the projector onto range(Bᵀ), rank decided with
     :data:`primo.systems.controllers.pidc.contact.COUPLING_ATOL` as in
-    :class:`primo.systems.controllers.pidc.contact.PidcProjection`), and
-    b = λ(0) from :func:`primo.systems.controllers.pidc.contact.pidc_torque`. A = I when every joint
-    is actuated.
+    :class:`primo.systems.controllers.pidc.pidc_projection.PidcProjection`), and
+    b = λ(0) from :func:`primo.systems.controllers.pidc.pidc_projection.pidc_torque`. A = I when
+    every joint is actuated.
 
     Args:
         J_c: constraint Jacobian (m × D), full row rank (e.g.
-            :attr:`primo.systems.controllers.pidc.contact.ContactKinematics.J_c_rows`, an absolute
-            point-foot stack).
+            :attr:`primo.systems.controllers.pidc.contact_set.ContactKinematics.J_c_rows`, an
+            absolute point-foot stack).
         actuated: S as a boolean mask (D),
-        :func:`primo.systems.controllers.pidc.contact.actuated_mask`.
+        :func:`primo.systems.controllers.pidc.pidc_projection.actuated_mask`.
         tau_u: the motion torque τ_u (D) [N·m or N].
         tau_rest: h + ε (D) [N·m or N] (eq. 2.48).
 
@@ -252,7 +249,7 @@ class ContactForceDistribution:
         F: the commanded contact forces F_c (stacked, 3 per contact, world) [N].
         lam: the predicted constraint forces λ = A F + b (same layout) [N].
         margins: friction-cone margins μ f_n − ‖f_t‖ of λ per contact (exact cone,
-            :func:`primo.systems.controllers.pidc.contact.friction_cone_margins`) [N].
+            :func:`primo.systems.controllers.pidc.contact_forces.friction_cone_margins`) [N].
         solver: the solver name used (``"osqp"``, ``"clarabel"``, ``"clarabel_socp"``).
         solve_time: wall time of the solver's Solve call [s].
         status: Drake's SolutionResult name (``"kSolutionFound"``).
@@ -337,7 +334,8 @@ def distribute_contact_forces(
         A: ∂λ/∂F (3B × n_F), e.g. from :func:`contact_force_map` (n_F = 3B there).
         b: λ at F = 0 (3B) [N].
         normals: outward unit normals of the contacted surfaces (B × 3, or 3B), as for
-            :func:`primo.systems.controllers.pidc.contact.friction_cone_margins` (ground: +z; the
+            :func:`primo.systems.controllers.pidc.contact_forces.friction_cone_margins` (ground: +z;
+            the
             hand: the object's
             surface normals); normalized here.
         mu: friction coefficient per contact (B) or one for all, > 0.

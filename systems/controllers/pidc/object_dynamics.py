@@ -37,16 +37,22 @@ import numpy as np
 from primo.systems.controllers.pidc.contact import (
     GRAVITY_W,
     ContactError,
-    ContactNullspace,
-    njit,
     skew,
     thesis_to_drake_rows,
-    uniform_scalars,
 )
+from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
 from primo.systems.core.errors import PrimoError
 from primo.systems.core.scalar import values_of
-from primo.systems.numerics.linalg import LinAlgError, cho_solve, cholesky, solve, solve_triangular
-from primo.systems.numerics.linalg import qr as generic_qr
+from primo.systems.numerics.jit import njit
+from primo.systems.numerics.linalg import (
+    LinAlgError,
+    cho_solve,
+    cholesky,
+    full_column_rank_pinv,
+    inv_spd,
+    solve,
+    uniform_scalars,
+)
 
 
 def _values(A) -> np.ndarray:
@@ -207,8 +213,6 @@ def robot_block_inverse(M: np.ndarray, robot_dofs: int) -> np.ndarray:
     For a mass-less object M is singular; its robot block (the first ``robot_dofs`` rows and
     columns, eq. 5.13) is invertible.
     """
-    from primo.systems.numerics.linalg import inv_spd
-
     D = M.shape[0]
     out = np.zeros((D, D), dtype=np.asarray(M).dtype)
     if out.dtype == object:
@@ -224,14 +228,13 @@ def robot_block_inverse(M: np.ndarray, robot_dofs: int) -> np.ndarray:
 
 def _grasp_pinv_transpose(G: np.ndarray) -> np.ndarray:
     """(G⁺)ᵀ = (GGᵀ)⁻¹G (6 × n) for G of full row rank 6, via QR of Gᵀ."""
-    Q, R = generic_qr(uniform_scalars(np.asarray(G).T))
-    d = np.abs(np.diag(_values(R)))
-    if d.min() <= 1e-9 * max(d.max(), 1e-300):
+    try:
+        return full_column_rank_pinv(np.asarray(G).T, 1e-9)
+    except LinAlgError:
         raise ContactError(
             "the grasp matrix G does not have rank 6: the object is not held "
             "(need ≥ 3 non-collinear point contacts, one full contact or the virtual contact)"
-        )
-    return solve_triangular(R, Q.T, lower=False)
+        ) from None
 
 
 def object_jacobian(G: np.ndarray, J_ee: np.ndarray) -> np.ndarray:

@@ -4,10 +4,11 @@ Thesis ch. 6, "Future Directions", item 2: fuse the projection shaping of ch. 4 
 eqs. 4.25–4.31, Alg. 1/2) with the projector that resolves underactuation in ch. 5 (PIDC,
 eq. 5.7). This module is the numerical kernel of that fusion; it is a pure function of the
 model terms (no LeafSystem yet) built from the existing kernels: the contact nullspace and M_c
-of :class:`primo.systems.controllers.pidc.contact.ContactNullspace`, the shaped projectors of
-:class:`primo.systems.controllers.dynghc.projectors.DynGhcTorque`, the task inertia of
-:func:`primo.systems.controllers.dynghc.controller.task_inertia_pinv` and the eq. 5.7 projection of
-:func:`primo.systems.controllers.pidc.contact.pidc_torque`.
+of :class:`primo.systems.controllers.pidc.contact_nullspace.ContactNullspace`, the shaped projectors
+of :class:`primo.systems.controllers.dynghc.fast_torque.DynGhcTorque`, the task inertia of
+:func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv` and the eq. 5.7
+projection of
+:func:`primo.systems.controllers.pidc.pidc_projection.pidc_torque`.
 
 **Setting and conventions** (those of :mod:`primo.systems.controllers.pidc.contact`). D generalized
 velocities; the
@@ -23,7 +24,7 @@ orthogonal N_c = I − J_c⁺J_c (eqs. 2.42–2.43; "P" in issue 16), the constr
 M_c = N_c M + I − N_c (eq. 2.46) and the constrained equation of motion is eq. 2.47,
 q̈ = M_c⁻¹(N_c(τ − h) + Ṅ_c q̇); Ṅ_c q̇ = −(J_cᵀ)⁺ᵀ J̇_c q̇ holds on the constraint
 (J_c q̇ = 0,
-:meth:`~primo.systems.controllers.pidc.contact.ContactNullspace.derivative_times_velocity`).
+:meth:`~primo.systems.controllers.pidc.contact_nullspace.ContactNullspace.derivative_times_velocity`).
 
 **Derivation.** Write eq. 2.47 with the weighting W_c of sec. 2.3.3 (last paragraph) and
 eq. 5.17,
@@ -36,14 +37,14 @@ so that a task i with Jacobian J_i (m_i × D) accelerates as (eq. 2.50 with h ke
     ẍ_i = J_i q̈ + J̇_i q̇ = J_i W_c (τ − h) + J_i q̈_b + J̇_i q̇ .                         (SP.3)
 
 Task torques: eq. 2.51 per task, with the compensation h outside the prioritized sum as in
-:mod:`primo.systems.controllers.dynghc.controller` (the thesis adds gravity compensation once in
+:mod:`primo.systems.controllers.dynghc.prioritized` (the thesis adds gravity compensation once in
 joint space, sec. 3.2),
 
     τ_i = J_iᵀ Λ_{c,i} (ẍ_cmd,i − J̇_i q̇ − J_i q̈_b) ,   Λ_{c,i} = (J_i W_c J_iᵀ)⁻¹ ,       (SP.4)
 
 with ẍ_cmd,i the commanded task acceleration (reference plus feedback, eq. 2.13); a
 rank-deficient task gets the pseudoinverse inertia of
-:func:`primo.systems.controllers.dynghc.controller.task_inertia_pinv`
+:func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv`
 (e.g. a task row inside range(J_cᵀ), which the constraint fixes: that row gets no force, the
 others stay exact; PIDC's Cholesky of Λ_c⁻¹ instead accepts the rounding-level pivot).
 
@@ -92,8 +93,8 @@ Contact wrench and actuation (eqs. 2.48, 5.7, unchanged):
     τ = (N_c S)⁺ N_c τ_u + [I − ((I − S)(I − N_c))⁺] (I − N_c) τ_c .                    (SP.13)
 
 What is achieved. When the contacts resolve the underactuation exactly (rank B = n_u with
-B = UᵀQ₁ of :class:`primo.systems.controllers.pidc.contact.PidcProjection`; eq. 5.7 = eq. 5.6), τ =
-N_cτ_u +
+B = UᵀQ₁ of :class:`primo.systems.controllers.pidc.pidc_projection.PidcProjection`; eq. 5.7 = eq.
+5.6), τ = N_cτ_u +
 (I − N_c)(τ_c + τ_s) with (I − S)τ = 0. Then N_cτ = N_cτ_u, so the constrained motion of
 (SP.0) is exactly (SP.2) with τ_u: the projection onto the actuated joints does not disturb the
 shaped hierarchy, and (SP.10)–(SP.11) hold for the robot. The contact wrench satisfies
@@ -110,8 +111,8 @@ and N_cτ ≠ N_cτ_u along the free passive directions: the hierarchy is then n
 
 Limits (tested). (A) K = 1, Ψ = 0: N'_{c,1} = I and τ_u = h + τ_1 is eq. 2.51 with PIDC's
 secondary torque τ_0 = h (``PidcConfig.nullspace_bias``, zero posture gains, δ = 0): τ is the
-PIDC tick (:func:`primo.systems.controllers.pidc.contact.rotated_pidc_kernel`). With a strict second
-task, τ equals the
+PIDC tick (:func:`primo.systems.controllers.pidc.projection_kernels.rotated_pidc_kernel`). With a
+strict second task, τ equals the
 PIDC tick with τ_0 = h + τ_2 (the dynamically consistent nullspace N_t of eq. 2.51 / 5.16 equals
 N'_{c,2} on the motion space). (B) No contact (m = 0) and S = I: N_c = I, W̃_c = M⁻¹, q̈_b = 0,
 I − N_c = 0, so τ = h + Σ N'_i τ_i is DynGHC (eq. 4.26,
@@ -135,9 +136,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from primo.systems.controllers.dynghc.controller import task_inertia_pinv
-from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS, DynGhcTorque
-from primo.systems.controllers.pidc.contact import ContactError, ContactNullspace, pidc_torque
+from primo.systems.controllers.dynghc.fast_torque import DynGhcTorque
+from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
+from primo.systems.controllers.dynghc.task_inertia import task_inertia_pinv
+from primo.systems.controllers.pidc.contact import ContactError
+from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
+from primo.systems.controllers.pidc.pidc_projection import pidc_torque
 
 __all__ = [
     "ShapedPidcTick",
@@ -187,7 +191,7 @@ class ShapedPidcTick(NamedTuple):
 class ShapedPidcTorque:
     """τ of a Ψ-shaped DynGHC hierarchy inside PIDC's constrained, actuated space (SP.1–SP.13).
 
-    Keeps one :class:`primo.systems.controllers.dynghc.projectors.DynGhcTorque` (its sort-order
+    Keeps one :class:`primo.systems.controllers.dynghc.fast_torque.DynGhcTorque` (its sort-order
     plans are cached), as a
     controller would. Float inputs only (the LAPACK paths of the kernels it calls).
 

@@ -1,9 +1,8 @@
 """The goal scores and costs of chapter 3 (eqs. 3.4–3.6): one definition, used by every run.
 
-The thesis experiments (``primo.diagrams.soft_priority.scenario.goal_components``), the toy learning
-task
-(``primo.analysis.learning.toy_goal``) and the tests all call these functions, so what is tested is
-what runs.
+The thesis experiments (``primo.diagrams.soft_priority.scores.goal_components``), the toy
+learning task (``primo.analysis.learning.toy_goal``) and the tests all call these functions, so
+what is tested is what runs.
 Signals are sampled uniformly every Δt (the logger period): a signal is an array with one
 column per sample, and a cost rate c(t) is integrated as the sum Σ_k c(t_k) Δt over the
 samples (a rectangle rule; the thesis writes the costs as sums over time steps):

@@ -25,10 +25,10 @@ from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo.systems.controllers.interface import TorqueControllerMixin
+from primo.systems.controllers.soft.fast_objectives import FastObjectives
 from primo.systems.controllers.soft.objectives import (
     GRAVITY_COMPENSATION,
     EndEffectorReference,
-    FastObjectives,
     ObjectiveParameters,
     ObjectiveTerms,
     make_objectives,
@@ -138,8 +138,8 @@ def SoftPriorityController_(T):
             priorities: the default λ (K entries, ≥ 0).
             parameters: the objective parameters (:class:`ObjectiveParameters`).
             fast: float only: evaluate the objectives with the compiled kernel
-                (:class:`~primo.systems.controllers.soft.objectives.FastObjectives`) when the model
-                supports it.
+                (:class:`~primo.systems.controllers.soft.fast_objectives.FastObjectives`) when
+                the model supports it.
 
         Raises:
             ModelError: the plant is not fixed-base and fully actuated.
@@ -175,8 +175,8 @@ def SoftPriorityController_(T):
             self._init_controller(T, plant)
             self._objectives = make_objectives(self._plant, self._objective_names, self._parameters)
             # Float: all objectives of a tick in one compiled kernel when the model allows it
-            # (primo.systems.controllers.soft.objectives.FastObjectives; same formulas, tested
-            # against the classes).
+            # (primo.systems.controllers.soft.fast_objectives.FastObjectives, on the kinematic
+            # forest; same formulas, tested against the classes).
             self._fast = None
             if T is float and fast:
                 try:

@@ -1,0 +1,115 @@
+"""The append-only results file ``results.jsonl`` of a learning run, and reading it back.
+
+A header line holds the experiment's fingerprint
+(:meth:`~primo.analysis.learning.experiment.Experiment.fingerprint`); every finished roll-out is
+appended as one JSON line (flushed and fsync'ed before the run goes on) with its trial, episode,
+candidate index k, λ, cost and per-goal scores and components; the test-set evaluations too.
+JSON writes floats with ``repr``, which round-trips exactly. Reading the file back (to resume)
+drops a last line cut by a kill; a file of another experiment is a
+:class:`~primo.analysis.learning.errors.ResumeMismatchError`. The replay of CMA-ES against
+the stored roll-outs is :func:`primo.analysis.learning.loop.run_learning`'s.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+
+from primo.analysis.learning.errors import ResultsFileError, ResumeMismatchError
+from primo.analysis.learning.rollouts import Rollout, _lam_key
+
+logger = logging.getLogger(__name__)
+
+
+class ResultsLog:
+    """The append-only ``results.jsonl`` of a run (header line + one line per roll-out).
+
+    Args:
+        path: the file.
+        fingerprint: :meth:`Experiment.fingerprint` of the run.
+        resume: read and continue an existing file; otherwise an existing non-empty file is an
+            error (nothing is overwritten).
+
+    Raises:
+        ResultsFileError: the file exists without ``resume``, or a line other than the last
+            one is corrupt.
+        ResumeMismatchError: the file belongs to another experiment.
+    """
+
+    def __init__(self, path: Path, fingerprint: dict, *, resume: bool):
+        self.path = Path(path)
+        self.rollouts: dict[tuple[int, int, int], Rollout] = {}
+        self.tests: dict[tuple[str, ...], Rollout] = {}
+        exists = self.path.exists() and self.path.stat().st_size > 0
+        if exists and not resume:
+            raise ResultsFileError(
+                f"{self.path} exists; resume the run (--resume) or choose another output folder"
+            )
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if exists:
+            self._read(fingerprint)
+        else:
+            with open(self.path, "w") as handle:
+                handle.write(json.dumps({"kind": "header", "experiment": fingerprint}) + "\n")
+        self._handle = open(self.path, "a")
+
+    def _read(self, fingerprint: dict) -> None:
+        with open(self.path, "rb") as handle:
+            data = handle.read()
+        pieces = data.split(b"\n")
+        try:
+            header = json.loads(pieces[0])
+        except json.JSONDecodeError:
+            raise ResultsFileError(f"{self.path}: missing header line") from None
+        if header.get("kind") != "header":
+            raise ResultsFileError(f"{self.path}: missing header line")
+        stored = header["experiment"]
+        if stored != fingerprint:
+            differing = sorted(
+                k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k)
+            )
+            raise ResumeMismatchError(
+                f"{self.path} belongs to another experiment (differs in {differing})"
+            )
+        records, offset = [], 0
+        for number, piece in enumerate(pieces):
+            if piece.strip():
+                try:
+                    records.append(json.loads(piece))
+                except json.JSONDecodeError:
+                    if any(rest.strip() for rest in pieces[number + 1 :]):
+                        raise ResultsFileError(
+                            f"{self.path}: line {number + 1} is corrupt"
+                        ) from None
+                    # The last line was cut by a kill in the middle of a write: drop it.
+                    logger.warning("%s: dropping the cut last line %d", self.path, number + 1)
+                    with open(self.path, "r+b") as handle:
+                        handle.truncate(offset)
+                    data = data[:offset]
+                    break
+            offset += len(piece) + 1
+        if data and not data.endswith(b"\n"):  # a complete record cut before its newline
+            with open(self.path, "ab") as handle:
+                handle.write(b"\n")
+        for record in records[1:]:
+            rollout = Rollout.from_json(record)
+            if rollout.kind == "rollout":
+                self.rollouts[(rollout.trial, rollout.episode, rollout.k)] = rollout
+            else:
+                self.tests[_lam_key(rollout.lam)] = rollout
+
+    def append(self, rollout: Rollout) -> None:
+        """Appends one roll-out and makes it durable (flush + fsync) before returning."""
+        self._handle.write(json.dumps(rollout.to_json(), allow_nan=False) + "\n")
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+        if rollout.kind == "rollout":
+            self.rollouts[(rollout.trial, rollout.episode, rollout.k)] = rollout
+        else:
+            self.tests[_lam_key(rollout.lam)] = rollout
+
+    def close(self) -> None:
+        """Closes the file."""
+        self._handle.close()

@@ -1,0 +1,223 @@
+"""Roll-outs: one priority vector λ evaluated on a goal set (thesis eq. 3.2 over T goal scores).
+
+:func:`evaluate_goal` is the worker's entry point: one goal simulation, a divergence turned into
+the worst score (eq. 3.4 at d_max, t_max, b_max) with its reason. :func:`evaluate_rollouts`
+hands every (λ, goal) pair to an evaluator and builds each :class:`Rollout` (its eq. 3.2 cost,
+:func:`~primo.analysis.learning.costs.rollout_cost`) as soon as its T goals are done. A
+roll-out is one line of ``results.jsonl`` (:mod:`primo.analysis.learning.results_log`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from primo.analysis.learning.costs import rollout_cost
+from primo.analysis.learning.errors import GoalDivergedError, LearningError
+from primo.analysis.learning.experiment import (
+    Experiment,
+    GoalResult,
+    check_priorities,
+    resolve_function,
+)
+from primo.analysis.parallel import Evaluator
+from primo.systems.core.errors import ConfigError, NonFiniteInputError, NonFiniteOutputError
+
+logger = logging.getLogger(__name__)
+
+
+_DIVERGENCE_ERRORS = (GoalDivergedError, NonFiniteInputError, NonFiniteOutputError)
+
+
+def evaluate_goal(
+    function_path: str,
+    config,
+    lam: tuple[float, ...],
+    goal,
+    worst_score: float,
+    worst_components: Mapping[str, float],
+) -> GoalResult:
+    """Runs one goal simulation (in a worker); divergence → the worst score with its reason.
+
+    Raises:
+        LearningError: ``simulate_goal`` returned something other than a GoalResult.
+        Exception: any other error of ``simulate_goal`` (a bug) propagates.
+    """
+    function = resolve_function(function_path)
+    try:
+        result = function(config, np.array(lam, dtype=float), goal)
+    except _DIVERGENCE_ERRORS as error:
+        reason = f"diverged: {type(error).__name__}: {error}"
+        logger.warning("goal simulation %r: %s", goal, reason)
+        return GoalResult(worst_score, dict(worst_components), True, reason, True)
+    if isinstance(result, Mapping):
+        result = GoalResult.from_mapping(result, source=function_path)
+    if not isinstance(result, GoalResult):
+        raise LearningError(
+            f"{function_path} returned {type(result).__name__}, expected a GoalResult"
+        )
+    values = [result.score, *result.components.values()]
+    if not all(math.isfinite(float(v)) for v in values):
+        reason = f"diverged: non-finite score or components {values}"
+        logger.warning("goal simulation %r: %s", goal, reason)
+        return GoalResult(worst_score, dict(worst_components), True, reason, True)
+    return GoalResult(
+        float(result.score),
+        {key: float(value) for key, value in result.components.items()},
+        bool(result.failed),
+        str(result.reason),
+        bool(result.diverged),
+    )
+
+
+@dataclass
+class Rollout:
+    """One evaluated λ on a goal set (a line of ``results.jsonl``).
+
+    Attributes:
+        kind: ``"rollout"`` (training, during CMA-ES) or ``"test"`` (generalization test).
+        trial, episode, k: where it belongs (``-1`` where not applicable).
+        lam: the priorities λ.
+        cost: eq. 3.2 cost of the scores.
+        scores: per-goal scores s_1..s_T.
+        components: per component name, the per-goal values.
+        failed: indices of failed goals; reasons: goal index → reason.
+    """
+
+    kind: str
+    trial: int
+    episode: int
+    k: int
+    lam: tuple[float, ...]
+    cost: float
+    scores: tuple[float, ...]
+    components: dict[str, tuple[float, ...]]
+    failed: tuple[int, ...] = ()
+    reasons: dict[int, str] = field(default_factory=dict)
+    label: str = ""
+
+    @staticmethod
+    def from_results(
+        kind, trial, episode, k, lam, results: Sequence[GoalResult], std_weight, label=""
+    ):
+        """Builds the roll-out from its per-goal results (in goal order)."""
+        scores = tuple(float(r.score) for r in results)
+        # Components every goal reports (a failed goal may report fewer, e.g. none).
+        keys = [k for k in results[0].components if all(k in r.components for r in results)]
+        components = {
+            key: tuple(float(r.components.get(key, math.nan)) for r in results) for key in keys
+        }
+        return Rollout(
+            kind=kind,
+            trial=int(trial),
+            episode=int(episode),
+            k=int(k),
+            lam=tuple(float(v) for v in lam),
+            cost=rollout_cost(scores, std_weight=std_weight),
+            scores=scores,
+            components=components,
+            failed=tuple(i for i, r in enumerate(results) if r.failed),
+            reasons={i: r.reason for i, r in enumerate(results) if r.failed},
+            label=label,
+        )
+
+    def to_json(self) -> dict:
+        """The JSON record (floats exact through ``repr``)."""
+        record = dataclasses.asdict(self)
+        record["lam"] = list(self.lam)
+        record["scores"] = list(self.scores)
+        record["components"] = {key: list(value) for key, value in self.components.items()}
+        record["failed"] = list(self.failed)
+        record["reasons"] = {str(key): value for key, value in self.reasons.items()}
+        return record
+
+    @staticmethod
+    def from_json(record: dict) -> Rollout:
+        """Parses a JSON record written by :meth:`to_json`."""
+        return Rollout(
+            kind=record["kind"],
+            trial=int(record["trial"]),
+            episode=int(record["episode"]),
+            k=int(record["k"]),
+            lam=tuple(float(v) for v in record["lam"]),
+            cost=float(record["cost"]),
+            scores=tuple(float(v) for v in record["scores"]),
+            components={key: tuple(map(float, v)) for key, v in record["components"].items()},
+            failed=tuple(int(i) for i in record.get("failed", ())),
+            reasons={int(key): value for key, value in record.get("reasons", {}).items()},
+            label=record.get("label", ""),
+        )
+
+    def component_means(self) -> dict[str, float]:
+        """The mean over goals of every component (Fig. 3.2's per-roll-out criteria)."""
+        return {key: float(np.mean(values)) for key, values in self.components.items()}
+
+
+def _lam_key(lam) -> tuple[str, ...]:
+    # Bit-exact identity of a λ (float.hex distinguishes what == would not, e.g. -0.0).
+    return tuple(float(v).hex() for v in lam)
+
+
+def evaluate_rollouts(
+    experiment: Experiment,
+    lams: Sequence[np.ndarray],
+    goals: Sequence,
+    evaluator: Evaluator,
+    *,
+    make_rollout: Callable[[int, list[GoalResult]], Rollout],
+    on_rollout: Callable[[int, Rollout], None] | None = None,
+    progress=None,
+) -> list[Rollout]:
+    """Evaluates every λ of ``lams`` on every goal; returns the roll-outs in ``lams`` order.
+
+    All len(lams)·T goal simulations go to the evaluator at once; a roll-out is built (and
+    ``on_rollout`` called, e.g. to append it to the results file) as soon as its T goals are
+    done. The result order is the input order whatever the completion order.
+
+    Args:
+        experiment: the experiment (function path, config, worst score).
+        lams: the priority vectors (checked with :func:`check_priorities`).
+        goals: the goal set (non-empty).
+        evaluator: where the goal simulations run.
+        make_rollout: ``(candidate index, goal results in goal order) -> Rollout``.
+        on_rollout: called with each finished roll-out, in completion order.
+        progress: a tqdm-like bar to ``update(1)`` per goal simulation, or ``None``.
+    """
+    if not goals:
+        raise ConfigError("empty goal set", key="goals", value=[])
+    lams = [check_priorities(experiment, lam) for lam in lams]
+    T = len(goals)
+    tasks = [
+        (
+            experiment.simulate_goal,
+            experiment.config,
+            tuple(float(v) for v in lam),
+            goal,
+            float(experiment.worst_score),
+            dict(experiment.worst_components),
+        )
+        for lam in lams
+        for goal in goals
+    ]
+    results: list[list[GoalResult | None]] = [[None] * T for _ in lams]
+    remaining = [T] * len(lams)
+    rollouts: list[Rollout | None] = [None] * len(lams)
+    for index, result in evaluator.imap_unordered(evaluate_goal, tasks):
+        candidate, goal_index = divmod(index, T)
+        results[candidate][goal_index] = result
+        remaining[candidate] -= 1
+        if progress is not None:
+            progress.update(1)
+        if result.diverged:
+            logger.warning("candidate %d, goal %d: %s", candidate, goal_index, result.reason)
+        if remaining[candidate] == 0:
+            rollout = make_rollout(candidate, results[candidate])
+            rollouts[candidate] = rollout
+            if on_rollout is not None:
+                on_rollout(candidate, rollout)
+    return rollouts

@@ -1,0 +1,164 @@
+"""Score components of a finished chapter-3 goal simulation (eqs. 3.4–3.6).
+
+:func:`goal_components` turns the recorded signals of one run into the terms of the reaching
+score (eq. 3.4: d_end, t_end, b) or of the COMAN costs (eq. 3.5: force compensation, eq. 3.6:
+tracking); the terms themselves are :mod:`primo.systems.controllers.soft.goal_costs`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primo.diagrams.signals import log_arrays
+from primo.diagrams.soft_priority.build import SoftPriorityBuilt
+from primo.diagrams.soft_priority.schema import ScoreConfig, SoftPriorityScenario
+from primo.systems.controllers.soft.goal_costs import (
+    DisplacementTerm,
+    EnergyTerm,
+    ReachingScore,
+    RegularizationTerm,
+    TrackingTerm,
+)
+from primo.systems.controllers.soft.objectives import make_ee_task
+from primo.systems.dynamics.model_terms import ModelTerms
+
+
+def ee_series(
+    built: SoftPriorityBuilt, q: np.ndarray, v: np.ndarray, vdot: np.ndarray | None = None
+):
+    """x, ẋ (and ẍ when v̇ is given) of the EE task point over samples (columns) [m, m/s, m/s²]."""
+    ctrl_model = built.ctrl_model
+    plant = ctrl_model.plant
+    context = plant.CreateDefaultContext()
+    task = make_ee_task(plant, built.ee_parameters)
+    terms = ModelTerms(plant, context)
+    xs, xds, xdds = [], [], []
+    for k in range(q.shape[1]):
+        plant.SetPositionsAndVelocities(context, np.r_[q[:, k], v[:, k]])
+        J = terms.jacobian_translational(task.frame, task.p_FoP_F)[task.rows]
+        xs.append(terms.position(task.frame, task.p_FoP_F)[task.rows])
+        xds.append(J @ v[:, k])
+        if vdot is not None:
+            bias = terms.jdot_v_translational(task.frame, task.p_FoP_F)[task.rows]
+            xdds.append(J @ vdot[:, k] + bias)
+    out = (np.array(xs).T, np.array(xds).T)
+    return out + (np.array(xdds).T,) if vdot is not None else out
+
+
+def full_ee_series(built: SoftPriorityBuilt, q: np.ndarray, frame_key: str = "ee"):
+    """World position of a model frame over samples (3 × samples) [m]."""
+    ctrl_model = built.ctrl_model
+    plant = ctrl_model.plant
+    context = plant.CreateDefaultContext()
+    frame = ctrl_model.frame(frame_key)
+    out = []
+    for k in range(q.shape[1]):
+        plant.SetPositions(context, q[:, k])
+        out.append(frame.CalcPoseInWorld(context).translation())
+    return np.array(out).T
+
+
+def goal_components(
+    built: SoftPriorityBuilt, scenario: SoftPriorityScenario, root_context, error: str = ""
+) -> dict:
+    """Score components of one finished goal simulation (plain floats/bools/str).
+
+    - reaching: ``d_end`` ‖x_ee(t_end) − target‖ [m], ``t_end`` [s], ``b`` = ∫ Σ_j |τ_j| dt / D
+      [N·m·s], ``converged`` (at rest within ``converged_distance``);
+    - force (eq. 3.5): ``ee_term`` = Σ_t α ‖x(t) − x(t−1)‖ Δt, ``q_term`` = Σ_t β/D ‖q(t) −
+      q(t−1)‖ Δt, ``reg_term`` = Σ_t 1/D Σ_i λ_i ‖τ_i(t)‖ Δt, ``cost`` = ee + q + γ reg;
+    - tracking/switching (eq. 3.6): ``tracking_term`` = Σ_t α ‖x_des − x‖ Δt, ``jerk_term`` =
+      Σ_t β/D ‖ẍ(t) − ẍ(t−1)‖ Δt, ``reg_term`` as above, ``cost`` = tracking + jerk + γ reg;
+
+    with Δt the logging period (the costs c(t) are integrated over time) and D = nv; every kind
+    also gives ``failed``, ``reason`` and ``t_end``.
+    """
+    t, x = log_arrays(built, "state", root_context)
+    nq = built.nq
+    D = built.plant.num_velocities()
+    q, v = x[:nq], x[nq:]
+    monitor = built.stop_rules
+    # The stop rules' verdict on the final state (what stopped the run); an error ended it
+    # mid-step instead, where there is no verdict.
+    outcome = None
+    if monitor is not None and not error:
+        outcome = monitor.outcome(monitor.GetMyContextFromRoot(root_context))
+    failed = bool(error) or (outcome is not None and outcome.failed)
+    reason = error or (outcome.reason if outcome is not None else "")
+    if not np.all(np.isfinite(x)):
+        failed, reason = True, reason or "non-finite state"
+    result = {"failed": failed, "reason": reason, "t_end": float(t[-1]) if t.size else 0.0}
+    score = scenario.score
+    if t.size < 2:  # the run ended (failed) before a second sample: worst values
+        result.update(failed=True, reason=reason or "no samples")
+        if scenario.kind == "reaching":
+            result.update(d_end=score.d_max, b=0.0, at_rest=False, converged=False)
+            result["score"] = reaching_score(result, score)
+        else:
+            result["cost"] = score.cost_max
+        return result
+    dt = float(np.median(np.diff(t)))
+    _, u = log_arrays(built, "torque", root_context)
+    kind = scenario.kind
+    reg_term = 0.0
+    if kind != "reaching":
+        _, reg = log_arrays(built, "regularization", root_context)
+        reg_term = RegularizationTerm(reg[0], dt, D)
+    finite = np.all(np.isfinite(x), axis=0)
+    if kind == "reaching":
+        k_end = int(np.flatnonzero(finite)[-1])
+        x_ee, _ = ee_series(built, q[:, k_end : k_end + 1], v[:, k_end : k_end + 1])
+        target = np.asarray(built.ee_target)
+        d_end = float(np.linalg.norm(x_ee[:, 0] - target))
+        b = EnergyTerm(u[:, : k_end + 1], dt, D)
+        at_rest = outcome is not None and outcome.at_rest
+        result.update(
+            d_end=d_end,
+            t_end=float(t[k_end]),
+            b=b,
+            at_rest=bool(at_rest),
+            converged=bool(at_rest and d_end <= scenario.reaching.converged_distance),
+        )
+        result["score"] = reaching_score(result, score)
+        return result
+    if kind == "force":
+        x_ee = full_ee_series(built, q)
+        ee_term = DisplacementTerm(x_ee, dt, score.alpha_ee)
+        q_term = DisplacementTerm(q, dt, score.beta_q / D)
+        result.update(ee_term=ee_term, q_term=q_term, reg_term=reg_term)
+        result["cost"] = ee_term + q_term + score.gamma_regularization * reg_term
+        if failed:
+            result["cost"] = score.cost_max
+        return result
+    # tracking / switching
+    _, a = log_arrays(built, "acceleration", root_context)
+    _, x_des = log_arrays(built, "ee_position_desired", root_context)
+    x_ee, _, xdd = ee_series(built, q, v, a)
+    n = min(x_ee.shape[1], x_des.shape[1])
+    error_norm = np.linalg.norm(x_des[:, :n] - x_ee[:, :n], axis=0)
+    tracking_term = TrackingTerm(error_norm, dt, score.alpha_tracking)
+    jerk_term = DisplacementTerm(xdd, dt, score.beta_jerk / D)
+    result.update(
+        tracking_term=tracking_term,
+        jerk_term=jerk_term,
+        reg_term=reg_term,
+        tracking_error_max=float(error_norm.max()),
+        tracking_error_rms=float(np.sqrt(np.mean(error_norm**2))),
+    )
+    result["cost"] = tracking_term + jerk_term + score.gamma_regularization * reg_term
+    if failed:
+        result["cost"] = score.cost_max
+    return result
+
+
+def reaching_score(result: dict, score: ScoreConfig) -> float:
+    """Goal score s = −α d_end − β t_end − γ b (eq. 3.4) with the thesis' special cases.
+
+    A failed run (limit violation) gets the worst score −α d_max − β t_max − γ b_max; a run that
+    did not converge (not at rest near the target by t_max) uses d_end = d_max.
+    """
+    weights = dict(alpha=score.alpha_distance, beta=score.beta_duration, gamma=score.gamma_energy)
+    if result["failed"]:
+        return ReachingScore(score.d_max, score.t_max, score.b_max, **weights)
+    d = result["d_end"] if result.get("converged") else score.d_max
+    return ReachingScore(d, result["t_end"], result["b"], **weights)

@@ -1,0 +1,136 @@
+"""The compiled task tick of the prioritized controllers on a kinematic-forest plant.
+
+:func:`_forest_task_kernel` computes, in one numba call, M⁻¹ and every position/posture task's
+J, J̇ q̇, x, x̃, x̃̇, Λ_i = (J_i M⁻¹ J_iᵀ)⁻¹ (sec. 2.1) and τ_i = J_iᵀ F_i with the PD (eq. 2.13)
+or impedance (eq. 2.16) force at h = 0, from the forest's M and point rows
+(:mod:`primo.systems.dynamics.kinematic_forest`). Used by
+:class:`primo.systems.controllers.dynghc.prioritized._PrioritizedTaskControllerMixin`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primo.systems.numerics import compiled
+from primo.systems.numerics.jit import jit
+
+# Task kinds and laws of the compiled forest tick.
+_POSITION, _POSTURE, _FULL_POSTURE = 0, 1, 2
+_PD, _IMPEDANCE = 0, 1
+
+
+@jit
+def _forest_task_kernel(
+    M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
+    bound, M_inv, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+):  # fmt: skip
+    """The tasks of the float forest tick in one compiled call (writes the outputs).
+
+    M⁻¹ (Cholesky, M = C Cᵀ), and per task i (rows starts[i]..starts[i+1] of the stacks):
+    J, J̇ q̇, x from the forest's point rows (position) or the selection (posture), x̃, x̃̇,
+    Λ_i = (J_i M⁻¹ J_iᵀ)⁻¹ (sec. 2.1; Λ = M for a posture of all joints) and
+    τ_i = J_iᵀ F_i with eq. 2.13 / 2.16 at h = 0 into column i of ``torques``. ``status[i]``
+    = 1 when tr G · tr G⁻¹ < ``bound`` does not certify that G = J_i M⁻¹ J_iᵀ is full rank
+    (:func:`primo.systems.controllers.dynghc.task_inertia._well_conditioned_inverse`): the
+    caller computes that column by the exact
+    :func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv`. Returns False when
+    M is not positive definite (nothing written but the stacks). ``references``: rows x_des,
+    ẋ_des, ẍ_des (3 × H).
+    """
+    nv = M.shape[0]
+    H = J_aug.shape[0]
+    for r in range(H):
+        k = rows[r]
+        if kinds[_task_of(starts, r)] == _POSITION:
+            t = 0.0
+            for d in range(nv):
+                J_aug[r, d] = J_P[k, d]
+                t += J_P[k, d] * v[d]
+            Jdot_v[r] = Jdot_v_P[k]
+            x[r] = p_WP[k]
+            xdot[r] = t
+        else:
+            for d in range(nv):
+                J_aug[r, d] = 0.0
+            J_aug[r, k] = 1.0
+            Jdot_v[r] = 0.0
+            x[r] = q[q_rows[r]]
+            xdot[r] = v[k]
+        error[r] = references[0, r] - x[r]
+        error_dot[r] = references[1, r] - xdot[r]
+    C = np.zeros((nv, nv))
+    if not compiled.cholesky_lower_into(M, C, 0.0):
+        return False
+    M_inv[:, :] = compiled.spd_inverse_from_factor(C)
+    trace_M = trace_M_inv = 0.0
+    for a in range(nv):
+        trace_M += M[a, a]
+        trace_M_inv += M_inv[a, a]
+    K = kinds.shape[0]
+    for i in range(K):
+        s0, s1 = starts[i], starts[i + 1]
+        m = s1 - s0
+        command = np.empty(m)
+        for r in range(m):
+            R = s0 + r
+            if laws[i] == _PD:  # ẍ_cmd − J̇ q̇ (eq. 2.13's bracket, TaskState's order)
+                command[r] = references[2, R] + kp[R] * error[R] + kd[R] * error_dot[R] - Jdot_v[R]
+            else:  # ẍ_des − J̇ q̇ (eq. 2.16; K x̃ + D x̃̇ is added to F below)
+                command[r] = references[2, R] - Jdot_v[R]
+        status[i] = 0
+        if kinds[i] == _FULL_POSTURE:
+            if not trace_M * trace_M_inv < bound:
+                status[i] = 1
+                continue
+            Lambda = M
+        else:
+            W = np.empty((m, nv))  # J M⁻¹
+            for r in range(m):
+                for d in range(nv):
+                    t = 0.0
+                    for k in range(nv):
+                        t += J_aug[s0 + r, k] * M_inv[k, d]
+                    W[r, d] = t
+            G = np.empty((m, m))
+            trace_G = 0.0
+            for a in range(m):
+                for b in range(m):
+                    t = 0.0
+                    for k in range(nv):
+                        t += W[a, k] * J_aug[s0 + b, k]
+                    G[a, b] = t
+                trace_G += G[a, a]
+            L = np.zeros((m, m))
+            if not compiled.cholesky_lower_into(G, L, 0.0):
+                status[i] = 1
+                continue
+            Lambda = compiled.spd_inverse_from_factor(L)
+            trace_Lambda = 0.0
+            for a in range(m):
+                trace_Lambda += Lambda[a, a]
+            if not trace_G * trace_Lambda < bound:
+                status[i] = 1
+                continue
+        F = np.empty(m)
+        for a in range(m):
+            t = 0.0
+            for b in range(m):
+                t += Lambda[a, b] * command[b]
+            if laws[i] == _IMPEDANCE:
+                t += kp[s0 + a] * error[s0 + a] + kd[s0 + a] * error_dot[s0 + a]
+            F[a] = t
+        for d in range(nv):
+            t = 0.0
+            for a in range(m):
+                t += J_aug[s0 + a, d] * F[a]
+            torques[d, i] = t
+    return True
+
+
+@jit
+def _task_of(starts, r):
+    """The task whose rows starts[i]..starts[i+1] hold stack row r."""
+    i = 0
+    while starts[i + 1] <= r:
+        i += 1
+    return i

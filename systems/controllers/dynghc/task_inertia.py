@@ -1,0 +1,83 @@
+"""The task inertia of the prioritized controllers: Λ = (J M⁻¹ Jᵀ)⁻¹, or its pseudoinverse.
+
+:func:`task_inertia_pinv` (thesis sec. 2.1; the rank-deficient case through J^{W,+} with
+W = M⁻¹, App. B) and the full-rank certificate of the float tick
+(:func:`_well_conditioned_inverse`), shared by the (Dyn)GHC and extended-SoT controllers, their
+compiled forest tick and the shaped PIDC.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS, weighted_pinv
+from primo.systems.core.scalar import values_of
+from primo.systems.numerics import linalg
+
+__all__ = ["RANK_RTOL", "task_inertia_pinv"]
+
+
+def _inv_spd(A: np.ndarray, what: str) -> np.ndarray:
+    """A⁻¹ of a symmetric positive definite A (:func:`primo.systems.numerics.linalg.inv_spd`).
+
+    Raises:
+        LinAlgError: A is not positive definite (the message names ``what``).
+    """
+    try:
+        return linalg.inv_spd(A)
+    except linalg.LinAlgError:
+        raise linalg.LinAlgError(f"{what} is not positive definite") from None
+
+
+RANK_RTOL = 1e-9  # J M⁻¹ Jᵀ is rank deficient when λ_min ≤ RANK_RTOL λ_max (values)
+
+
+# The trace bound below certifies λ_min > RANK_RTOL λ_max only with this margin, so that the
+# rounding of G⁻¹ (relative ≈ cond(G) · 1e-16 ≤ 1e-7 here) cannot flip the decision.
+_COND_MARGIN = 0.5
+
+
+def _well_conditioned_inverse(G: np.ndarray) -> np.ndarray | None:
+    """G⁻¹ of a float SPD G when cond(G) < RANK_RTOL⁻¹ is certain, else None (then decide exactly).
+
+    Instead of the eigenvalues: λ_max ≤ tr G and λ_min⁻¹ ≤ tr G⁻¹, so tr G · tr G⁻¹ <
+    _COND_MARGIN / RANK_RTOL implies the full-rank test λ_min > RANK_RTOL λ_max of
+    :func:`task_inertia_pinv`. The inverse is the one that test would return (the same
+    :func:`primo.systems.numerics.linalg.inv_spd` as :func:`_inv_spd`, bit for bit); None when
+    the Cholesky fails or the bound does not certify (nearly rank-deficient tasks take the exact
+    route).
+    """
+    try:
+        inverse = linalg.inv_spd(G)
+    except linalg.LinAlgError:
+        return None
+    if not G.trace() * inverse.trace() < _COND_MARGIN / RANK_RTOL:
+        return None
+    return inverse
+
+
+def task_inertia_pinv(
+    J: np.ndarray, M_inv: np.ndarray, M: np.ndarray | None = None, *, eps: float = DEFAULT_EPS
+) -> np.ndarray:
+    """Task inertia Λ = (J M⁻¹ Jᵀ)⁻¹, or (J M⁻¹ Jᵀ)⁺ for a rank-deficient task (sec. 2.1).
+
+    Some task points cannot move in every direction: the LWR's elbow (at A4) and the lwr11's
+    shoulder (at j4) move on a sphere, so their 3-D position Jacobian has rank 2 everywhere.
+    There Λ = (J^{W,+})ᵀ W⁻¹ J^{W,+} with W = M⁻¹ (= (J L Lᵀ Jᵀ)⁺ for W = L Lᵀ, App. B), the
+    inertia of the reachable directions, with Alg. 2's rank threshold ``eps``; the unreachable
+    error component gets no force. Full rank (λ_min > RANK_RTOL λ_max, decided on the values):
+    the plain inverse. Float: a Cholesky solve certifies most full-rank tasks without the
+    eigenvalues (:func:`_well_conditioned_inverse`, the same decision and the same inverse).
+    """
+    G = J @ M_inv @ J.T
+    if G.dtype != object:
+        inverse = _well_conditioned_inverse(G)
+        if inverse is not None:
+            return inverse
+    values = values_of(G)
+    eigenvalues = np.linalg.eigvalsh(values) if values is not None else np.ones(1)
+    if eigenvalues[0] > RANK_RTOL * max(eigenvalues[-1], 0.0):
+        return _inv_spd(G, "the task-space inverse inertia J M⁻¹ Jᵀ")
+    pinv = weighted_pinv(J, M_inv, eps=eps)  # J^{M⁻¹,+} (D × m), rank by Alg. 2's ε
+    M = linalg.inv_spd(M_inv) if M is None else M
+    return pinv.T @ M @ pinv
