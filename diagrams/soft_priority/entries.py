@@ -5,7 +5,7 @@ from __future__ import annotations
 from primo.diagrams.registry import ScenarioEntry
 from primo.diagrams.soft_priority.build import MakeSoftPriorityDiagram
 from primo.diagrams.soft_priority.metrics import (
-    PLANAR3_REACHING_METRIC_SPECS,
+    METRIC_SPECS_OF,
     SOFT_PRIORITY_METRIC_SPECS,
     soft_priority_metrics,
 )
@@ -26,9 +26,7 @@ SCENARIOS: dict[str, ScenarioEntry] = {
         build=MakeSoftPriorityDiagram,
         metrics=soft_priority_metrics,
         plots=soft_priority_plots,
-        metric_specs=PLANAR3_REACHING_METRIC_SPECS
-        if name == "planar3_reaching"
-        else SOFT_PRIORITY_METRIC_SPECS,
+        metric_specs=METRIC_SPECS_OF.get(name, SOFT_PRIORITY_METRIC_SPECS),
         description=text,
     )
     for name, text in _DESCRIPTIONS.items()

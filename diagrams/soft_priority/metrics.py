@@ -75,3 +75,19 @@ PLANAR3_REACHING_METRIC_SPECS = (
     MetricSpec("score", "1", "lower", "eq. 3.4 goal score (spread 1.8e-4)", atol=1e-3),
     *SOFT_PRIORITY_METRIC_SPECS,
 )
+
+#: coman_force over its full 5 s (suite ``full``) is as sensitive: perturbing the 11 initial
+#: angles by 1e-13–1e-11 rad (six runs, 2026-12-21) spreads the eq. 3.5 cost over 6.2e-5 and its
+#: terms over 1.05e-4 (ee), 6.3e-5 (q), 8.6e-5 (reg), 4.7–58× CONTINUOUS_RTOL; the soft
+#: objectives on the forest moved them by at most 4.8e-5. Compared at ≈ 5× that spread.
+COMAN_FORCE_METRIC_SPECS = (
+    MetricSpec("cost", "1", "higher", "eq. 3.5 goal cost (1e-13 rad spread 6.2e-5)", atol=3e-4),
+    MetricSpec("*_term", "1", "higher", "a term of the eq. 3.5 cost (spread ≤ 1.05e-4)", atol=5e-4),
+    *SOFT_PRIORITY_METRIC_SPECS,
+)
+
+#: The specs of each scenario of the family (the others: SOFT_PRIORITY_METRIC_SPECS).
+METRIC_SPECS_OF = {
+    "planar3_reaching": PLANAR3_REACHING_METRIC_SPECS,
+    "coman_force": COMAN_FORCE_METRIC_SPECS,
+}
