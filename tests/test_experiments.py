@@ -19,6 +19,7 @@ from primo.diagrams.soft_priority import goals as spg
 from primo.diagrams.soft_priority import run as spr
 from primo.diagrams.soft_priority import schema as spschema
 from primo.diagrams.soft_priority import scores as sps
+from primo.diagrams.soft_priority.batched_goals import simulate_reaching_batch
 
 NAMES = (
     "planar3",
@@ -68,11 +69,10 @@ def test_reaching_goal_result_is_the_eq_3_4_score():
 
 def test_initial_priorities_reach_and_rest_on_most_training_goals():
     """λ_init (Table 3.1a): ≥ 2/3 of the 32 goals rest within 4 s, none fails, median d < 2 cm."""
-    experiment = resolve_experiment("planar3")
-    results = [
-        spgs.simulate_goal(experiment.config, experiment.lam_init, goal)
-        for goal in experiment.train_goals
-    ]
+    experiment = resolve_experiment("planar3")  # at LEARNING_STEP, batched (= one by one)
+    (results,) = simulate_reaching_batch(
+        experiment.config, [experiment.lam_init], experiment.train_goals
+    )
     assert not any(r["failed"] for r in results)
     assert sum(r["at_rest"] for r in results) >= 21
     resting = [r for r in results if r["at_rest"]]

@@ -1,9 +1,10 @@
 """Benchmark of the learning infrastructure: goal simulations per second on 1 and 2 workers.
 
 Each goal simulation is one real planar3 reaching goal of the ``planar3`` experiment (thesis
-sec. 3.2: the soft-priority closed loop, up to 4 s simulated with a 2 ms semi-explicit Euler
-step, stopped at rest or at a limit violation; :mod:`primo.analysis.learning.experiments`) through
-the same
+sec. 3.2: the soft-priority closed loop, up to 4 s simulated with a fixed-step semi-explicit
+Euler integrator, 0.25 ms (``LEARNING_STEP``) or the former 2 ms, stopped at rest or at a limit
+violation; :mod:`primo.analysis.learning.experiments`), batched (many goals in one plant,
+:mod:`primo.diagrams.soft_priority.batched_goals`) or one at a time, through the same
 path the learning loop uses (:func:`primo.analysis.learning.rollouts.evaluate_rollouts` over an
 :class:`~primo.analysis.parallel.Evaluator`), for λ near λ_init on the 32 training goals. Worker
 start-up (spawning, importing pydrake, compiling/loading the numba kernel, building the
@@ -13,6 +14,7 @@ never a timed assertion in a test.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import os
 import time
@@ -73,11 +75,15 @@ def bench_goal_simulations(
     with make_evaluator(workers=workers, scheduler=scheduler) as evaluator:
         # Warm-up: start every worker, import the simulation module, build the diagrams.
         warm_up_workers(evaluator, experiment.simulate_goal.split(":")[0])
-        warm = [experiment.lam_init] * evaluator.n_workers
+        # A batched experiment builds one diagram per block size: warm up with the timed
+        # blocks (the learning loop reuses them in every episode after its first).
+        warm, warm_goals = [experiment.lam_init] * evaluator.n_workers, experiment.train_goals[:1]
+        if experiment.simulate_batch:
+            warm, warm_goals = lams, experiment.train_goals
         evaluate_rollouts(
             experiment,
             warm,
-            experiment.train_goals[:1],
+            warm_goals,
             evaluator,
             make_rollout=lambda index, results: make(index, results, lams=warm),
         )
@@ -94,20 +100,51 @@ def bench_goal_simulations(
         "startup_s": startup,
         "evaluator": description,
         "experiment": experiment.name,
+        "batched": experiment.simulate_batch is not None,
     }
 
 
-def run_bench_learn(workers=(1, 2), rollouts: int = 2, experiment=None) -> dict:
-    """Runs :func:`bench_goal_simulations` for each worker count and prints one line each."""
+def run_bench_learn(workers=(1, 2), rollouts: int | None = None, experiment=None) -> dict:
+    """Goal simulations per second, one line each.
+
+    With an ``experiment`` (e.g. the toy for ``--quick``): ``rollouts`` (default 2) λ on its
+    training goals on each worker count. Without: the ``planar3`` experiment as the learning
+    loop runs it — one episode (10 λ × 32 goals), batched, at the learning step
+    (:data:`~primo.analysis.learning.experiments.LEARNING_STEP`) on each worker count — and,
+    for comparison on 1 worker, the same goals one simulation at a time at the learning step
+    (1 λ) and at the former 2 ms step (2 λ), and batched at 2 ms (10 λ).
+    """
     results = {}
-    for n in workers:
-        result = bench_goal_simulations(n, rollouts=rollouts, experiment=experiment)
-        results[n] = result
+
+    def report(key, result) -> None:
+        results[key] = result
         print(
             f"goal simulations ({result['experiment']}, {result['evaluator']}): "
             f"{result['goal_sims_per_s']:.1f} /s over {result['goal_sims']} "
             f"(start-up {result['startup_s']:.1f} s)"
         )
+
+    if experiment is not None:
+        for n in workers:
+            report(n, bench_goal_simulations(n, rollouts=rollouts or 2, experiment=experiment))
+        return results
+    # Lazy: the planar3 factory (its scenario files) only for the full benchmark.
+    from primo.analysis.learning.experiments import make_planar3_experiment
+
+    planar3 = resolve_experiment("planar3")
+    for n in workers:
+        result = bench_goal_simulations(n, rollouts=rollouts or 10, experiment=planar3)
+        result["integrator_step_s"] = float(planar3.config["integrator_step"])
+        report(n, result)
+    cases = {
+        "one_by_one_learning_step": (dataclasses.replace(planar3, simulate_batch=None), 1),
+        "one_by_one_2ms": (make_planar3_experiment(integrator_step=0.002, batched=False), 2),
+        "batched_2ms": (make_planar3_experiment(integrator_step=0.002), 10),
+    }
+    for key, (case, count) in cases.items():
+        result = bench_goal_simulations(1, rollouts=count, experiment=case)
+        result["integrator_step_s"] = float(case.config["integrator_step"])
+        report(key, result)
     return results
 
 

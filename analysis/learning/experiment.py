@@ -122,6 +122,12 @@ class Experiment:
         std_weight: the weight of std in eq. 3.2 (thesis 0.05).
         lower_bound: lower bound on every λ_i (thesis 0: non-negative priorities).
         description: one line for listings.
+        simulate_batch: optional ``"package.module:function"``, ``function(config, lams,
+            goals) -> list[list[GoalResult]]`` (one list of T results per λ): the results
+            ``simulate_goal`` gives for every pair, computed many at once (the planar3
+            experiments: all goals in one plant, :mod:`primo.diagrams.soft_priority.batched_goals`).
+            When set, :func:`~primo.analysis.learning.rollouts.evaluate_rollouts` hands blocks of
+            pairs to it; not part of the resume fingerprint (the same results, tested).
         report: ``"package.module:function"``, ``function(out_dir, experiment) -> {name: path}``
             run after the generic outputs (experiment-specific tables and figures, e.g.
             Tables 3.2/3.3); not part of the resume fingerprint.
@@ -145,6 +151,7 @@ class Experiment:
     std_weight: float = COST_STD_WEIGHT
     lower_bound: float = 0.0
     description: str = ""
+    simulate_batch: str | None = None
     report: str | None = None
 
     def __post_init__(self):
@@ -289,6 +296,8 @@ def validate_experiment(experiment: Experiment) -> None:
     if experiment.population_size() < 2 or not experiment.sigma_factor > 0:
         raise ConfigError("popsize must be ≥ 2 and sigma_factor > 0", key="popsize")
     resolve_function(experiment.simulate_goal)
+    if experiment.simulate_batch:
+        resolve_function(experiment.simulate_batch)
     try:
         pickle.dumps(experiment)
     except Exception as error:  # any pickling failure means workers cannot get it

@@ -54,6 +54,7 @@ from primo.analysis.learning.experiment import Experiment, GoalResult
 from primo.analysis.learning.outputs import _write_table
 from primo.analysis.learning.registry import resolve_experiment
 from primo.diagrams.registry import load_scenario
+from primo.diagrams.soft_priority.batched_goals import simulate_reaching_batch
 from primo.diagrams.soft_priority.build import MakeSoftPriorityDiagram
 from primo.diagrams.soft_priority.goal_simulation import simulate_goal
 from primo.diagrams.soft_priority.goals import planar3_test_goals, planar3_training_goals, with_goal
@@ -68,6 +69,15 @@ SIMULATE = {
     "force": "primo.analysis.learning.experiments:simulate_cost_goal",
     "tracking": "primo.analysis.learning.experiments:simulate_cost_goal",
 }
+# The planar3 goal simulation's fixed step [s]. The scenario YAML's 2 ms step (500 Hz, the
+# golden planar3_reaching run) is accurate for λ_init but not for λ as stiff as the thesis's
+# best (Table 3.1a, λ_KEP 177, λ_JVL 94): over the 80 training + test goals, 2 / 1 / 0.5 ms
+# fail (limit violations) or flip 66 / 37 / 1 goals against 0.125 ms, 0.25 ms none (per-goal
+# |Δ score| median 2.0e-5, max 0.016; mean score −10.6529 vs −10.6524); λ_init is converged at
+# every step (max 0.016). README "Learning throughput" has the table.
+LEARNING_STEP = 0.00025
+
+SIMULATE_BATCH = {"reaching": "primo.analysis.learning.experiments:simulate_reaching_goals"}
 SCENARIO = {"reaching": "planar3_reaching", "force": "coman_force", "tracking": "coman_tracking"}
 SECTION = {"reaching": "3.2", "force": "3.3", "tracking": "3.4"}
 # run by run_learning after its generic outputs
@@ -79,7 +89,22 @@ REPORT = "primo.analysis.learning.experiments:write_report"
 # ----------------------------------------------------------------------------------------------
 def simulate_reaching_goal(config: dict, lam, goal: dict) -> GoalResult:
     """Eq. 3.4 score of one planar3 reaching goal (components d_end, t_end, b)."""
-    result = simulate_goal(config, lam, goal)
+    return _reaching_result(simulate_goal(config, lam, goal))
+
+
+def simulate_reaching_goals(config: dict, lams, goals) -> list[list[GoalResult]]:
+    """:func:`simulate_reaching_goal` for every (λ, goal) pair at once (one plant, G arms).
+
+    :func:`primo.diagrams.soft_priority.batched_goals.simulate_reaching_batch`; the results
+    equal the single-goal ones (tests/test_batched_goals.py).
+    """
+    return [
+        [_reaching_result(result) for result in row]
+        for row in simulate_reaching_batch(config, lams, goals)
+    ]
+
+
+def _reaching_result(result: dict) -> GoalResult:
     components = {key: float(result[key]) for key in ("d_end", "t_end", "b")}
     return GoalResult(float(result["score"]), components, bool(result["failed"]), result["reason"])
 
@@ -121,6 +146,8 @@ def make_planar3_experiment(
     trials: int = 10,
     train_goals: int | None = None,
     test_goals: int | None = None,
+    integrator_step: float | None = None,
+    batched: bool = True,
     overrides=(),
     **settings,
 ) -> Experiment:
@@ -132,10 +159,14 @@ def make_planar3_experiment(
         trials: independent trials (thesis 10).
         train_goals: keep this many of the 32 training goals, spread evenly (short runs).
         test_goals: keep this many of the 48 test goals.
-        overrides: scenario overrides (``key=value``).
+        integrator_step: the goal simulation's fixed step [s] (default
+            :data:`LEARNING_STEP`, where the score of the thesis's best λ has converged).
+        batched: simulate many goals at once (``simulate_batch``; the same results).
+        overrides: scenario overrides (``key=value``), applied after ``integrator_step``.
         **settings: other :class:`Experiment` fields (e.g. ``seed``).
     """
-    scenario = _scenario("reaching", overrides)
+    step = LEARNING_STEP if integrator_step is None else float(integrator_step)
+    scenario = _scenario("reaching", [f"integrator_step={step!r}", *overrides])
     train, test = planar3_training_goals(scenario), planar3_test_goals(scenario)
     train, test = _thin(train, train_goals), _thin(test, test_goals)
     s = scenario.score
@@ -147,6 +178,7 @@ def make_planar3_experiment(
         train_goals=tuple(train),
         test_goals=tuple(test),
         simulate_goal=SIMULATE["reaching"],
+        simulate_batch=SIMULATE_BATCH["reaching"] if batched else None,
         worst_score=-(
             s.alpha_distance * s.d_max + s.beta_duration * s.t_max + s.gamma_energy * s.b_max
         ),
@@ -222,9 +254,18 @@ def planar3() -> Experiment:
 
 
 def planar3_short() -> Experiment:
-    """``planar3_short``: 2 episodes, 1 trial, 4 training / 4 test goals (test suite)."""
+    """``planar3_short``: 2 episodes, 1 trial, 4 training / 4 test goals, 2 ms (test suite).
+
+    The 2 ms step keeps the default suite short; two episodes stay near λ_init, which is
+    converged at 2 ms (per-goal |Δ score| ≤ 0.016 against 0.125 ms, :data:`LEARNING_STEP`).
+    """
     return make_planar3_experiment(
-        name="planar3_short", episodes=2, trials=1, train_goals=4, test_goals=4
+        name="planar3_short",
+        episodes=2,
+        trials=1,
+        train_goals=4,
+        test_goals=4,
+        integrator_step=0.002,
     )
 
 

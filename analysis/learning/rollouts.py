@@ -1,9 +1,11 @@
 """Roll-outs: one priority vector λ evaluated on a goal set (thesis eq. 3.2 over T goal scores).
 
 :func:`evaluate_goal` is the worker's entry point: one goal simulation, a divergence turned into
-the worst score (eq. 3.4 at d_max, t_max, b_max) with its reason. :func:`evaluate_rollouts`
-hands every (λ, goal) pair to an evaluator and builds each :class:`Rollout` (its eq. 3.2 cost,
-:func:`~primo.analysis.learning.costs.rollout_cost`) as soon as its T goals are done. A
+the worst score (eq. 3.4 at d_max, t_max, b_max) with its reason; :func:`evaluate_goal_batch`
+is the same for a block of (λ, goal) pairs simulated at once (an experiment's
+``simulate_batch``, blocks from :func:`batch_blocks`). :func:`evaluate_rollouts` hands
+every (λ, goal) pair (or block) to an evaluator and builds each :class:`Rollout` (its eq. 3.2
+cost, :func:`~primo.analysis.learning.costs.rollout_cost`) as soon as its T goals are done. A
 roll-out is one line of ``results.jsonl`` (:mod:`primo.analysis.learning.results_log`).
 """
 
@@ -55,6 +57,50 @@ def evaluate_goal(
         reason = f"diverged: {type(error).__name__}: {error}"
         logger.warning("goal simulation %r: %s", goal, reason)
         return GoalResult(worst_score, dict(worst_components), True, reason, True)
+    return _checked(result, function_path, goal, worst_score, worst_components)
+
+
+def evaluate_goal_batch(
+    function_path: str,
+    config,
+    lams: tuple[tuple[float, ...], ...],
+    goals: tuple,
+    worst_score: float,
+    worst_components: Mapping[str, float],
+) -> list[list[GoalResult]]:
+    """Runs a block of goal simulations at once (in a worker): R λ × T goals.
+
+    ``function_path`` is an experiment's ``simulate_batch``; each result is checked as
+    :func:`evaluate_goal` checks one, and a divergence error of the batch gives every goal of
+    it the worst score with the reason.
+
+    Raises:
+        LearningError: the function returned the wrong shape or not GoalResults.
+    """
+    function = resolve_function(function_path)
+    try:
+        blocks = function(config, [np.array(lam, dtype=float) for lam in lams], list(goals))
+    except _DIVERGENCE_ERRORS as error:
+        reason = f"diverged: {type(error).__name__}: {error}"
+        logger.warning("goal batch of %d: %s", len(lams) * len(goals), reason)
+        worst = GoalResult(worst_score, dict(worst_components), True, reason, True)
+        return [[worst] * len(goals) for _ in lams]
+    if len(blocks) != len(lams) or any(len(block) != len(goals) for block in blocks):
+        raise LearningError(
+            f"{function_path} returned {[len(b) for b in blocks]} results, expected "
+            f"{len(lams)} lists of {len(goals)}"
+        )
+    return [
+        [
+            _checked(result, function_path, goal, worst_score, worst_components)
+            for result, goal in zip(block, goals, strict=True)
+        ]
+        for block in blocks
+    ]
+
+
+def _checked(result, function_path: str, goal, worst_score, worst_components) -> GoalResult:
+    """A GoalResult with plain values; non-finite values → the worst score with the reason."""
     if isinstance(result, Mapping):
         result = GoalResult.from_mapping(result, source=function_path)
     if not isinstance(result, GoalResult):
@@ -73,6 +119,26 @@ def evaluate_goal(
         str(result.reason),
         bool(result.diverged),
     )
+
+
+BATCH_MAX_GOALS = 160
+"""The most goal simulations one ``simulate_batch`` call gets (a plant of that many arms)."""
+
+
+def batch_blocks(R: int, T: int, workers: int, max_goals: int = BATCH_MAX_GOALS):
+    """Blocks (λ indices, goal indices) covering R × T pairs for ``simulate_batch``.
+
+    At least ``workers`` blocks when there are that many pairs (every worker busy), none over
+    ``max_goals`` pairs; whole goal sets per λ when that suffices, otherwise each λ's goals
+    split into equal parts.
+    """
+    wanted = max(int(workers), math.ceil(R * T / max_goals), 1)
+    if wanted <= R:
+        groups = np.array_split(np.arange(R), wanted)
+        return [(tuple(int(i) for i in g), tuple(range(T))) for g in groups]
+    parts = max(min(T, math.ceil(wanted / R)), math.ceil(T / max_goals))
+    goal_groups = [tuple(int(k) for k in g) for g in np.array_split(np.arange(T), parts)]
+    return [((r,), goals) for r in range(R) for goals in goal_groups if goals]
 
 
 @dataclass
@@ -192,23 +258,11 @@ def evaluate_rollouts(
         raise ConfigError("empty goal set", key="goals", value=[])
     lams = [check_priorities(experiment, lam) for lam in lams]
     T = len(goals)
-    tasks = [
-        (
-            experiment.simulate_goal,
-            experiment.config,
-            tuple(float(v) for v in lam),
-            goal,
-            float(experiment.worst_score),
-            dict(experiment.worst_components),
-        )
-        for lam in lams
-        for goal in goals
-    ]
     results: list[list[GoalResult | None]] = [[None] * T for _ in lams]
     remaining = [T] * len(lams)
     rollouts: list[Rollout | None] = [None] * len(lams)
-    for index, result in evaluator.imap_unordered(evaluate_goal, tasks):
-        candidate, goal_index = divmod(index, T)
+
+    def done(candidate: int, goal_index: int, result: GoalResult) -> None:
         results[candidate][goal_index] = result
         remaining[candidate] -= 1
         if progress is not None:
@@ -220,4 +274,31 @@ def evaluate_rollouts(
             rollouts[candidate] = rollout
             if on_rollout is not None:
                 on_rollout(candidate, rollout)
+
+    worst = (float(experiment.worst_score), dict(experiment.worst_components))
+    if experiment.simulate_batch:
+        blocks = batch_blocks(len(lams), T, evaluator.n_workers)
+        tasks = [
+            (
+                experiment.simulate_batch,
+                experiment.config,
+                tuple(tuple(float(v) for v in lams[r]) for r in rows),
+                tuple(goals[k] for k in columns),
+                *worst,
+            )
+            for rows, columns in blocks
+        ]
+        for index, block in evaluator.imap_unordered(evaluate_goal_batch, tasks):
+            rows, columns = blocks[index]
+            for r, row in zip(rows, block, strict=True):
+                for k, result in zip(columns, row, strict=True):
+                    done(r, k, result)
+        return rollouts
+    tasks = [
+        (experiment.simulate_goal, experiment.config, tuple(float(v) for v in lam), goal, *worst)
+        for lam in lams
+        for goal in goals
+    ]
+    for index, result in evaluator.imap_unordered(evaluate_goal, tasks):
+        done(*divmod(index, T), result)
     return rollouts

@@ -123,14 +123,12 @@ GOAL_SIGNALS = {
 _GOAL_DIAGRAMS_SIZE = 4
 
 
-def _cached_goal_diagram(scenario: SoftPriorityScenario) -> SoftPriorityBuilt:
-    """The goal diagram of ``scenario``, built once per process (small LRU cache).
+def blank_goal_values(scenario: SoftPriorityScenario) -> SoftPriorityScenario:
+    """A copy with the per-goal values (priorities, reaching target, initial q) blanked.
 
-    The key is the scenario with the per-goal values (priorities, reaching target, initial
-    configuration) blanked: those are set per context; everything else (e.g. the disturbance
-    seed, baked into the DMP source) selects its own diagram.
+    The key of the per-process diagram caches: those values are set per context.
     """
-    keyed = dataclasses.replace(
+    return dataclasses.replace(
         scenario,
         initial_q=[],
         controller=dataclasses.replace(
@@ -138,6 +136,16 @@ def _cached_goal_diagram(scenario: SoftPriorityScenario) -> SoftPriorityBuilt:
         ),
         reaching=dataclasses.replace(scenario.reaching, target=[]),
     )
+
+
+def _cached_goal_diagram(scenario: SoftPriorityScenario) -> SoftPriorityBuilt:
+    """The goal diagram of ``scenario``, built once per process (small LRU cache).
+
+    The key is the scenario with the per-goal values (priorities, reaching target, initial
+    configuration) blanked: those are set per context; everything else (e.g. the disturbance
+    seed, baked into the DMP source) selects its own diagram.
+    """
+    keyed = blank_goal_values(scenario)
     if scenario.kind == "switching":  # λ_A is baked into the policy selector
         keyed.controller.priorities = list(scenario.controller.priorities)
     key = json.dumps(dataclasses.asdict(keyed), sort_keys=True)

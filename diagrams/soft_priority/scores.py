@@ -85,42 +85,21 @@ def goal_components(
         outcome = monitor.outcome(monitor.GetMyContextFromRoot(root_context))
     failed = bool(error) or (outcome is not None and outcome.failed)
     reason = error or (outcome.reason if outcome is not None else "")
-    if not np.all(np.isfinite(x)):
-        failed, reason = True, reason or "non-finite state"
-    result = {"failed": failed, "reason": reason, "t_end": float(t[-1]) if t.size else 0.0}
+    kind = scenario.kind
+    if kind == "reaching":
+        u = log_arrays(built, "torque", root_context)[1] if t.size >= 2 else None
+        at_rest = outcome is not None and outcome.at_rest
+        return reaching_components(
+            built, scenario, np.asarray(built.ee_target), t, x, u, failed, reason, at_rest
+        )
+    result = _verdict(t, x, failed, reason)
     score = scenario.score
-    if t.size < 2:  # the run ended (failed) before a second sample: worst values
-        result.update(failed=True, reason=reason or "no samples")
-        if scenario.kind == "reaching":
-            result.update(d_end=score.d_max, b=0.0, at_rest=False, converged=False)
-            result["score"] = reaching_score(result, score)
-        else:
-            result["cost"] = score.cost_max
+    if t.size < 2:
+        result["cost"] = score.cost_max
         return result
     dt = float(np.median(np.diff(t)))
-    _, u = log_arrays(built, "torque", root_context)
-    kind = scenario.kind
-    reg_term = 0.0
-    if kind != "reaching":
-        _, reg = log_arrays(built, "regularization", root_context)
-        reg_term = RegularizationTerm(reg[0], dt, D)
-    finite = np.all(np.isfinite(x), axis=0)
-    if kind == "reaching":
-        k_end = int(np.flatnonzero(finite)[-1])
-        x_ee, _ = ee_series(built, q[:, k_end : k_end + 1], v[:, k_end : k_end + 1])
-        target = np.asarray(built.ee_target)
-        d_end = float(np.linalg.norm(x_ee[:, 0] - target))
-        b = EnergyTerm(u[:, : k_end + 1], dt, D)
-        at_rest = outcome is not None and outcome.at_rest
-        result.update(
-            d_end=d_end,
-            t_end=float(t[k_end]),
-            b=b,
-            at_rest=bool(at_rest),
-            converged=bool(at_rest and d_end <= scenario.reaching.converged_distance),
-        )
-        result["score"] = reaching_score(result, score)
-        return result
+    _, reg = log_arrays(built, "regularization", root_context)
+    reg_term = RegularizationTerm(reg[0], dt, D)
     if kind == "force":
         x_ee = full_ee_series(built, q)
         ee_term = DisplacementTerm(x_ee, dt, score.alpha_ee)
@@ -148,6 +127,67 @@ def goal_components(
     result["cost"] = tracking_term + jerk_term + score.gamma_regularization * reg_term
     if failed:
         result["cost"] = score.cost_max
+    return result
+
+
+def _verdict(t, x, failed: bool, reason: str) -> dict:
+    """``failed``, ``reason``, ``t_end`` of a finished run.
+
+    A non-finite state fails it, and so does a run that ended before its second sample (the
+    caller then gives the worst values).
+    """
+    if not np.all(np.isfinite(x)):
+        failed, reason = True, reason or "non-finite state"
+    result = {"failed": failed, "reason": reason, "t_end": float(t[-1]) if t.size else 0.0}
+    if t.size < 2:
+        result.update(failed=True, reason=reason or "no samples")
+    return result
+
+
+def reaching_components(
+    built, scenario: SoftPriorityScenario, target, t, x, u, failed: bool, reason: str, at_rest
+) -> dict:
+    """Eq. 3.4's components of one reaching run from its samples (one goal's signals).
+
+    Args:
+        built: what the EE series needs (``ctrl_model``, ``ee_parameters``, ``nq``; a
+            :class:`SoftPriorityBuilt` or a batch's equivalent).
+        scenario: the goal's scenario (its score and reaching settings).
+        target: the goal's EE target [m].
+        t: the sample times [s].
+        x: the states (nq + nv × samples).
+        u: the torques (nv × samples) [N·m], ``None`` with fewer than two samples.
+        failed: the stop rules' (or an error's) verdict.
+        reason: why the run stopped ("" when it went on to the end).
+        at_rest: the run stopped at rest.
+
+    Returns:
+        ``failed``, ``reason``, ``t_end``, ``d_end``, ``b``, ``at_rest``, ``converged``,
+        ``score`` (module :func:`goal_components`).
+    """
+    nq = built.nq
+    D = x.shape[0] - nq
+    q, v = x[:nq], x[nq:]
+    result = _verdict(t, x, failed, reason)
+    score = scenario.score
+    if t.size < 2:
+        result.update(d_end=score.d_max, b=0.0, at_rest=False, converged=False)
+        result["score"] = reaching_score(result, score)
+        return result
+    dt = float(np.median(np.diff(t)))
+    finite = np.all(np.isfinite(x), axis=0)
+    k_end = int(np.flatnonzero(finite)[-1])
+    x_ee, _ = ee_series(built, q[:, k_end : k_end + 1], v[:, k_end : k_end + 1])
+    d_end = float(np.linalg.norm(x_ee[:, 0] - np.asarray(target)))
+    b = EnergyTerm(u[:, : k_end + 1], dt, D)
+    result.update(
+        d_end=d_end,
+        t_end=float(t[k_end]),
+        b=b,
+        at_rest=bool(at_rest),
+        converged=bool(at_rest and d_end <= scenario.reaching.converged_distance),
+    )
+    result["score"] = reaching_score(result, score)
     return result
 
 

@@ -221,6 +221,19 @@ class FastObjectives:
         self.ee_saturation = float(params.ee_saturation)
         self.me_gain, self.jm_gain = float(params.me_gain), float(params.jm_gain)
 
+    def model_arguments(self) -> tuple:
+        """The arguments of ``_objectives_tick`` after ``x`` up to ``ee_rows`` (inclusive).
+
+        The forest arrays, the EE point, the scratch outputs, the limits and the EE rows: what
+        is fixed by the model and the parameters (the batched tick of
+        :mod:`primo.systems.controllers.soft.batched_objectives` passes them on).
+        """
+        return (*self.forest.arrays, *self._points, *self._scratch, *self._limits, self._ee_rows)
+
+    def gain_arguments(self) -> tuple:
+        """``_objectives_tick``'s arguments after ``ee_v_des``: EE gains, saturation, k_ME, k_JM."""
+        return (*self._ee_gains, self.ee_saturation, self.me_gain, self.jm_gain)
+
     def evaluate(
         self, x: np.ndarray, lam: np.ndarray, reference: EndEffectorReference | None = None
     ) -> tuple:
@@ -236,20 +249,16 @@ class FastObjectives:
             self.codes,
             np.asarray(lam, dtype=float),
             np.asarray(x, dtype=float),
-            *self.forest.arrays,
-            *self._points,
-            *self._scratch,
-            *self._limits,
-            self._ee_rows,
+            *self.model_arguments(),
             x_des,
             v_des,
-            *self._ee_gains,
-            self.ee_saturation,
-            self.me_gain,
-            self.jm_gain,
+            *self.gain_arguments(),
             weighted,
         )
         return weighted.sum(axis=0), weighted, float(regularization)
 
 
-__all__ = ["FAST_CODES", "FastObjectives"]
+__all__ = ["FAST_CODES", "FastObjectives", "objectives_tick"]
+
+objectives_tick = _objectives_tick
+"""The compiled tick (GC + objectives of one state), for callers that batch it."""
