@@ -86,6 +86,8 @@ def test_batched_goals_equal_single_goal_simulations(planar3, step):
     goals = [planar3.train_goals[k] for k in picks]
     lams = [planar3.lam_init, THESIS_BEST]
     batch = bg.simulate_reaching_batch(config, lams, goals)
+    if step == 0.002:  # goals moved to a smaller diagram as others stopped
+        assert max(result["stages"] for row in batch for result in row) >= 2
     seen = set()
     for r, lam in enumerate(lams):
         for k, goal in enumerate(goals):

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
@@ -46,13 +47,18 @@ from primo.diagrams.built import BuiltDiagram
 from primo.diagrams.soft_priority.build import _resolved_parameters, check_scenario
 from primo.diagrams.soft_priority.goal_simulation import blank_goal_values
 from primo.diagrams.soft_priority.goals import with_goal
-from primo.diagrams.soft_priority.run import run_built_in
 from primo.diagrams.soft_priority.schema import SoftPriorityScenario, as_scenario
 from primo.diagrams.soft_priority.scores import reaching_components
+from primo.diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
 from primo.models.registry import get_add_function
 from primo.systems.controllers.soft.batched_mixer import BatchedSoftPriorityController
-from primo.systems.core.errors import ConfigError, ModelError
-from primo.systems.monitors.batched_stop_rules import BatchedStopRules
+from primo.systems.core.errors import ConfigError, ModelError, PrimoError
+from primo.systems.monitors.batched_stop_rules import (
+    EMPTY,
+    RUNNING,
+    BatchedStopRules,
+    outcome_of,
+)
 from primo.systems.monitors.stop_rules import RestCondition
 
 __all__ = ["BatchedReachingBuilt", "MakeBatchedReachingDiagram", "simulate_reaching_batch"]
@@ -192,7 +198,7 @@ def _check_layout(plant, G: int, n: int) -> None:
 
 # Per-process LRU (module docstring): (scenario JSON with per-goal values blanked, G) → built.
 _BATCH_DIAGRAMS: dict = {}
-_BATCH_DIAGRAMS_SIZE = 4
+_BATCH_DIAGRAMS_SIZE = 12
 
 
 def _cached_batch_diagram(scenario: SoftPriorityScenario, G: int) -> BatchedReachingBuilt:
@@ -210,6 +216,14 @@ def _cached_batch_diagram(scenario: SoftPriorityScenario, G: int) -> BatchedReac
 def simulate_reaching_batch(config, lams, goals) -> list[list[dict]]:
     """Every (λ, goal) pair of a reaching scenario simulated in one batch.
 
+    The goals start as G arms of one diagram. Every :data:`SEGMENT_PERIODS` logging periods
+    the run pauses (at a logging sample, where the integrator's steps end anyway, so the steps
+    are the uninterrupted run's); when the goals still running fit in a diagram of at most half
+    the arms (sizes: powers of two), they move to one: each arm's state, stop-rule record, λ
+    and target are copied (the fixed-step integrator and the controller keep no other state),
+    so a goal's trajectory is the same whichever diagram it ends in, and the cost of the run
+    follows the goals still running rather than the longest one.
+
     Args:
         config: the scenario (:class:`SoftPriorityScenario` or its plain dict).
         lams: R priority vectors (K each).
@@ -219,7 +233,8 @@ def simulate_reaching_batch(config, lams, goals) -> list[list[dict]]:
         R lists of T result dicts, each as
         :func:`primo.diagrams.soft_priority.goal_simulation.simulate_goal` returns for the same
         (λ, goal) (``d_end``, ``t_end``, ``b``, ``score``, ``failed``, ``reason``, ...) plus
-        ``wall_time`` [s], the batch's wall time divided by R T.
+        ``wall_time`` [s] (the batch's wall time divided by R T) and ``stages`` (the number of
+        diagrams the goal ran in).
 
     Raises:
         ConfigError, PortSizeError, NegativePriorityError: a bad scenario, λ or goal (before
@@ -233,21 +248,58 @@ def simulate_reaching_batch(config, lams, goals) -> list[list[dict]]:
     if not pairs:
         raise ConfigError("an empty batch (no priorities or no goals)", key="goals", value=[])
     G = len(pairs)
-    built = _cached_batch_diagram(base, G)
-    arm = built.ctrl_model.plant
     scenarios = [with_goal(base, lams[r], goal) for r, goal in pairs]
-    q0 = np.concatenate([check_scenario(scenario, arm) for scenario in scenarios])
-    targets = [np.asarray(scenario.reaching.target, dtype=float) for scenario in scenarios]
-    context = built.diagram.CreateDefaultContext()
-    controller = built.controller
-    controller.set_goals(
-        controller.GetMyMutableContextFromRoot(context),
-        [scenario.controller.priorities for scenario in scenarios],
-        np.array(targets).reshape(G, controller.m),
-    )
-    built.initial_q = q0
-    simulator, error = run_built_in(built, base, context)
-    results = _goal_results(built, scenarios, targets, simulator.get_context(), error)
+    first = _cached_batch_diagram(base, G)
+    arm = first.ctrl_model.plant
+    n = first.n
+    q0 = np.array([check_scenario(scenario, arm) for scenario in scenarios])  # G × n
+    m = first.controller.m
+    for scenario in scenarios:
+        if len(scenario.reaching.target) != m:
+            raise ConfigError(
+                f"reaching.target must have {m} entries", key="reaching.target",
+                value=scenario.reaching.target,
+            )  # fmt: skip
+    target = np.array([scenario.reaching.target for scenario in scenarios], dtype=float)
+    rows = [scenario.controller.priorities for scenario in scenarios]
+    first.controller.set_goals(first.controller.CreateDefaultContext(), rows, target)  # checks
+    lam = np.array(rows, dtype=float)
+    run = _BatchRun(base, G, n)
+    stage = run.start(first, np.arange(G), q0, np.zeros((G, n)), None, lam, target, 0.0)
+    error = ""
+    period = base.logger.signal_period
+    k = 0
+    while True:
+        k += SEGMENT_PERIODS
+        t_pause = min(base.duration, k * period)  # a logging sample (Drake's k · period)
+        error = stage.advance(t_pause)
+        record = stage.record()
+        running = record[2] == RUNNING
+        if error or not running.any() or stage.time() >= base.duration:
+            break
+        size = _capacity(int(running.sum()))
+        if size <= stage.capacity // 2:
+            stage = run.move(stage, running, record, _cached_batch_diagram(base, size))
+    run.finish(stage)
+    results = []
+    for g, scenario in enumerate(scenarios):
+        t, x, u = run.samples(g)
+        t_stop, outcome = run.outcomes[g]
+        keep = t <= t_stop
+        u_g = u[:, keep] if keep.sum() >= 2 else None
+        result = reaching_components(
+            first,
+            scenario,
+            target[g],
+            t[keep],
+            x[:, keep],
+            u_g,
+            bool(error) or outcome.failed,
+            error or outcome.reason,
+            outcome.at_rest,
+        )
+        result["stages"] = run.stages[g]
+        results.append(result)
     wall = (time.perf_counter() - start) / G
     for result in results:
         result["wall_time"] = wall
@@ -255,28 +307,154 @@ def simulate_reaching_batch(config, lams, goals) -> list[list[dict]]:
     return [results[r * T : (r + 1) * T] for r in range(len(lams))]
 
 
-def _goal_results(built: BatchedReachingBuilt, scenarios, targets, root_context, error: str):
-    """Each goal's :func:`reaching_components` from its rows of the logs, up to its stop."""
-    G, n = built.goals, built.n
-    state_log = built.loggers["state"].FindLog(root_context)
-    torque_log = built.loggers["torque"].FindLog(root_context)
-    t = np.asarray(state_log.sample_times())
-    x = np.asarray(state_log.data())
-    u = np.asarray(torque_log.data())
-    monitor = built.stop_rules
-    outcomes = monitor.outcomes(monitor.GetMyContextFromRoot(root_context))
-    results = []
-    for g, scenario in enumerate(scenarios):
-        t_stop, outcome = outcomes[g]
-        keep = t <= t_stop
-        rows = np.r_[g * n : (g + 1) * n, G * n + g * n : G * n + (g + 1) * n]
-        x_g = x[rows][:, keep]
-        u_g = u[g * n : (g + 1) * n][:, keep] if keep.sum() >= 2 else None
-        failed = bool(error) or outcome.failed
-        reason = error or outcome.reason
-        results.append(
-            reaching_components(
-                built, scenario, targets[g], t[keep], x_g, u_g, failed, reason, outcome.at_rest
-            )
+SEGMENT_PERIODS = 25
+"""Logging periods between the checks for a smaller diagram (0.1 s at 4 ms)."""
+
+
+def _capacity(running: int) -> int:
+    """The smallest power of two ≥ ``running`` (the sizes of the smaller diagrams)."""
+    return 1 << max(0, running - 1).bit_length()
+
+
+class _BatchRun:
+    """The goals' samples, verdicts and stages over the diagrams of one batch run."""
+
+    def __init__(self, scenario: SoftPriorityScenario, G: int, n: int):
+        self.scenario, self.G, self.n = scenario, G, n
+        self.chunks: list[list[tuple]] = [[] for _ in range(G)]
+        self.outcomes: list = [None] * G
+        self.stages = [0] * G
+
+    def start(self, built, goals, q, v, record, lam, target, t: float) -> _Stage:
+        """A stage: ``built`` with ``goals`` in its first arms (the rest empty) at time t."""
+        stage = _Stage(built, np.asarray(goals), self.scenario)
+        stage.load(q, v, record, lam, target, t)
+        for g in goals:
+            self.stages[g] += 1
+        return stage
+
+    def move(self, stage: _Stage, running, record, built) -> _Stage:
+        """Collects ``stage``'s samples, retires its stopped goals, continues the rest in built."""
+        self.collect(stage, record)
+        q, v = stage.arm_states()
+        lam, target = stage.goal_values()
+        keep = np.flatnonzero(running)
+        return self.start(
+            built, stage.goals[keep], q[keep], v[keep], record[:, keep], lam[keep],
+            target[keep], stage.time(),
+        )  # fmt: skip
+
+    def finish(self, stage: _Stage) -> None:
+        """Collects the last stage (its goals still running are judged at its final state)."""
+        self.collect(stage, stage.record())
+        outcomes = stage.outcomes()
+        for slot, g in enumerate(stage.goals):
+            self.outcomes[g] = outcomes[slot]
+
+    def collect(self, stage: _Stage, record) -> None:
+        for slot, g in enumerate(stage.goals):
+            self.chunks[g].append(stage.samples(slot))
+            if record[2, slot] != RUNNING:
+                code, mask, t_stop = record[2, slot], record[3, slot], record[1, slot]
+                self.outcomes[g] = outcome_of(code, mask, t_stop, self.n)
+
+    def samples(self, g: int):
+        """(t, x, u) of goal g over its stages (a sample repeated at a move kept once)."""
+        times, states, torques = [], [], []
+        last = -np.inf
+        for t, x, u in self.chunks[g]:
+            new = t > last
+            times.append(t[new])
+            states.append(x[:, new])
+            torques.append(u[:, new])
+            if t.size:
+                last = max(last, t[-1])
+        return np.concatenate(times), np.hstack(states), np.hstack(torques)
+
+
+class _Stage:
+    """One diagram of a batch run: its context and simulator, goals in its first arms."""
+
+    def __init__(self, built: BatchedReachingBuilt, goals: np.ndarray, scenario):
+        self.built, self.goals, self.scenario = built, goals, scenario
+        self.capacity = built.goals
+        self.context = built.diagram.CreateDefaultContext()
+        self.simulator = None
+
+    def _sub(self, system):
+        return system.GetMyMutableContextFromRoot(self.context)
+
+    def load(self, q, v, record, lam, target, t: float) -> None:
+        """Writes the goals' arm states, records, λ and targets; fills empty arms; time t."""
+        built, C, m = self.built, self.capacity, self.built.controller.m
+        used = len(self.goals)
+        n = built.n
+        Q, V = np.zeros((C, n)), np.zeros((C, n))
+        Q[:used], V[:used] = q, v
+        full = np.zeros((4, C))
+        full[0], full[1], full[2] = -np.inf, np.inf, EMPTY
+        if record is None:
+            full[2, :used] = RUNNING
+        else:
+            full[:, :used] = record
+        lams = np.zeros((C, built.controller.K))
+        lams[:used] = lam
+        targets = np.zeros((C, m))
+        targets[:used] = np.asarray(target).reshape(used, m)
+        built.controller.set_goals(self._sub(built.controller), lams, targets)
+        built.stop_rules.set_record(self._sub(built.stop_rules), full)
+        built.plant.SetPositionsAndVelocities(
+            self._sub(built.plant), np.r_[Q.reshape(-1), V.reshape(-1)]
         )
-    return results
+        self.context.SetTime(t)
+        self.lam, self.target = lams, targets
+        self.simulator = Simulator(built.diagram, self.context)
+        built.configure_integrator(self.simulator)
+        AttachWallTimeLimit(self.simulator, built.diagram)
+        self.initialized = False
+
+    def advance(self, t: float) -> str:
+        """Simulates to t (or until every goal stopped); returns an error message or ""."""
+        try:
+            if not self.initialized:
+                self.simulator.Initialize()
+                self.initialized = True
+            self.simulator.AdvanceTo(t)
+        except (PrimoError, RuntimeError, ArithmeticError, ValueError) as exc:
+            CheckWallTimeLimit(self.time())  # a batch timeout, not a failure
+            return f"{type(exc).__name__}: {exc}"
+        return ""
+
+    def time(self) -> float:
+        return self.context.get_time()
+
+    def record(self) -> np.ndarray:
+        """The stop rules' record of the goals' arms (4 × goals)."""
+        stop_rules = self.built.stop_rules
+        return stop_rules.get_record(self._sub(stop_rules))[:, : len(self.goals)]
+
+    def outcomes(self) -> list:
+        stop_rules = self.built.stop_rules
+        return stop_rules.outcomes(self._sub(stop_rules))[: len(self.goals)]
+
+    def arm_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) of the goals' arms (goals × n each)."""
+        built, C, n = self.built, self.capacity, self.built.n
+        x = built.plant.GetPositionsAndVelocities(self._sub(built.plant))
+        used = len(self.goals)
+        return x[: C * n].reshape(C, n)[:used], x[C * n :].reshape(C, n)[:used]
+
+    def goal_values(self) -> tuple[np.ndarray, np.ndarray]:
+        used = len(self.goals)
+        return self.lam[:used], self.target[:used]
+
+    def samples(self, slot: int):
+        """(t, x (2n × samples), u (n × samples)) of one arm from this stage's logs."""
+        built, C, n = self.built, self.capacity, self.built.n
+        state = built.loggers["state"].FindLog(self.context)
+        torque = built.loggers["torque"].FindLog(self.context)
+        t = np.asarray(state.sample_times())
+        rows = np.r_[slot * n : (slot + 1) * n, C * n + slot * n : C * n + (slot + 1) * n]
+        x = np.asarray(state.data())[rows]
+        u = np.asarray(torque.data())[slot * n : (slot + 1) * n]
+        return t, x, u

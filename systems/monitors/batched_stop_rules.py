@@ -28,9 +28,10 @@ from primo.systems.core.errors import ConfigError
 from primo.systems.monitors.stop_rules import RestCondition, StopOutcome
 from primo.systems.numerics.jit import jit
 
-__all__ = ["BatchedStopRules"]
+__all__ = ["BatchedStopRules", "outcome_of"]
 
-RUNNING, AT_REST, ANGLE_LIMIT, VELOCITY_LIMIT, NON_FINITE = range(5)
+RUNNING, AT_REST, ANGLE_LIMIT, VELOCITY_LIMIT, NON_FINITE, EMPTY = range(6)
+"""Record codes; EMPTY marks a slot without a goal (a batch of fewer goals than arms)."""
 
 
 @jit
@@ -193,6 +194,20 @@ class BatchedStopRules(LeafSystem):
         G = self.goals
         output.SetFromVector((record[2 * G : 3 * G] == RUNNING).astype(float))
 
+    # -- the record (moving goals between batches) ------------------------------------------
+    def get_record(self, context) -> np.ndarray:
+        """A copy of the record: 4 rows (slow since, stop time, code, mask) × G."""
+        return context.get_discrete_state(self._record).get_value().reshape(4, self.goals).copy()
+
+    def set_record(self, context, record: np.ndarray) -> None:
+        """Writes a record (4 × G, as :meth:`get_record`) into ``context``."""
+        record = np.asarray(record, dtype=float)
+        if record.shape != (4, self.goals):
+            raise ConfigError(
+                f"a record is 4 × {self.goals}, got {record.shape}", key="record", value=None
+            )
+        context.get_mutable_discrete_state(self._record).SetFromVector(record.reshape(-1))
+
     # -- the verdicts -----------------------------------------------------------------------
     def outcomes(self, context) -> list[tuple[float, StopOutcome]]:
         """(stop time [s], verdict) per goal after a run (this system's ``context``).
@@ -207,10 +222,12 @@ class BatchedStopRules(LeafSystem):
             record = self._judge(t_now, self._state.Eval(context), record)
         codes, masks = record[2 * G : 3 * G], record[3 * G :]
         times = np.where(codes == RUNNING, t_now, record[G : 2 * G])
-        return [
-            (float(times[g]), _outcome(int(codes[g]), int(masks[g]), float(times[g]), self.n))
-            for g in range(G)
-        ]
+        return [outcome_of(codes[g], masks[g], times[g], self.n) for g in range(G)]
+
+
+def outcome_of(code: float, mask: float, t: float, n: int) -> tuple[float, StopOutcome]:
+    """(t, verdict) of one goal's record entries (its code, joint mask and stop time t)."""
+    return float(t), _outcome(int(code), int(mask), float(t), n)
 
 
 def _outcome(code: int, mask: int, t: float, n: int) -> StopOutcome:
