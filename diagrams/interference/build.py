@@ -155,12 +155,16 @@ def _full_positions(plant, per_instance: dict) -> np.ndarray:
 
 
 def _add_run_loggers(
-    builder: DiagramBuilder, controller, run: str, period: float, loggers: dict
+    builder: DiagramBuilder, controller, run: str, period: float, loggers: dict, only=None
 ) -> None:
-    """Logs the interference outputs of one controller under ``<run>.<port>``."""
+    """Logs one controller's interference outputs (or those in ``only``) as ``<run>.<port>``."""
     ports = ["torque", "coupling", "coupling_norms", "task_torques"]
     for task in controller.task_names():
         ports += [f"{task}.error", f"{task}.acceleration"]
+    if only is not None:
+        if set(only) - set(ports):
+            raise ConfigError(f"no outputs {sorted(set(only) - set(ports))}", key="log_ports")
+        ports = [port for port in ports if port in only]
     for port in ports:
         loggers[f"{run}.{port}"] = LogVectorOutput(controller.GetOutputPort(port), builder, period)
 
@@ -250,7 +254,11 @@ def MakePlanar2ShapingDiagram(
 
 
 def MakePlanar4GhcDiagram(
-    scenario: Planar4GhcScenario, *, rerun_path: str | None = None, linearization: bool = False
+    scenario: Planar4GhcScenario,
+    *,
+    rerun_path: str | None = None,
+    linearization: bool = False,
+    log_ports=None,
 ) -> Planar4GhcBuilt:
     """Six (``alphas`` × ``weightings``) planar4 loops in one plant, or one loop to linearize.
 
@@ -264,6 +272,8 @@ def MakePlanar4GhcDiagram(
         rerun_path: write a rerun recording there (if ``logger.rerun``; not when linearizing).
         linearization: one loop (``linearize_weighting``, ``linearize_alpha``), continuous
             plant, at the target equilibrium.
+        log_ports: log only these controller outputs per run (``None``: all; the Ψ-learning
+            goal simulations log the task errors and accelerations only).
 
     Raises:
         ConfigError: bad values (weighting labels, α outside [0, 1], sizes, mass errors); a
@@ -326,7 +336,9 @@ def MakePlanar4GhcDiagram(
         )
         controllers[label], psi_sources[label] = controller, psi
         if not linearization:
-            _add_run_loggers(builder, controller, label, scenario.logger.signal_period, loggers)
+            _add_run_loggers(
+                builder, controller, label, scenario.logger.signal_period, loggers, log_ports
+            )
             loggers[f"{label}.state"] = LogVectorOutput(
                 plant.get_state_output_port(instance), builder, scenario.logger.signal_period
             )

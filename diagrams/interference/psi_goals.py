@@ -1,0 +1,167 @@
+"""Goal simulations for learning the priority matrix Ψ of planar4 (thesis ch. 6, direction 1).
+
+The thesis's first future direction: learn the continuous priority matrices of ch. 4 with the
+optimization of ch. 3. The controlled system is the ``planar4_ghc`` loop (secs. 4.4.3–4.4.4:
+the 4-DOF point-mass arm, DynGHC with W = M⁻¹, task A = tip (y, z), task B = end of link 2
+(y, z), PD K, D) with a free priority matrix
+
+    Ψ = [[0, α_AB], [α_BA, 0]] ,    α_AB, α_BA ∈ [0, 1]                              (Ψ.1)
+
+(eq. 4.25/4.29: α_AB = 0, α_BA = 1 is the strict hierarchy A ▷ B; the ``planar4_ghc``
+scenario ties α_BA = 1 − α_AB, here both entries are free). A *goal* is a pair of targets and a
+start posture; targets the arm cannot reach together make the tasks conflict, so Ψ decides
+how the conflict is shared.
+
+Score (the ch. 3 cost terms of :mod:`primo.systems.controllers.soft.goal_costs`, eq. 3.6 with
+two tracking criteria): over the run, with Δt the logging period and D = 4 joints,
+
+    c = Σ_t (w_A ‖e_A(t)‖ + w_B ‖e_B(t)‖) Δt + (β/D) Σ_t ‖ẍ_A(t) − ẍ_A(t−1)‖ Δt ,     (Ψ.2)
+
+the first terms :func:`TrackingTerm` of each task's error norm, the last the jerk term
+(:func:`DisplacementTerm` of task A's acceleration); the goal score is s = −c (as the COMAN
+experiments'). The weights say what matters: the primary task A (w_A = 1) more than B
+(:data:`PSI_COST` defaults). A run that ends in an error (a solver failure) scores
+``cost_max``.
+
+The priority vector the learning loop optimizes is λ = (α_AB, α_BA); CMA-ES samples λ ≥ 0
+(the experiment's lower bound) and a value above 1 is clipped to 1 (:func:`psi_of`: a flat
+region of the cost, documented rather than hidden).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from primo.diagrams.interference.build import MakePlanar4GhcDiagram
+from primo.diagrams.interference.schema import Planar4GhcScenario
+from primo.diagrams.interference.tasks import run_label
+from primo.diagrams.signals import log_arrays
+from primo.diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
+from primo.systems.controllers.soft.goal_costs import DisplacementTerm, TrackingTerm
+from primo.systems.core.errors import ConfigError, PrimoError
+
+__all__ = ["PSI_COST", "PsiCost", "psi_of", "simulate_planar4_psi_goal"]
+
+
+@dataclass(frozen=True)
+class PsiCost:
+    """The weights of eq. Ψ.2.
+
+    Attributes:
+        w_a: task A's tracking weight [1/(m·s)].
+        w_b: task B's tracking weight [1/(m·s)].
+        beta_jerk: the jerk weight β (divided by D) [s²/m].
+        cost_max: the cost of a run that ended in an error.
+    """
+
+    w_a: float = 1.0
+    w_b: float = 0.3
+    beta_jerk: float = 1e-3
+    cost_max: float = 100.0
+
+
+PSI_COST = PsiCost()
+_LOGGED = ("A.error", "B.error", "A.acceleration")  # what eq. Ψ.2 needs
+
+
+def psi_of(lam) -> np.ndarray:
+    """Ψ of eq. Ψ.1 from λ = (α_AB, α_BA), each clipped to [0, 1].
+
+    Raises:
+        ConfigError: not two finite numbers.
+    """
+    values = np.asarray(lam, dtype=float).reshape(-1)
+    if values.shape != (2,) or not np.all(np.isfinite(values)):
+        raise ConfigError(
+            f"Ψ learning needs λ = (α_AB, α_BA), two finite numbers, got {values.tolist()}",
+            key="lambda",
+            value=values.tolist(),
+        )
+    a_ab, a_ba = np.clip(values, 0.0, 1.0)
+    return np.array([[0.0, a_ab], [a_ba, 0.0]])
+
+
+def _goal_scenario(scenario: Planar4GhcScenario, goal: dict) -> Planar4GhcScenario:
+    """One DynGHC run of ``scenario`` with the goal's targets and start posture."""
+    unknown = set(goal) - {"target_a", "target_b", "initial_q"}
+    if unknown:
+        raise ConfigError(
+            f"unknown goal keys {sorted(unknown)} (target_a, target_b, initial_q)",
+            key=sorted(unknown)[0],
+        )
+    return dataclasses.replace(
+        scenario,
+        target_a=list(goal.get("target_a", scenario.target_a)),
+        target_b=list(goal.get("target_b", scenario.target_b)),
+        initial_q=list(goal.get("initial_q", scenario.initial_q)),
+        alphas=[0.0],
+        weightings=["dynghc"],
+        logger=dataclasses.replace(scenario.logger, rerun=False),
+    )
+
+
+def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=PSI_COST) -> dict:
+    """One goal under Ψ(λ): the eq. Ψ.2 cost and its terms (plain floats).
+
+    Args:
+        config: the ``planar4_ghc`` scenario (its plant, gains, duration, logging).
+        lam: (α_AB, α_BA).
+        goal: ``{"target_a": [y, z], "target_b": [y, z], "initial_q": [4 angles]}``.
+        cost: the weights of eq. Ψ.2.
+
+    Returns:
+        ``cost``, ``tracking_a``, ``tracking_b``, ``jerk``, ``final_error_a``,
+        ``final_error_b`` [m], ``failed``, ``reason``.
+
+    Raises:
+        ConfigError: bad λ, goal keys or scenario values (before simulating).
+    """
+    psi = psi_of(lam)
+    scenario = _goal_scenario(config, goal)
+    built = MakePlanar4GhcDiagram(scenario, log_ports=_LOGGED)
+    label = run_label("dynghc", 0.0)
+    context = built.diagram.CreateDefaultContext()
+    source = built.priority_sources[label]
+    source.get_mutable_source_value(source.GetMyMutableContextFromRoot(context)).SetFromVector(
+        psi.reshape(-1)
+    )
+    built.set_initial_state(context)
+    simulator = Simulator(built.diagram, context)
+    AttachWallTimeLimit(simulator, built.diagram)
+    error = ""
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(scenario.duration)
+    except (PrimoError, RuntimeError, ArithmeticError, ValueError) as exc:
+        CheckWallTimeLimit(simulator.get_context().get_time())  # a batch timeout, not a failure
+        error = f"{type(exc).__name__}: {exc}"
+    root = simulator.get_context()
+    t, e_a = log_arrays(built, f"{label}.A.error", root)
+    _, e_b = log_arrays(built, f"{label}.B.error", root)
+    _, a_a = log_arrays(built, f"{label}.A.acceleration", root)
+    if error or t.size < 2:
+        return {
+            "cost": cost.cost_max, "tracking_a": np.nan, "tracking_b": np.nan, "jerk": np.nan,
+            "final_error_a": np.nan, "final_error_b": np.nan,
+            "failed": True, "reason": error or "no samples",
+        }  # fmt: skip
+    dt = float(np.median(np.diff(t)))
+    norm_a, norm_b = np.linalg.norm(e_a, axis=0), np.linalg.norm(e_b, axis=0)
+    D = built.plant.num_velocities() // len(built.runs)
+    terms = {
+        "tracking_a": TrackingTerm(norm_a, dt, cost.w_a),
+        "tracking_b": TrackingTerm(norm_b, dt, cost.w_b),
+        "jerk": DisplacementTerm(a_a, dt, cost.beta_jerk / D),
+    }
+    return {
+        "cost": float(sum(terms.values())),
+        **terms,
+        "final_error_a": float(norm_a[-1]),
+        "final_error_b": float(norm_b[-1]),
+        "failed": False,
+        "reason": "",
+    }
