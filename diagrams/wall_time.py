@@ -17,7 +17,7 @@ from contextlib import contextmanager
 
 from pydrake.systems.framework import EventStatus
 
-from primo.systems.core.errors import WallTimeExceeded
+from primo.systems.core.errors import PrimoError, WallTimeExceeded
 
 _STATE = threading.local()  # deadline [s of time.perf_counter()], limit [s], expired flag
 
@@ -63,3 +63,26 @@ def AttachWallTimeLimit(simulator, system) -> bool:
 
     simulator.set_monitor(monitor)
     return True
+
+
+# Errors raised inside a goal simulation that end the run as a failure (non-finite inputs or
+# torques, solver failures), not as a bug.
+SIMULATION_FAILURES = (PrimoError, RuntimeError, ArithmeticError, ValueError)
+
+
+def AdvanceOrReport(simulator, t: float, *, initialize: bool) -> str:
+    """``simulator.AdvanceTo(t)`` (after ``Initialize()`` if asked); returns "" or the error.
+
+    A :data:`SIMULATION_FAILURES` error ends the run and comes back as
+    ``"<ErrorType>: <message>"`` (the goal simulations score it as a failure); a passed
+    wall-time deadline is raised as :class:`WallTimeExceeded` instead (a batch timeout, not a
+    failure of the run).
+    """
+    try:
+        if initialize:
+            simulator.Initialize()
+        simulator.AdvanceTo(t)
+    except SIMULATION_FAILURES as exc:
+        CheckWallTimeLimit(simulator.get_context().get_time())
+        return f"{type(exc).__name__}: {exc}"
+    return ""

@@ -40,9 +40,9 @@ from primo.diagrams.interference.build import MakePlanar4GhcDiagram
 from primo.diagrams.interference.schema import Planar4GhcScenario
 from primo.diagrams.interference.tasks import run_label
 from primo.diagrams.signals import log_arrays
-from primo.diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
+from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
 from primo.systems.controllers.soft.goal_costs import DisplacementTerm, TrackingTerm
-from primo.systems.core.errors import ConfigError, PrimoError
+from primo.systems.core.errors import ConfigError
 
 __all__ = ["PSI_COST", "PsiCost", "psi_of", "simulate_planar4_psi_goal"]
 
@@ -132,13 +132,7 @@ def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=
     built.set_initial_state(context)
     simulator = Simulator(built.diagram, context)
     AttachWallTimeLimit(simulator, built.diagram)
-    error = ""
-    try:
-        simulator.Initialize()
-        simulator.AdvanceTo(scenario.duration)
-    except (PrimoError, RuntimeError, ArithmeticError, ValueError) as exc:
-        CheckWallTimeLimit(simulator.get_context().get_time())  # a batch timeout, not a failure
-        error = f"{type(exc).__name__}: {exc}"
+    error = AdvanceOrReport(simulator, scenario.duration, initialize=True)
     root = simulator.get_context()
     t, e_a = log_arrays(built, f"{label}.A.error", root)
     _, e_b = log_arrays(built, f"{label}.B.error", root)

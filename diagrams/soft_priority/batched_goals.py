@@ -49,10 +49,10 @@ from primo.diagrams.soft_priority.goal_simulation import blank_goal_values
 from primo.diagrams.soft_priority.goals import with_goal
 from primo.diagrams.soft_priority.schema import SoftPriorityScenario, as_scenario
 from primo.diagrams.soft_priority.scores import reaching_components
-from primo.diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
+from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
 from primo.models.registry import get_add_function
 from primo.systems.controllers.soft.batched_mixer import BatchedSoftPriorityController
-from primo.systems.core.errors import ConfigError, ModelError, PrimoError
+from primo.systems.core.errors import ConfigError, ModelError
 from primo.systems.monitors.batched_stop_rules import (
     EMPTY,
     RUNNING,
@@ -415,15 +415,9 @@ class _Stage:
 
     def advance(self, t: float) -> str:
         """Simulates to t (or until every goal stopped); returns an error message or ""."""
-        try:
-            if not self.initialized:
-                self.simulator.Initialize()
-                self.initialized = True
-            self.simulator.AdvanceTo(t)
-        except (PrimoError, RuntimeError, ArithmeticError, ValueError) as exc:
-            CheckWallTimeLimit(self.time())  # a batch timeout, not a failure
-            return f"{type(exc).__name__}: {exc}"
-        return ""
+        error = AdvanceOrReport(self.simulator, t, initialize=not self.initialized)
+        self.initialized = True
+        return error
 
     def time(self) -> float:
         return self.context.get_time()

@@ -13,8 +13,7 @@ from typing import TYPE_CHECKING
 from pydrake.systems.analysis import Simulator
 
 from primo.diagrams.soft_priority.schema import SoftPriorityScenario
-from primo.diagrams.wall_time import AttachWallTimeLimit, CheckWallTimeLimit
-from primo.systems.core.errors import PrimoError
+from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
 
 if TYPE_CHECKING:  # build.py imports this module (its settle run): no import at run time
     from primo.diagrams.soft_priority.build import SoftPriorityBuilt
@@ -37,13 +36,7 @@ def run_built_in(built: SoftPriorityBuilt, scenario: SoftPriorityScenario, conte
     simulator = Simulator(built.diagram, context)
     built.configure_integrator(simulator)
     built.set_initial_state(context)
-    error = ""
     AttachWallTimeLimit(simulator, built.diagram)
-    try:
-        simulator.Initialize()
-        simulator.AdvanceTo(scenario.duration)
-    except (PrimoError, RuntimeError, ArithmeticError, ValueError) as exc:
-        CheckWallTimeLimit(simulator.get_context().get_time())  # a batch timeout, not a failure
-        error = f"{type(exc).__name__}: {exc}"
+    error = AdvanceOrReport(simulator, scenario.duration, initialize=True)
     built.error = error
     return simulator, error
