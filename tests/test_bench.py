@@ -196,8 +196,19 @@ def test_bench_forest_and_demo_quick_run(capsys):
         )
     assert main(["bench", "demo", "--quick", "--json"]) == 0
     demo = _strict_loads(capsys.readouterr().out)["demo"]
-    for entry in demo.values():
+    for case in ("no_recording", "with_rerun"):
+        entry = demo[case]
         assert entry["sim_time_s"] == pytest.approx(0.2) and entry["realtime_factor"] > 0
+    # The step breakdown: the parts are differences of nested variants, so they add up to the
+    # full loop's time per step by construction; the real-time factor is 1 ms over it.
+    breakdown = demo["step_breakdown"]
+    parts = ("plant_us", "controller_us", "ruckig_us", "changing_references_us", "loggers_us")
+    assert sum(breakdown[key] for key in parts) == pytest.approx(breakdown["total_us"], rel=1e-9)
+    assert _positive_finite([breakdown["plant_us"], breakdown["total_us"]])
+    assert _positive_finite([breakdown["ruckig_us"], breakdown["controller_tick_us"]])
+    assert breakdown["realtime_factor"] == pytest.approx(
+        breakdown["time_step_s"] * 1e6 / breakdown["total_us"], rel=1e-9
+    )
 
 
 def test_bench_refuses_a_repeat_count_below_one(capsys):

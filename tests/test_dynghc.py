@@ -584,6 +584,7 @@ def test_forest_float_tick_equals_the_drake_call_tick(rng, specs, Psi, weighting
     slow = DynGhcController(model.plant, specs, np.asarray(Psi, float), weighting)
     assert fast._forest is not None
     slow._forest = None  # the tick of Drake's calls (ModelTerms), as before the forest
+    slow._fused = False  # and not the fused forest torque (tests/test_dynghc_fused.py)
     for _ in range(10):
         x = _state(rng, model)
         reference = rng.uniform(-0.5, 0.5, 3)

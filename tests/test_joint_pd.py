@@ -143,3 +143,104 @@ def test_a_joint_without_actuator_is_refused():
     assert (plant.num_positions(), plant.num_velocities(), plant.num_actuators()) == (2, 2, 1)
     with pytest.raises(ModelError):
         InverseDynamicsPdController(plant)
+
+
+def _drake_eq_2_12(plant, x, q_des, v_des, a_des, kp, kd):
+    """Eq. 2.12 from pydrake's own M (CalcMassMatrix) and h (CalcBiasTerm − gravity)."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(context, x)
+    nq = plant.num_positions()
+    a_cmd = a_des + kp * (q_des - x[:nq]) + kd * (v_des - x[nq:])
+    h = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    return plant.CalcMassMatrix(context) @ a_cmd + h
+
+
+@pytest.mark.parametrize("model", ["chain", "lwr"])
+def test_forest_tick_equals_drake_terms_at_changing_states_and_references(chain_plant, model):
+    """The compiled forest tick equals eq. 2.12 on Drake's M, h to 1e-10 (relative to ‖τ‖).
+
+    States change every tick and references every third tick (the cache entry of the
+    references must follow them exactly); seeded.
+    """
+    from primo import models
+
+    plant = chain_plant if model == "chain" else models.load("lwr").plant
+    nq = plant.num_positions()
+    rng = np.random.default_rng(7)
+    kp, kd = rng.uniform(50.0, 400.0, nq), rng.uniform(5.0, 40.0, nq)
+    controller = InverseDynamicsPdController(plant, kp=kp, kd=kd)
+    assert controller.model_terms_reason().startswith("kinematic forest")
+    context = controller.CreateDefaultContext()
+    for k in range(30):
+        if k % 3 == 0:
+            references = rng.normal(scale=0.5, size=(3, nq))
+            for name, value in zip(("position", "velocity", "acceleration"), references):
+                controller.GetInputPort(f"{name}_desired").FixValue(context, value)
+        x = rng.normal(scale=0.5, size=2 * nq)
+        controller.get_state_input_port().FixValue(context, x)
+        tau = controller.get_torque_output_port().Eval(context)
+        expected = _drake_eq_2_12(plant, x, *references, kp, kd)
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+
+
+def test_two_contexts_keep_their_own_references(chain_plant, rng):
+    """The cached references are per context: ticking one context leaves the other's intact."""
+    controller = InverseDynamicsPdController(chain_plant, kp=80.0, kd=12.0)
+    contexts = [controller.CreateDefaultContext() for _ in range(2)]
+    values = [rng.normal(size=(4, 3)) for _ in contexts]
+    x = rng.normal(size=6)
+    for context, (q_des, v_des, a_des, _) in zip(contexts, values):
+        _fix(controller, context, x, q_des, v_des, a_des)
+    torques = [controller.get_torque_output_port().Eval(c).copy() for c in contexts]
+    for context, (q_des, v_des, a_des, _), tau in zip(contexts, values, torques):
+        expected = _drake_eq_2_12(chain_plant, x, q_des, v_des, a_des, 80.0, 12.0)
+        np.testing.assert_allclose(tau, expected, atol=1e-10)
+    assert not np.allclose(torques[0], torques[1])
+
+
+def test_tick_choice_is_recorded_with_its_reason(chain_plant):
+    """Float on a forest plant: the compiled tick; the AutoDiffXd copy says why it is not."""
+    controller = InverseDynamicsPdController(chain_plant)
+    assert "compiled" in controller.model_terms_reason()
+    reason = controller.ToAutoDiffXd().model_terms_reason()
+    assert "AutoDiffXd" in reason and "float-only" in reason
+
+
+def test_non_finite_reference_raises_naming_the_port(chain_plant):
+    """A NaN reference raises NonFiniteInputError naming the reference port (forest tick)."""
+    controller = InverseDynamicsPdController(chain_plant)
+    context = controller.CreateDefaultContext()
+    _fix(controller, context, np.zeros(6), np.zeros(3), np.zeros(3), np.zeros(3))
+    controller.get_torque_output_port().Eval(context)
+    controller.GetInputPort("velocity_desired").FixValue(context, [0.0, np.inf, 0.0])
+    with pytest.raises(NonFiniteInputError, match=r"'velocity_desired'.*\[1\]"):
+        controller.get_torque_output_port().Eval(context)
+
+
+def test_references_changing_every_tick_are_read_directly_and_stay_exact(chain_plant, rng):
+    """References new at every tick (a closed loop's source): the direct reads equal Drake's.
+
+    After a refill of the cache entry the next stale ticks read the ports instead; the torques
+    still equal eq. 2.12 on Drake's terms (1e-10), a NaN reference read that way still raises
+    NonFiniteInputError naming the port, and fixed references return to the cache entry.
+    """
+    controller = InverseDynamicsPdController(chain_plant, kp=60.0, kd=9.0)
+    context = controller.CreateDefaultContext()
+    for _ in range(6):
+        x, q_des, v_des, a_des = (rng.normal(size=n) for n in (6, 3, 3, 3))
+        _fix(controller, context, x, q_des, v_des, a_des)
+        expected = _drake_eq_2_12(chain_plant, x, q_des, v_des, a_des, 60.0, 9.0)
+        np.testing.assert_allclose(controller.get_torque_output_port().Eval(context), expected,
+                                   atol=1e-10)  # fmt: skip
+    assert controller._direct_reads > 0
+    controller.GetInputPort("acceleration_desired").FixValue(context, [0.0, 0.0, np.nan])
+    with pytest.raises(NonFiniteInputError, match=r"'acceleration_desired'.*\[2\]"):
+        controller.get_torque_output_port().Eval(context)
+    controller.GetInputPort("acceleration_desired").FixValue(context, a_des)
+    for _ in range(20):  # a new state only: the references come from the cache entry again
+        x = rng.normal(size=6)
+        controller.get_state_input_port().FixValue(context, x)
+        expected = _drake_eq_2_12(chain_plant, x, q_des, v_des, a_des, 60.0, 9.0)
+        np.testing.assert_allclose(controller.get_torque_output_port().Eval(context), expected,
+                                   atol=1e-10)  # fmt: skip
+    assert controller._direct_reads == 0

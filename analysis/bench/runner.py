@@ -4,7 +4,9 @@
   ``FixValue`` of a new state on the controller's ``state`` port followed by the ``torque``
   evaluation (model terms on the controller's own plant + the control law) [µs].
 - ``demo``: the closed-loop real-time factor (simulated time / wall time) of the demo
-  scenario, without the rerun recording and with it.
+  scenario, without the rerun recording and with it, and where the wall time of one 1 ms step
+  goes (plant, controller, ruckig source, loggers:
+  :func:`primo.analysis.bench.demo_breakdown.demo_step_breakdown`).
 """
 
 from __future__ import annotations
@@ -45,9 +47,17 @@ def bench_controller_tick(scenario_name: str = "lwr_joint_motion", repeats: int 
 
 
 def bench_demo_realtime(
-    scenario_name: str = "lwr_joint_motion", duration: float | None = None, with_rerun: bool = False
+    scenario_name: str = "lwr_joint_motion",
+    duration: float | None = None,
+    with_rerun: bool = False,
+    runs: int = 3,
 ) -> dict:
-    """Real-time factor of simulating the scenario (``duration`` defaults to the scenario's)."""
+    """Real-time factor of simulating the scenario (``duration`` defaults to the scenario's).
+
+    ``runs`` fresh builds are simulated one after the other; the median wall time is reported
+    (a slow period of a shared machine falls on one run, not on the number), with the
+    factors of every run in ``each_run_realtime_factor``.
+    """
     import tempfile
 
     from primo.diagrams.registry import get_scenario, load_scenario
@@ -56,12 +66,21 @@ def bench_demo_realtime(
     entry = get_scenario(scenario_name)
     scenario = load_scenario(scenario_name)
     duration = duration or scenario.duration
-    with tempfile.TemporaryDirectory() as tmp:
-        built = entry.build(scenario, rerun_path=f"{tmp}/bench.rrd" if with_rerun else None)
-        _, wall = SimulateBuilt(built, duration)
-        if "rerun" in built.loggers:
-            built.loggers["rerun"].close()
-    return {"sim_time_s": duration, "wall_time_s": wall, "realtime_factor": duration / wall}
+    walls = []
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            built = entry.build(scenario, rerun_path=f"{tmp}/bench.rrd" if with_rerun else None)
+            _, wall = SimulateBuilt(built, duration)
+            if "rerun" in built.loggers:
+                built.loggers["rerun"].close()
+        walls.append(wall)
+    wall = float(np.median(walls))
+    return {
+        "sim_time_s": duration,
+        "wall_time_s": wall,
+        "realtime_factor": duration / wall,
+        "each_run_realtime_factor": [duration / w for w in walls],
+    }
 
 
 #: Simulated time of a ``--quick`` closed-loop benchmark [s] (a smoke run, not a measurement).
@@ -366,9 +385,16 @@ def run_bench(
     duration = QUICK_DURATION if quick else None
 
     def demo() -> dict:
+        from primo.analysis.bench.demo_breakdown import demo_step_breakdown
+
         return {
-            "no_recording": bench_demo_realtime(duration=duration),
-            "with_rerun": bench_demo_realtime(duration=duration, with_rerun=True),
+            "no_recording": bench_demo_realtime(duration=duration, runs=1 if quick else 3),
+            "with_rerun": bench_demo_realtime(
+                duration=duration, with_rerun=True, runs=1 if quick else 3
+            ),
+            "step_breakdown": demo_step_breakdown(
+                duration=duration or 2.0, rounds=1 if quick else 5
+            ),
         }
 
     steps = {

@@ -10,7 +10,10 @@ Diagram (simulation)::
                                                      └────────────── state ◄────────────────┘
 
 For linearization (``linearization=True``) the plant is continuous, the references are a
-constant posture target (the equilibrium), and there is no logger.
+constant posture target (the equilibrium), and there is no logger. The step-time breakdown of
+``primo bench demo`` (:mod:`primo.analysis.bench.demo_breakdown`) builds the simulation loop
+without its signal loggers (``log_signals=False``) and with constant references holding the
+initial posture instead of ruckig (``constant_references=True``).
 """
 
 from __future__ import annotations
@@ -80,6 +83,8 @@ def MakeJointMotionDiagram(
     *,
     rerun_path: str | None = None,
     linearization: bool = False,
+    log_signals: bool = True,
+    constant_references: bool = False,
 ) -> JointMotionBuilt:
     """Builds the closed loop of the joint-motion scenario.
 
@@ -88,6 +93,10 @@ def MakeJointMotionDiagram(
         rerun_path: where to write the ``.rrd`` recording (``None``: no rerun logger).
         linearization: build the continuous, constant-reference loop around the posture target
             ``scenario.linearize_target`` for Drake's ``Linearize`` instead.
+        log_signals: add the state/torque/reference loggers the metrics read (simulation only;
+            ``False`` for timing the loop without them).
+        constant_references: the discrete loop with constant references holding the initial
+            posture instead of the ruckig source (timing only: no loggers, no metrics).
 
     Raises:
         ConfigError: inconsistent scenario values.
@@ -112,8 +121,9 @@ def MakeJointMotionDiagram(
     Connect(builder, controller.get_torque_output_port(), plant.get_actuation_input_port())
 
     loggers = {}
-    if linearization:
-        q_eq = targets[scenario.linearize_target]
+    equilibrium = None
+    if linearization or constant_references:
+        q_eq = targets[scenario.linearize_target] if linearization else q0
         reference = {
             "position": builder.AddSystem(ConstantVectorSource(q_eq)),
             "velocity": builder.AddSystem(ConstantVectorSource(np.zeros(nq))),
@@ -122,7 +132,8 @@ def MakeJointMotionDiagram(
         for name, source in reference.items():
             source.set_name(f"{name}_reference")
             Connect(builder, source.get_output_port(), controller.GetInputPort(f"{name}_desired"))
-        equilibrium = np.concatenate([q_eq, np.zeros(plant.num_velocities())])
+        if linearization:
+            equilibrium = np.concatenate([q_eq, np.zeros(plant.num_velocities())])
     else:
         # Lazy: ruckig_source imports ruckig, unused by linearize.
         from primo.systems.sources.ruckig_source import RuckigTrajectorySource
@@ -146,11 +157,14 @@ def MakeJointMotionDiagram(
         for name in ("position", "velocity", "acceleration"):
             Connect(builder, ruckig.GetOutputPort(name), controller.GetInputPort(f"{name}_desired"))
         period = scenario.logger.signal_period
-        loggers["state"] = LogVectorOutput(plant.get_state_output_port(), builder, period)
-        loggers["torque"] = LogVectorOutput(controller.get_torque_output_port(), builder, period)
-        loggers["position_desired"] = LogVectorOutput(
-            ruckig.GetOutputPort("position"), builder, period
-        )
+        if log_signals:
+            loggers["state"] = LogVectorOutput(plant.get_state_output_port(), builder, period)
+            loggers["torque"] = LogVectorOutput(
+                controller.get_torque_output_port(), builder, period
+            )
+            loggers["position_desired"] = LogVectorOutput(
+                ruckig.GetOutputPort("position"), builder, period
+            )
         if rerun_path is not None and scenario.logger.rerun:
             # Lazy: rerun's import (≈ 1.4 s) only when recording.
             from primo.systems.recording.rerun_logger import AddRerunLogger
@@ -168,7 +182,6 @@ def MakeJointMotionDiagram(
                 builder, ruckig.GetOutputPort("position"), rerun.GetInputPort("position_desired")
             )
             loggers["rerun"] = rerun
-        equilibrium = None
 
     diagram = builder.Build()
     diagram.set_name("lwr_joint_motion")

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo.systems.controllers.interface import TorqueControllerMixin
+from primo.systems.controllers.joint_pd_kernel import JOINT_PD_OK, joint_pd_forest_kernel
 from primo.systems.core.errors import ConfigError, ModelError
+from primo.systems.dynamics.forest_topology import UnsupportedForestError
+from primo.systems.dynamics.kinematic_forest import KinematicForest
 
 
 def _gain_vector(name: str, value, n: int) -> np.ndarray:
@@ -27,6 +31,36 @@ def _gain_vector(name: str, value, n: int) -> np.ndarray:
     return gain
 
 
+# Stale ticks after a refill of the references' cache entry that read the ports directly (the
+# refill costs a Python callback, ≈ 5 µs; three direct reads ≈ 1.5 µs).
+_DIRECT_READS = 15
+
+
+def forest_for_joint_pd(T, plant: MultibodyPlant) -> tuple[KinematicForest | None, str]:
+    """(forest, reason): the kinematic forest the float tick uses, or None and why not.
+
+    The compiled tick (:mod:`primo.systems.controllers.joint_pd_kernel`) needs float scalars
+    and a plant :class:`KinematicForest` models as a fixed-base tree without free bodies (no
+    joint damping: Drake's h, which eq. 2.12 compensates, does not contain it either).
+    """
+    if T is not float:
+        return None, (
+            f"Drake's model terms on the {getattr(T, '__name__', T)} plant: the kinematic forest "
+            "kernels are float-only (this is the Linearize / scalar-conversion path)"
+        )
+    try:
+        forest = KinematicForest.from_plant(plant)
+    except UnsupportedForestError as error:
+        return None, f"Drake's model terms: the kinematic forest does not model the plant ({error})"
+    if forest.free_velocity_starts or forest.floating_velocity_starts:
+        return None, "Drake's model terms: the plant has free or floating bodies"
+    return forest, (
+        "kinematic forest: M and h (eq. 2.9) and eq. 2.12 in one compiled call "
+        "(joint_pd_forest_kernel), the references cached on their own ports (read directly "
+        "while they change every tick)"
+    )
+
+
 @TemplateSystem.define("InverseDynamicsPdController_")
 def InverseDynamicsPdController_(T):
     """Template over the scalar type; use :data:`InverseDynamicsPdController` for float."""
@@ -42,6 +76,14 @@ def InverseDynamicsPdController_(T):
         (the stability analysis tests use them to build an unstable loop).
 
         For fixed-base, fully actuated robots (nq = nv = nu).
+
+        Two ticks, chosen once at construction (``model_terms_reason()`` says which and why):
+        for a float plant the kinematic forest models (:func:`forest_for_joint_pd`), M, h and
+        eq. 2.12 are one compiled call (:mod:`primo.systems.controllers.joint_pd_kernel`) with the
+        references read from a cache entry of their own ports; otherwise (AutoDiffXd /
+        ``Linearize``, plants outside the forest) Drake's model terms. Both give the same
+        torque to rounding (tested). A tick the kernel refuses (a non-finite state, reference
+        or torque) runs the Drake tick, which raises primo's error for it.
 
         .. pydrake_system::
 
@@ -78,7 +120,59 @@ def InverseDynamicsPdController_(T):
             self._q_des = self.DeclareVectorInputPort("position_desired", self.nq)  # [rad]
             self._v_des = self.DeclareVectorInputPort("velocity_desired", self.nv)  # [rad/s]
             self._a_des = self.DeclareVectorInputPort("acceleration_desired", self.nv)  # [rad/s²]
+            self._forest, self._model_terms_reason = forest_for_joint_pd(T, plant)
+            if self._forest is not None:
+                self._init_forest_tick()
             self.set_name("inverse_dynamics_pd")
+
+        def _init_forest_tick(self) -> None:
+            """Kernel arguments and the references as a cache entry of their own ports.
+
+            A new state alone does not re-read the three references (exact: Drake invalidates
+            the entry whenever one of those ports changes). A tick that finds the entry stale
+            refills it, and the next :data:`_DIRECT_READS` ticks that find it stale (a reference
+            source in a closed loop: the references change every step) read the three ports
+            directly instead of refilling it — a choice of speed only: both read the same port
+            values, and the kernel checks their finiteness (the Drake tick then names the
+            port). Once the references stop changing, the next refill makes the entry current
+            again and the ticks read it.
+            """
+            forest = self._forest
+            self._kernel_head = (forest.nodes_i, forest.nodes_f, forest.gravity_W, forest.work)
+            self._gains = np.ascontiguousarray(np.vstack([self._kp, self._kd]))
+            self._actuated_v64 = np.ascontiguousarray(self._actuated_v, dtype=np.int64)
+            self._u = np.empty(self.nu)
+            self._direct_reads = 0  # stale ticks left that read the ports directly (speed only)
+            tickets = {
+                self.input_port_ticket(port.get_index())
+                for port in (self._q_des, self._v_des, self._a_des)
+            }
+            self._references_cache = self.DeclareCacheEntry(
+                description="joint references (q_des, v_des, a_des)",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make((np.zeros(self.nv),) * 3),
+                    calc=self._calc_references,
+                ),
+                prerequisites_of_calc=tickets,
+            )
+            self._load_kernel()
+
+        def _load_kernel(self) -> None:
+            """Loads the compiled kernel now, not in the first control tick.
+
+            numba loads a cached kernel on its first call (≈ 0.4 s per process and argument
+            layout): a stall that belongs to building the controller, not to a control loop.
+            Both layouts the tick passes (the cache entry's copies, read-only port views) at
+            the rest state; the result is discarded.
+            """
+            x = np.zeros(self.nq + self.nv)
+            x.setflags(write=False)
+            view = np.zeros(self.nv)
+            view.setflags(write=False)
+            for references in ((np.zeros(self.nv),) * 3, (view,) * 3):
+                joint_pd_forest_kernel(
+                    *self._kernel_head, x, *references, self._gains, self._actuated_v64, self._u
+                )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._plant_float, other._kp, other._kd, converter=converter)
@@ -87,6 +181,45 @@ def InverseDynamicsPdController_(T):
         def gains(self) -> tuple[np.ndarray, np.ndarray]:
             """(kp [1/s²], kd [1/s])."""
             return self._kp.copy(), self._kd.copy()
+
+        def model_terms_reason(self) -> str:
+            """Which tick this controller runs, and why (chosen once, at construction)."""
+            return self._model_terms_reason
+
+        def _calc_references(self, context, value) -> None:
+            ports = (self._q_des, self._v_des, self._a_des)
+            value.set_value(tuple(self._eval(port, context) for port in ports))  # checked copies
+
+        def _calc_torque(self, context, output) -> None:
+            if self._forest is not None:
+                cache = self._references_cache
+                stale = cache.is_out_of_date(context)
+                if stale and self._direct_reads > 0:  # read-only views of the port values
+                    self._direct_reads -= 1
+                    references = (
+                        self._q_des.EvalBasicVector(context).get_value(),
+                        self._v_des.EvalBasicVector(context).get_value(),
+                        self._a_des.EvalBasicVector(context).get_value(),
+                    )
+                else:  # the entry (refilled when stale, then the next stale ticks read directly)
+                    self._direct_reads = _DIRECT_READS if stale else 0
+                    references = cache.Eval(context)
+                u = self._u
+                status = joint_pd_forest_kernel(
+                    *self._kernel_head,
+                    # a read-only view of the port's value (no copy), read by the kernel only
+                    self._state.EvalBasicVector(context).get_value(),
+                    *references,
+                    self._gains,
+                    self._actuated_v64,
+                    u,
+                )
+                if status == JOINT_PD_OK:
+                    output.SetFromVector(u)
+                    return
+            # The generic tick: Drake's terms; on a failed kernel tick it raises primo's error
+            # for the non-finite state, reference or torque.
+            TorqueControllerMixin._calc_torque(self, context, output)
 
         def CalcGeneralizedForces(self, context, terms):
             """Eq. 2.12 on the controller's own model."""

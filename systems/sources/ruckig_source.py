@@ -11,6 +11,7 @@ to any of them. Float-only (ruckig works on doubles).
 from __future__ import annotations
 
 import atexit
+import bisect
 import weakref
 from collections.abc import Sequence
 
@@ -123,6 +124,10 @@ class RuckigTrajectorySource(LeafSystem):
         self._dt = _scalar(dt, "dt", positive=True)  # [s]
         q0 = _vector(initial_position, n, "initial_position")
         self._schedule_times, self._schedule_targets = self._check_schedule(targets)
+        # The per-step lookup in plain Python (bisect on a list, the targets as ruckig's lists):
+        # the same schedule as the arrays, without numpy calls per step.
+        self._schedule_time_list = self._schedule_times.tolist()
+        self._schedule_target_lists = self._schedule_targets.tolist()
 
         self._ruckig = Ruckig(n, self._dt)
         self._input = InputParameter(n)
@@ -139,6 +144,10 @@ class RuckigTrajectorySource(LeafSystem):
         self._velocity_state = self.DeclareDiscreteState(np.zeros(n))  # [unit/s]
         self._acceleration_state = self.DeclareDiscreteState(np.zeros(n))  # [unit/s²]
         self._time_to_target_state = self.DeclareDiscreteState(np.zeros(1))  # [s]
+        self._position_index = int(self._position_state)
+        self._velocity_index = int(self._velocity_state)
+        self._acceleration_index = int(self._acceleration_state)
+        self._time_to_target_index = int(self._time_to_target_state)
         self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._dt, offset_sec=0.0, update=self._step
@@ -224,32 +233,29 @@ class RuckigTrajectorySource(LeafSystem):
     def _name(self) -> str:
         return self.get_name() or "RuckigTrajectorySource"
 
-    def _current_target(self, context, q_now: np.ndarray) -> np.ndarray:
+    def _current_target(self, context, q_now: list) -> list:
         if self._target.HasValue(context):
             target = np.asarray(self._target.Eval(context), dtype=float)
             if not np.all(np.isfinite(target)):
                 raise NonFiniteInputError(self._name(), "target", target)
-            return target
-        if self._schedule_times.size == 0:
+            return target.tolist()
+        if not self._schedule_time_list:
             raise ConfigError(
                 f"system {self._name()!r}: the 'target' input is not connected and no "
                 "targets schedule was given",
                 key="targets",
             )
-        active = np.searchsorted(self._schedule_times, context.get_time(), side="right") - 1
+        active = bisect.bisect_right(self._schedule_time_list, context.get_time()) - 1
         # Before the first switch time the source holds the position it was started from.
-        return self._schedule_targets[active] if active >= 0 else q_now
+        return self._schedule_target_lists[active] if active >= 0 else q_now
 
     def _load_input(self, context, discrete_state) -> None:
-        q = discrete_state.get_vector(self._position_state).CopyToVector()
-        self._input.current_position = q.tolist()
-        self._input.current_velocity = (
-            discrete_state.get_vector(self._velocity_state).CopyToVector().tolist()
-        )
-        self._input.current_acceleration = (
-            discrete_state.get_vector(self._acceleration_state).CopyToVector().tolist()
-        )
-        self._input.target_position = self._current_target(context, q).tolist()
+        # value(i) is a copy of the group; ruckig takes lists (its own vectors).
+        q = discrete_state.value(self._position_index).tolist()
+        self._input.current_position = q
+        self._input.current_velocity = discrete_state.value(self._velocity_index).tolist()
+        self._input.current_acceleration = discrete_state.value(self._acceleration_index).tolist()
+        self._input.target_position = self._current_target(context, q)
 
     def _raise_for(self, result, detail: str = ""):
         raise TrajectoryGenerationError(self._name(), "ruckig", str(result), detail)
@@ -278,13 +284,10 @@ class RuckigTrajectorySource(LeafSystem):
         if result not in (Result.Working, Result.Finished):
             self._raise_for(result)
         output = self._output
-        discrete_state.get_mutable_vector(self._position_state).SetFromVector(output.new_position)
-        discrete_state.get_mutable_vector(self._velocity_state).SetFromVector(output.new_velocity)
-        discrete_state.get_mutable_vector(self._acceleration_state).SetFromVector(
-            output.new_acceleration
-        )
+        # set_value of a numpy array: ruckig's lists converted once (a list is slower to set).
+        discrete_state.set_value(self._position_index, np.array(output.new_position))
+        discrete_state.set_value(self._velocity_index, np.array(output.new_velocity))
+        discrete_state.set_value(self._acceleration_index, np.array(output.new_acceleration))
         remaining = 0.0 if result == Result.Finished else output.trajectory.duration - output.time
-        discrete_state.get_mutable_vector(self._time_to_target_state).SetFromVector(
-            [max(remaining, 0.0)]
-        )
+        discrete_state.set_value(self._time_to_target_index, np.array([max(remaining, 0.0)]))
         return EventStatus.Succeeded()

@@ -5,7 +5,10 @@ eq. 4.28 for the priority matrix Ψ (eq. 4.25) from the input ``priorities``. We
 ``"inverse_inertia"`` (W = M⁻¹, DynGHC) or ``"identity"`` (W = I, GHC [43]). The float path is
 :class:`primo.systems.controllers.dynghc.fast_torque.DynGhcTorque` (fast, N'_i never formed),
 the AutoDiffXd path the literal Alg. 1 of
-:func:`primo.systems.controllers.dynghc.priority_projector.dynghc_projector`. Tasks, ports, the
+:func:`primo.systems.controllers.dynghc.priority_projector.dynghc_projector`. The ``torque``
+output of a float forest controller with a one-group Ψ is one compiled call,
+:mod:`primo.systems.controllers.dynghc.fused_tick` (chosen at construction:
+``fused_tick_reason()``). Tasks, ports, the
 tick (also the kinematic-forest tick) and the interference outputs are those of
 :mod:`primo.systems.controllers.dynghc.prioritized` (h is added outside the prioritized sum).
 """
@@ -15,11 +18,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo.systems.controllers.dynghc.fast_torque import DynGhcTorque
+from primo.systems.controllers.dynghc.fused_tick import (
+    FUSED_OK,
+    dynghc_fused_torque_kernel,
+    pack_fused_tables,
+)
 from primo.systems.controllers.dynghc.prioritized import _PrioritizedTaskControllerMixin
 from primo.systems.controllers.dynghc.priority_projector import (
     PriorityMatrixError,
@@ -101,7 +110,93 @@ def DynGhcController_(T):
             self._priorities = self.DeclareVectorInputPort("priorities", K * K)
             self._kernel = DynGhcTorque(self.task_dims, self.nv, eps=self._eps)
             self._init_forest_tick()
+            self._init_fused_torque()
             self._init_outputs()
+
+        def _init_fused_torque(self) -> None:
+            """Chooses (once) whether ``torque`` may take the fused compiled tick, and says why.
+
+            :mod:`primo.systems.controllers.dynghc.fused_tick`: on the forest tick's plants and
+            tasks, for a Ψ with one priority group; any other Ψ or a tick the kernel declines
+            runs the staged tick (the same equations, tested equal to rounding).
+            """
+            self._fused = False
+            if self._forest is None:
+                self._fused_reason = (
+                    "staged tick with Drake's model terms: the kinematic forest tick does not "
+                    "apply (AutoDiffXd, an orientation task, or a plant the forest does not model)"
+                )
+                return
+            self._fused = True
+            packed = pack_fused_tables(
+                self._forest,
+                self._forest_points,
+                self._forest_tables,
+                eps2=self._kernel._eps2,
+                pivot_rtol=self._kernel.pivot_rtol,
+                weighted=self._inverse_inertia,
+                actuated_v=self._actuated_v,
+            )
+            self._fused_head = (*packed, self._forest.work)
+            self._u = np.empty(self.nu)
+            self._default_single = self._kernel.single_group(self._default_priorities)
+            # The kernel's inputs other than the state, a cache entry of those ports only: a
+            # new state alone re-reads none of them (exact: Drake invalidates the entry
+            # whenever a reference or the priorities change).
+            self._fused_inputs = self.DeclareCacheEntry(
+                description="fused tick inputs (references, single priority group)",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make(()), calc=self._calc_fused_inputs
+                ),
+                prerequisites_of_calc={
+                    self._references_cache.ticket(),
+                    self.input_port_ticket(self._priorities.get_index()),
+                },
+            )
+            if self._default_single is not None:
+                # numba loads the cached kernel on its first call (≈ 0.5 s per process): here,
+                # at the rest state, rather than in the first control tick (result discarded)
+                x = np.zeros(self.nq + self.nv)
+                x.setflags(write=False)  # the tick passes a read-only view of the port
+                dynghc_fused_torque_kernel(
+                    *self._fused_head, x, np.zeros((3, self.H)), *self._default_single, self._u
+                )
+            self._fused_reason = (
+                "fused compiled tick (forest M, h, tasks and the single-group Σ N'_i τ_i in one "
+                "call) for a Ψ with one priority group; other Ψ: the staged forest tick"
+            )
+
+        def fused_tick_reason(self) -> str:
+            """Which tick ``torque`` runs, and why (chosen once, at construction)."""
+            return self._fused_reason
+
+        def _calc_fused_inputs(self, context, value) -> None:
+            """(x_des, ẋ_des, ẍ_des stacked; the single group's rows and −α), or () (no group)."""
+            if self._priorities.HasValue(context):
+                single = self._kernel.single_group(self._psi(context))
+            else:
+                single = self._default_single
+            references = self._references_cache.Eval(context)
+            value.set_value(() if single is None else (references, *single))
+
+        def _calc_torque(self, context, output) -> None:
+            # An up-to-date staged tick (an output asked for it at this state first, e.g. a
+            # logger at the end of the last step) is reused; else the fused kernel computes u.
+            if self._fused and self._tick_cache.is_out_of_date(context):
+                inputs = self._fused_inputs.Eval(context)
+                if inputs:
+                    u = self._u
+                    status = dynghc_fused_torque_kernel(
+                        *self._fused_head,  # the packed tables and the forest's scratch
+                        self._state.EvalBasicVector(context).get_value(),  # a view, read only
+                        *inputs,  # the references, the group's rows and −α
+                        u,
+                    )
+                    if status == FUSED_OK:
+                        output.SetFromVector(u)
+                        return
+            # the staged tick (its cache entry; it raises primo's errors for bad input)
+            _PrioritizedTaskControllerMixin._calc_torque(self, context, output)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(

@@ -213,6 +213,7 @@ class DynGhcTorque:
         self._plans: OrderedDict = OrderedDict()
         self._last_psi: bytes | None = None
         self._last = None  # (plan, A) for _last_psi
+        self._single_of = self._single = None  # single_group's memo (for self._last)
         self.fallbacks = 0  # groups that took the exact ε-skipping route (diagnostics)
 
     # -- plan --------------------------------------------------------------------------------
@@ -331,21 +332,52 @@ class DynGhcTorque:
             return _dynghc_combine_generic(Psi, J, T, self.task_dims, Wg, self.eps)
         return self._fast(Psi, J, T, M, W)
 
-    def _fast(self, Psi, J, T, M, W) -> np.ndarray:
+    def _plan_and_weights(self, Psi: np.ndarray) -> tuple:
+        """(plan, (A, Aᵀ of the single group or None)) of a float Ψ (memo of the last Ψ)."""
         K = self.K
         key = Psi.tobytes() if Psi.dtype == np.float64 else None
         if key is not None and key == self._last_psi and Psi.shape == (K, K):
-            plan, A = self._last
-        else:
-            rows = Psi.tolist() if Psi.shape == (K, K) else None
-            if rows is None or not all(0.0 <= x <= 1.0 for r in rows for x in r):
-                priority_matrix_check(Psi, K)  # raises, naming the bad entry
-            plan = self._plan(self._orders(rows))
-            self._psi_ext[:, :K] = Psi
-            A = -self._psi_ext[plan.a_task, plan.a_block]  # (ng, m, K): −α_i of each slot
-            # one group: Aᵀ (K × m) in the layout of the factor's Z block
-            A = (A, np.ascontiguousarray(A[0].T) if plan.single is not None else None)
-            self._last_psi, self._last = key, (plan, A)
+            return self._last
+        rows = Psi.tolist() if Psi.shape == (K, K) else None
+        if rows is None or not all(0.0 <= x <= 1.0 for r in rows for x in r):
+            priority_matrix_check(Psi, K)  # raises, naming the bad entry
+        plan = self._plan(self._orders(rows))
+        self._psi_ext[:, :K] = Psi
+        A = -self._psi_ext[plan.a_task, plan.a_block]  # (ng, m, K): −α_i of each slot
+        # one group: Aᵀ (K × m) in the layout of the factor's Z block
+        A = (A, np.ascontiguousarray(A[0].T) if plan.single is not None else None)
+        self._last_psi, self._last = key, (plan, A)
+        return self._last
+
+    def single_group(self, Psi) -> tuple[np.ndarray, np.ndarray] | None:
+        """(rows, Aᵀ) of the compiled single-group route for Ψ, or None when it does not apply.
+
+        rows: the rows of J_aug the group keeps, in Alg. 1's order (int64, m); Aᵀ: −α of each
+        task for each row (K × m) — the arguments of :func:`_single_group_kernel` (used by the
+        fused forest tick, :mod:`primo.systems.controllers.dynghc.fused_tick`). None: several
+        groups, every α = 0, or D above the compiled kernel's limit.
+
+        Raises:
+            PriorityMatrixError: bad Ψ.
+        """
+        Psi = np.asarray(Psi)
+        if Psi.dtype != np.float64 or self.D > _COMPILED_MAX_D:
+            return None
+        last = self._plan_and_weights(Psi)
+        if last is self._single_of:  # the same Ψ as the last call: the same arguments
+            return self._single
+        plan, A = last
+        single = None
+        if plan.single is not None and plan.groups:
+            rows = plan.single[0]
+            if isinstance(rows, slice):
+                rows = np.arange(rows.start, rows.stop)
+            single = (np.ascontiguousarray(rows, dtype=np.int64), A[1])
+        self._single_of, self._single = last, single
+        return single
+
+    def _fast(self, Psi, J, T, M, W) -> np.ndarray:
+        plan, A = self._plan_and_weights(Psi)
         if not plan.groups:  # every α is 0: N'_i = I
             return T.sum(axis=1)
         if plan.single is not None and W is None and self.D <= _COMPILED_MAX_D:

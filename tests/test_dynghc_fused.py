@@ -1,0 +1,154 @@
+"""DynGHC's fused forest torque (systems/controllers/dynghc/fused_tick.py) against the staged tick.
+
+The fused kernel must give the staged forest tick's torque (it calls the same kernels in the
+same order) and the literal Alg. 1 on Drake's terms; every tick it declines (a rank-deficient
+task, a soft Ψ with several groups, bad input) must run the staged tick.
+"""
+
+import numpy as np
+import pytest
+from test_dynghc import LWR_TASKS, _reference_torque
+
+from primo import models
+from primo.systems.controllers.dynghc.controller import DynGhcController
+from primo.systems.controllers.dynghc.fused_tick import FUSED_OK, dynghc_fused_torque_kernel
+from primo.systems.controllers.dynghc.task_spec import TaskSpec
+from primo.systems.core.errors import NonFiniteInputError
+from primo.systems.core.ports import FixInput
+
+EE_POSTURE = [
+    TaskSpec("ee", frame="ee", kp=100.0, kd=20.0, target=(-0.5, -0.2, 0.5)),
+    TaskSpec("posture", kind="posture", kp=25.0, kd=10.0, target=(0.0, 0.5, 0.0, -1.2, 0, 0.6, 0)),
+]
+EE_WRIST_POSTURE = [
+    TaskSpec("ee", frame="ee", axes="xz", kp=100.0, kd=20.0, law="impedance"),
+    TaskSpec("wrist", kind="posture", joints=(4, 5, 6), kp=30.0, kd=8.0),
+    TaskSpec("posture", kind="posture", kp=25.0, kd=10.0, law="impedance"),
+]
+
+
+def _state(rng, model):
+    q = model.default_q + rng.uniform(-0.3, 0.3, model.plant.num_positions())
+    return np.r_[q, rng.uniform(-0.5, 0.5, model.plant.num_velocities())]
+
+
+def _context(controller, x):
+    context = controller.CreateDefaultContext()
+    FixInput(controller.get_state_input_port(), context, x)
+    return context
+
+
+def _fused_status(controller, context):
+    """The fused kernel's status at ``context`` (FUSED_OK: the fused path computed the torque)."""
+    inputs = controller._fused_inputs.Eval(context)
+    if not inputs:
+        return None
+    x = np.array(controller.get_state_input_port().Eval(context))
+    u = np.empty(controller.nu)
+    return dynghc_fused_torque_kernel(*controller._fused_head, x, *inputs, u)
+
+
+def _staged_torque(controller, context):
+    """The torque h + Σ N'_i τ_i of the staged forest tick (its cache entry), in actuator order."""
+    tick = controller._tick_cache.Eval(context)
+    return (tick.h + tick.combined)[controller._actuated_v]
+
+
+@pytest.mark.parametrize(
+    "specs, Psi",
+    [
+        (EE_POSTURE, [[0, 0], [1, 0]]),  # ee ▷ posture (the peers benchmark's tick)
+        (EE_POSTURE, [[0, 1], [0, 0]]),  # posture ▷ ee: one group, rows not in stack order
+        (EE_WRIST_POSTURE, [[0, 0, 0], [1, 0, 0], [1, 1, 0]]),
+        # posture ▷ ee ▷ wrist with a soft 0.9: still one group ([posture, ee] rows)
+        (EE_WRIST_POSTURE, [[0, 0, 1], [0.9, 0, 1], [0, 0, 0]]),
+    ],
+)
+@pytest.mark.parametrize("weighting", ["inverse_inertia", "identity"])
+def test_fused_torque_equals_the_staged_tick_and_the_literal_alg1(rng, specs, Psi, weighting):
+    """One-group Ψ: the fused kernel runs and equals the staged tick (1e-12) and Alg. 1 (1e-9)."""
+    model = models.load("lwr")
+    Psi = np.asarray(Psi, float)
+    controller = DynGhcController(model.plant, specs, Psi, weighting)
+    assert controller.fused_tick_reason().startswith("fused compiled tick")
+    for _ in range(8):
+        x = _state(rng, model)
+        context = _context(controller, x)
+        assert _fused_status(controller, context) == FUSED_OK
+        tau = controller.get_torque_output_port().Eval(context)
+        staged = _staged_torque(controller, context)
+        scale = np.abs(staged).max()
+        np.testing.assert_allclose(tau, staged, rtol=0, atol=1e-12 * scale)
+        if all(s.law == "pd" for s in specs):  # the literal reference forms PD forces
+            expected, _, _, _ = _reference_torque(model, specs, x, Psi, weighting)
+            np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-9 * scale)
+
+
+def test_declined_ticks_take_the_staged_tick(rng):
+    """A soft Ψ (several groups) and the rank-2 elbow task are computed by the staged tick."""
+    model = models.load("lwr")
+    soft = np.array([[0, 0.2, 0.7], [0.5, 0, 0.3], [1, 0.6, 0]])
+    controller = DynGhcController(model.plant, LWR_TASKS, soft)
+    x = _state(rng, model)
+    context = _context(controller, x)
+    assert _fused_status(controller, context) is None  # no single group: not even tried
+    np.testing.assert_array_equal(
+        controller.get_torque_output_port().Eval(context), _staged_torque(controller, context)
+    )
+    strict = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], float)
+    controller = DynGhcController(model.plant, LWR_TASKS, strict)
+    context = _context(controller, x)
+    assert _fused_status(controller, context) not in (None, FUSED_OK)  # the elbow's rank 2
+    tau = controller.get_torque_output_port().Eval(context)
+    expected, _, _, _ = _reference_torque(model, LWR_TASKS, x, strict, "inverse_inertia")
+    np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-8 * np.abs(expected).max())
+
+
+def test_fused_torque_follows_the_priorities_port_and_new_references(rng):
+    """The fused inputs' cache entry follows a new Ψ and new references on the same context."""
+    model = models.load("lwr")
+    controller = DynGhcController(model.plant, EE_POSTURE, np.array([[0, 0], [1, 0]], float))
+    x = _state(rng, model)
+    context = _context(controller, x)
+    torque = controller.get_torque_output_port()
+    before = np.array(torque.Eval(context))
+    controller.get_priorities_input_port().FixValue(context, [0.0, 1.0, 0.0, 0.0])
+    swapped = np.array(torque.Eval(context))
+    reference = DynGhcController(model.plant, EE_POSTURE, np.array([[0, 1], [0, 0]], float))
+    np.testing.assert_array_equal(swapped, reference.get_torque_output_port().Eval(
+        _context(reference, x)))  # fmt: skip
+    assert np.abs(swapped - before).max() > 1e-6
+    target = rng.uniform(-0.5, 0.5, 3)
+    controller.GetInputPort("ee.position_desired").FixValue(context, target)
+    moved = np.array(torque.Eval(context))
+    fresh = _context(reference, x)
+    reference.GetInputPort("ee.position_desired").FixValue(fresh, target)
+    np.testing.assert_array_equal(moved, reference.get_torque_output_port().Eval(fresh))
+
+
+def test_fused_path_names_bad_input_and_is_chosen_with_a_reason(rng):
+    """A NaN state raises NonFiniteInputError (staged tick); orientation tasks: no fused tick."""
+    model = models.load("lwr")
+    controller = DynGhcController(model.plant, EE_POSTURE, np.array([[0, 0], [1, 0]], float))
+    x = _state(rng, model)
+    x[3] = np.nan
+    context = controller.CreateDefaultContext()
+    controller.get_state_input_port().FixValue(context, x)
+    with pytest.raises(NonFiniteInputError, match="'state'"):
+        controller.get_torque_output_port().Eval(context)
+    specs = [TaskSpec("R", kind="orientation", frame="ee"), TaskSpec("C", kind="posture")]
+    assert "staged tick" in DynGhcController(model.plant, specs).fused_tick_reason()
+    autodiff = controller.ToAutoDiffXd()
+    assert "staged tick" in autodiff.fused_tick_reason()
+
+
+def test_an_up_to_date_staged_tick_is_reused_by_the_torque(rng):
+    """An output evaluated first (the staged tick) makes ``torque`` reuse that tick (1e-12)."""
+    model = models.load("lwr")
+    controller = DynGhcController(model.plant, EE_POSTURE, np.array([[0, 0], [1, 0]], float))
+    context = _context(controller, _state(rng, model))
+    controller.get_error_output_port("ee").Eval(context)
+    assert not controller._tick_cache.is_out_of_date(context)
+    tau = controller.get_torque_output_port().Eval(context)
+    staged = _staged_torque(controller, context)
+    np.testing.assert_allclose(tau, staged, rtol=0, atol=1e-12 * np.abs(staged).max())
