@@ -234,3 +234,14 @@ def test_bench_batch_quick_times_one_and_two_workers(capsys):
         (case["build_s"] + case["metrics_s"]) / work, rel=1e-9
     )
     assert result["startup_s"] == pytest.approx(one - work, rel=1e-9)
+
+
+def test_bench_soft_quick_times_the_coman_ticks(capsys):
+    """``primo bench soft --quick``: compiled and class ticks of both COMAN controllers (11 DOF)."""
+    assert main(["bench", "soft", "--quick", "--repeats", "40", "--json"]) == 0
+    result = _strict_loads(capsys.readouterr().out)["soft"]
+    names, paths = ("coman_force", "coman_tracking"), ("compiled", "classes")
+    assert set(result) == {f"{name}_{path}" for name in names for path in paths}
+    for key, entry in result.items():
+        assert entry["dof"] == 11 and entry["compiled"] == key.endswith("compiled")
+        assert _positive_finite([entry["median_us"], entry["p99_us"]])

@@ -125,6 +125,12 @@ def _bench_peers(repeats: int, quick: bool = False) -> dict:
     return run_bench_peers(repeats=repeats)
 
 
+def _bench_soft(repeats: int, quick: bool = False) -> dict:
+    from primo.analysis.bench.soft import run_bench_soft
+
+    return run_bench_soft(repeats=min(repeats, 40) if quick else repeats)
+
+
 def _bench_learn(quick: bool = False) -> dict:
     from primo.analysis.bench.learn import run_bench_learn
 
@@ -147,6 +153,7 @@ TITLES = {
     "learn": "goal simulations per second (planar3 reaching; --quick: the toy task)",
     "batch": "primo batch run regression: wall time on 1 and 2 workers (medians of 3)",
     "peers": "primo vs TSID controller ticks, same models and states (ratio = primo / TSID)",
+    "soft": "soft-priority controller tick (eq. 2.30) on COMAN: compiled kernel vs classes",
 }
 
 #: How an integer key directly below a benchmark reads as a case (``learn``: worker counts).
@@ -340,7 +347,9 @@ def _stdout_to_stderr(file_descriptors: bool):
             os.close(saved)
 
 
-BENCHMARKS = ("controller", "demo", "dynghc", "pidc", "forest", "learn", "batch", "peers")
+BENCHMARKS = (
+    "controller", "demo", "dynghc", "pidc", "forest", "learn", "batch", "peers", "soft",
+)
 
 
 def run_bench(
@@ -406,8 +415,9 @@ def run_bench(
         "learn": ("learn", lambda: _bench_learn(quick)),
         "batch": ("batch", lambda: _bench_batch(quick)),
         "peers": ("peers", lambda: _bench_peers(repeats, quick)),
+        "soft": ("soft", lambda: _bench_soft(repeats, quick)),
     }
-    optional = ("dynghc", "pidc", "forest", "learn", "batch", "peers")
+    optional = ("dynghc", "pidc", "forest", "learn", "batch", "peers", "soft")
     for name, (key, function) in steps.items():
         if what not in ("all", name):
             continue
