@@ -54,6 +54,8 @@ def bench_controller_tick_anymal(built, repeats: int = 300, seed: int = 0) -> di
         "median_us": float(np.median(times) * 1e6),
         "p90_us": float(np.percentile(times, 90) * 1e6),
         "repeats": repeats,
+        # one fused compiled call ("fused") or the staged pipeline (chosen at construction)
+        "tick_path": controller.fused_tick_reason().split(":")[0],
     }
 
 

@@ -107,6 +107,8 @@ def bench_hand_controller_tick(repeats: int = 3000, seed: int = 0) -> dict:
     result = time_controller_ticks(controller, context, states, warmup=300)
     # The provider of the tick's model terms, chosen at construction ("forest", "drake_float").
     result["model_terms"] = controller.model_terms_reason().split(":")[0]
+    # The tick after the ports: one fused compiled call ("fused") or the staged pipeline.
+    result["tick_path"] = controller.fused_tick_reason().split(":")[0]
     result["load_average_1min"] = os.getloadavg()[0]  # the VM is shared: context for the numbers
     return result
 

@@ -201,6 +201,21 @@ def _add_torso_reference(builder, scenario: AnymalScenario, p0: np.ndarray) -> d
     return ports
 
 
+def AddAnymalPlant(builder, scenario: AnymalScenario):
+    """Adds the simulated robot and its scene (SAP plant) to ``builder``; returns the model.
+
+    The plant of :func:`MakeAnymalDiagram` alone (also the plant-alone replay of
+    :mod:`primo.analysis.bench.realtime`).
+    """
+    return models.load(
+        scenario.model,
+        builder=builder,
+        time_step=scenario.time_step,
+        mu=scenario.mu,
+        visuals=scenario.visuals,
+    )
+
+
 def MakeAnymalDiagram(
     scenario: AnymalScenario,
     *,
@@ -228,13 +243,7 @@ def MakeAnymalDiagram(
     _check(scenario)
     normals = foot_normals(scenario.model)
     builder = DiagramBuilder()
-    sim = models.load(
-        scenario.model,
-        builder=builder,
-        time_step=scenario.time_step,
-        mu=scenario.mu,
-        visuals=scenario.visuals,
-    )
+    sim = AddAnymalPlant(builder, scenario)
     # The controller's own model plant: the same robot, its torso mass off by base_mass_error
     # (set in the URDF before Finalize, so it is the plant's default: the controller's own
     # context and its kinematic forest are made from the defaults, not from our context).

@@ -264,6 +264,27 @@ def _add_hand_references(builder, scenario, p0):
     return reference
 
 
+def AddHandPlant(builder, scenario: HandScenario):
+    """Adds the simulated hand (SAP plant, object, contact settings) to ``builder``.
+
+    The plant of :func:`MakeHandDiagram` alone (also the plant-alone replay of
+    :mod:`primo.analysis.bench.realtime`); returns the loaded RobotModel (``.plant``,
+    ``.scene_graph``).
+    """
+    sim = models.load(
+        "lwr_hand",
+        builder=builder,
+        time_step=scenario.time_step,
+        discrete_contact_approximation=scenario.contact_approximation,
+        obj=scenario.obj,
+        fingertip=scenario.fingertip,
+        sampled_output_ports=False,  # the loop reads only the state (no contact results)
+    )
+    filter_arm_link_collisions(sim.plant, sim.scene_graph)  # fingertip/object pairs only
+    SetFingertipObjectFriction(sim.plant, sim.scene_graph, scenario.contact_mu)
+    return sim
+
+
 def MakeHandDiagram(
     scenario: HandScenario, *, rerun_path: str | None = None, linearization: bool = False
 ) -> HandBuilt | RigidGraspBuilt:
@@ -288,17 +309,7 @@ def MakeHandDiagram(
             value=period,
         )
     builder = DiagramBuilder()
-    sim = models.load(
-        "lwr_hand",
-        builder=builder,
-        time_step=scenario.time_step,
-        discrete_contact_approximation=scenario.contact_approximation,
-        obj=scenario.obj,
-        fingertip=scenario.fingertip,
-        sampled_output_ports=False,  # the loop reads only the state (no contact results)
-    )
-    filter_arm_link_collisions(sim.plant, sim.scene_graph)  # fingertip/object pairs only
-    SetFingertipObjectFriction(sim.plant, sim.scene_graph, scenario.contact_mu)
+    sim = AddHandPlant(builder, scenario)
     ctrl_model = models.load("lwr_hand", obj=scenario.obj, fingertip=scenario.fingertip)
     plant = sim.plant
     estimator = builder.AddSystem(

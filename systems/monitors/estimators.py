@@ -309,7 +309,11 @@ class ObjectStateEstimator(LeafSystem):
         self._input = self.DeclareVectorInputPort("plant_state", n)
         self._cache = self.DeclareCacheEntry(
             "estimate",
-            ValueProducer(allocate=lambda: AbstractValue.Make(object()), calc=self._calc),
+            # calc looked up per call: a benchmark can time it (primo.analysis.bench.realtime)
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(object()),
+                calc=lambda context, value: self._calc(context, value),
+            ),
             prerequisites_of_calc={self._input.ticket()},
         )
         ticket = {self._cache.ticket()}

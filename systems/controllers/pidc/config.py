@@ -159,7 +159,9 @@ class PidcTick:
         active: mask of the active contacts; slices/kinds: per active contact, its J_c rows
             and kind; normals: active unit normals (b × 3) or None (computed lazily from
             p_WC, p_WO); p_WC: active contact points (b × 3) [m]; p_WO: object CoM or None.
-        projection: how eq. 5.7 / 2.41 was evaluated: ``"rotated_kernel"`` (the compiled
+        projection: how eq. 5.7 / 2.41 was evaluated: ``"fused_kernel"`` (the whole tick in
+            :func:`~primo.systems.controllers.pidc.fused_tick.fused_pidc_tick_kernel`, which
+            calls the rotated kernel), ``"rotated_kernel"`` (the compiled
             float kernel), ``"nullspace"`` (ContactNullspace, any scalar) or ``"sot"``.
     """
 

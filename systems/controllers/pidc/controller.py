@@ -106,6 +106,15 @@ a float provider their float implementations are the compiled kernels of
 5.7 in the rotated coordinates of
 :class:`primo.systems.controllers.pidc.contact_nullspace.FullRankConstraintBasis`), equal to the
 generic ones to rounding (tested; 1e-10 relative).
+
+**The fused tick.** For the common float case — forest model terms, point contacts, a free
+body's pose task (ANYmal's torso, the hand's object) — the whole tick after reading the ports is
+ONE compiled call of those same kernels
+(:func:`primo.systems.controllers.pidc.fused_tick.fused_pidc_tick_kernel`), and the inputs other
+than ``state`` are read through a cache entry that depends on those ports only. Chosen at
+construction (the reason in :meth:`fused_tick_reason`); a tick it cannot finish (bad input,
+dependent rows, a contact switched off, no object model) runs the staged pipeline, which gives
+the same equations' result or raises primo's error. Equal to the staged tick to rounding (tested).
 """
 
 from __future__ import annotations
@@ -123,6 +132,7 @@ from primo.systems.controllers.pidc.config import (
     check_config,
     gain_vector,
 )
+from primo.systems.controllers.pidc.fused_tick import PidcFusedTick
 from primo.systems.controllers.pidc.model_terms import DrakeModelTerms, choose_model_terms
 from primo.systems.controllers.pidc.motion import PidcMotion
 from primo.systems.controllers.pidc.pidc_projection import actuated_mask, passive_array
@@ -153,7 +163,12 @@ def _free_body_velocity_start(frame) -> int | None:
 
 def _make_impl(T, scheme: str):
     class Impl(
-        LeafSystem_[T], TorqueControllerMixin, PidcPipeline, PidcMotion, PidcProjectionStage
+        LeafSystem_[T],
+        TorqueControllerMixin,
+        PidcPipeline,
+        PidcMotion,
+        PidcProjectionStage,
+        PidcFusedTick,
     ):
         def _construct(self, model, config: PidcConfig, converter=None):
             LeafSystem_[T].__init__(self, converter)
@@ -211,6 +226,7 @@ def _make_impl(T, scheme: str):
             self._violating = False
             self._prepare_stages(config)
             self._provider = self._choose_provider(config)
+            self._fused_reason = self._prepare_fused(config)  # one compiled call per tick?
             # The tick (τ and what the diagnostics need) is cached per context; the diagnostics
             # (predicted forces, friction margins, slip) are a second cache entry computed only
             # when one of their outputs is evaluated, never inside the torque calculation.
@@ -416,6 +432,10 @@ def _make_impl(T, scheme: str):
             """Which model-term provider the tick uses, and why (chosen at construction)."""
             return self._provider.reason
 
+        def fused_tick_reason(self) -> str:
+            """Whether the tick is one fused compiled call, and why (chosen at construction)."""
+            return self._fused_reason
+
         def get_contact_force_desired_input_port(self):
             """Input ``contact_force_desired`` (B) [N]: magnitudes ≥ 0."""
             return self._force_desired
@@ -472,10 +492,17 @@ def _make_impl(T, scheme: str):
 
         def _calc_torque(self, context, output):
             """Output ``torque`` u = Bᵀτ from the cached tick (never NaN)."""
-            self._set_finite_torque(output, self._result.Eval(context).u)
+            tick = self._result.Eval(context)
+            if tick.projection == "fused_kernel":  # u finite: checked inside the fused kernel
+                output.SetFromVector(tick.u)
+            else:
+                self._set_finite_torque(output, tick.u)
 
         def _calc_tick(self, context, abstract_value):
-            abstract_value.set_value(self._run_tick(context, self._provider))
+            tick = self._fused_tick(context) if self._fused_args is not None else None
+            if tick is None:  # not fused, or a tick the fused kernel hands back
+                tick = self._run_tick(context, self._provider)
+            abstract_value.set_value(tick)
 
     return Impl
 

@@ -44,7 +44,8 @@ FUSED_COUPLING = 5  # rank(B) < n_u (the caller takes the generic least-squares 
 def _passive_correction(Q1, passive, tau_u, coefficient):
     """In place c ← c + B⁺y_u of eq. 5.7 (:func:`pidc_torque_from_basis`, numba).
 
-    B = UᵀQ₁ (the passive rows of Q₁), y_u = Uᵀτ_u − B c, B⁺ = Q_t R_t⁻ᵀ from Bᵀ = Q_t R_t.
+    B = UᵀQ₁ (the passive rows of Q₁), y_u = Uᵀτ_u − B c, B⁺ = Q_t R_t⁻ᵀ from Bᵀ = Q_t R_t
+    (Q_t applied as its reflectors).
     Returns False (c unchanged) when rank(B) < n_u (a pivot ≤ COUPLING_ATOL, or r < n_u).
     """
     n_u, m = passive.size, Q1.shape[1]
@@ -62,7 +63,19 @@ def _passive_correction(Q1, passive, tau_u, coefficient):
         if abs(B[j, j]) <= COUPLING_ATOL:
             return False
     z = compiled.solve_lower(B, y_u)  # R_t⁻ᵀ y_u (R_tᵀ is the lower part of B[:, :n_u])
-    coefficient += compiled.householder_q(B, taub, n_u) @ z
+    # Q_t z = H₀H₁⋯H_{n_u−1} [z; 0]: the reflectors applied to the vector (no Q_t formed;
+    # H_j = I − τ_j v_j v_jᵀ, v_j = [0; 1; B[j, j + 1:]], LAPACK's convention as householder_q).
+    w = np.zeros(m)
+    w[:n_u] = z
+    for j in range(n_u - 1, -1, -1):
+        s = w[j]
+        for i in range(j + 1, m):
+            s += B[j, i] * w[i]
+        s *= taub[j]
+        w[j] -= s
+        for i in range(j + 1, m):
+            w[i] -= s * B[j, i]
+    coefficient += w
     return True
 
 
@@ -126,8 +139,9 @@ def rotated_pidc_kernel(
     m, D = J_c.shape
     tau = np.zeros(D)
     lam = np.zeros(m)
-    if not np.isfinite(J_c).all():
-        return FUSED_NONFINITE, tau, lam
+    for value in J_c.flat:  # (a loop: no temporary array)
+        if not math.isfinite(value):
+            return FUSED_NONFINITE, tau, lam
     A, taus, d_min, d_max = compiled.qr_of_rows(J_c)
     if not math.isfinite(d_max):
         return FUSED_NONFINITE, tau, lam
