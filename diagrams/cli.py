@@ -325,7 +325,8 @@ def make_parser() -> argparse.ArgumentParser:
         "what",
         nargs="?",
         default="all",
-        help="all | controller | demo | dynghc | pidc | forest | learn | batch | peers | soft",
+        help="all | controller | demo | dynghc | pidc | forest | learn | batch | peers | soft "
+        "| realtime",
     )
     bench.add_argument("--repeats", type=int, default=5000, help="controller ticks to time")
     bench.add_argument(

@@ -5,6 +5,8 @@ inside the run) and equalities of results (the replay reproduces the closed loop
 the timing wrappers change no signal of the scenario).
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -12,17 +14,21 @@ from primo.analysis.bench.realtime import (
     CASES,
     bench_realtime_case,
     format_realtime,
-    run_bench_realtime,
 )
+from primo.diagrams.cli import main
 from primo.diagrams.registry import get_scenario, load_scenario
 from primo.diagrams.simulate import SimulateBuilt
 
 SUM_RTOL = 1e-12  # plant + controller + rest = total (floating-point bookkeeping only)
 
 
-def test_quick_run_splits_the_total():
-    """Every case: the parts sum to the wall time, in-run timings fit in it, the replay is exact."""
-    results = run_bench_realtime(quick=True)
+def test_quick_run_splits_the_total(capsys):
+    """Every case: the parts sum to the wall time, in-run timings fit in it, the replay is exact.
+
+    Run as ``primo bench realtime --quick --json`` (the CLI path; its JSON is the results).
+    """
+    assert main(["bench", "realtime", "--quick", "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)["realtime"]
     assert "AMD" in results["machine"] or "cores" in results["machine"]  # CPU and load printed
     assert [(c["scenario"], c["plant_time_step_s"]) for c in results["cases"]] == list(CASES)
     for case in results["cases"]:

@@ -131,6 +131,12 @@ def _bench_soft(repeats: int, quick: bool = False) -> dict:
     return run_bench_soft(repeats=min(repeats, 40) if quick else repeats)
 
 
+def _bench_realtime(quick: bool = False) -> dict:
+    from primo.analysis.bench.realtime import run_bench_realtime
+
+    return run_bench_realtime(quick=quick)
+
+
 def _bench_learn(quick: bool = False) -> dict:
     from primo.analysis.bench.learn import run_bench_learn
 
@@ -154,6 +160,7 @@ TITLES = {
     "batch": "primo batch run regression: wall time on 1 and 2 workers (medians of 3)",
     "peers": "primo vs TSID controller ticks, same models and states (ratio = primo / TSID)",
     "soft": "soft-priority controller tick (eq. 2.30) on COMAN: compiled kernel vs classes",
+    "realtime": "hand / ANYmal real-time factors at two steps: plant, controller, the rest",
 }
 
 #: How an integer key directly below a benchmark reads as a case (``learn``: worker counts).
@@ -349,6 +356,7 @@ def _stdout_to_stderr(file_descriptors: bool):
 
 BENCHMARKS = (
     "controller", "demo", "dynghc", "pidc", "forest", "learn", "batch", "peers", "soft",
+    "realtime",
 )
 
 
@@ -416,8 +424,9 @@ def run_bench(
         "batch": ("batch", lambda: _bench_batch(quick)),
         "peers": ("peers", lambda: _bench_peers(repeats, quick)),
         "soft": ("soft", lambda: _bench_soft(repeats, quick)),
+        "realtime": ("realtime", lambda: _bench_realtime(quick)),
     }
-    optional = ("dynghc", "pidc", "forest", "learn", "batch", "peers", "soft")
+    optional = ("dynghc", "pidc", "forest", "learn", "batch", "peers", "soft", "realtime")
     for name, (key, function) in steps.items():
         if what not in ("all", name):
             continue
