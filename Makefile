@@ -23,7 +23,8 @@ LOCK_EXTRA := pip\nsetuptools>=77  \# the build backend: primo installs with --n
 # The numerics-heavy modules, run under every OpenBLAS kernel this CPU can execute (test-cpus).
 NUMERICS_TESTS := tests/test_contact.py tests/test_contact_qp.py tests/test_projectors.py \
 	tests/test_dynghc.py tests/test_pidc.py tests/test_pidc_fast.py tests/test_linalg.py \
-	tests/test_kinematic_forest.py tests/test_linearization.py tests/test_objectives.py
+	tests/test_kinematic_forest.py tests/test_linearization.py tests/test_objectives.py \
+	tests/test_pidc_fused.py tests/test_dynghc_fused.py tests/test_joint_pd.py tests/test_batched_goals.py
 
 .PHONY: demo test test-slow test-cpus bench lint lock mutation regress-full clean
 
