@@ -11,6 +11,10 @@ from test_dynghc import LWR_TASKS, _reference_torque
 
 from primo import models
 from primo.systems.controllers.dynghc.controller import DynGhcController
+from primo.systems.controllers.dynghc.forest_task_kernel import (
+    _forest_task_kernel,
+    _forest_task_torques,
+)
 from primo.systems.controllers.dynghc.fused_tick import FUSED_OK, dynghc_fused_torque_kernel
 from primo.systems.controllers.dynghc.task_spec import TaskSpec
 from primo.systems.core.errors import NonFiniteInputError
@@ -44,8 +48,7 @@ def _fused_status(controller, context):
     if not inputs:
         return None
     x = np.array(controller.get_state_input_port().Eval(context))
-    u = np.empty(controller.nu)
-    return dynghc_fused_torque_kernel(*controller._fused_head, x, *inputs, u)
+    return dynghc_fused_torque_kernel(controller._fused_packed, x, *inputs)
 
 
 def _staged_torque(controller, context):
@@ -66,7 +69,12 @@ def _staged_torque(controller, context):
 )
 @pytest.mark.parametrize("weighting", ["inverse_inertia", "identity"])
 def test_fused_torque_equals_the_staged_tick_and_the_literal_alg1(rng, specs, Psi, weighting):
-    """One-group Ψ: the fused kernel runs and equals the staged tick (1e-12) and Alg. 1 (1e-9)."""
+    """One-group Ψ: the fused kernel runs and equals the staged tick (1e-12) and Alg. 1 (1e-9).
+
+    Both ticks factor M once per stage (the fused tick shares one factor between its task and
+    single-group stages, the staged tick factors it again and whitens by the same solves), so
+    1e-12 relative holds; the bits agree in practice, but the test does not require it.
+    """
     model = models.load("lwr")
     Psi = np.asarray(Psi, float)
     controller = DynGhcController(model.plant, specs, Psi, weighting)
@@ -152,3 +160,44 @@ def test_an_up_to_date_staged_tick_is_reused_by_the_torque(rng):
     tau = controller.get_torque_output_port().Eval(context)
     staged = _staged_torque(controller, context)
     np.testing.assert_allclose(tau, staged, rtol=0, atol=1e-12 * np.abs(staged).max())
+
+
+def test_task_stage_by_triangular_solves_equals_the_inverse_inertia_route(rng):
+    """τ_i = J_iᵀ Λ_i (ẍ_cmd − J̇ q̇) from M's factor alone (no M⁻¹) equals numpy's M⁻¹ route.
+
+    :func:`_forest_task_torques` (eqs. 2.13 / 2.16, Λ_i = (J_i M⁻¹ J_iᵀ)⁻¹ by triangular
+    solves, Λ = M for the full posture) against np.linalg.inv on the same M, J: 1e-10
+    relative. The whitened rows and the factor it returns are checked too.
+    """
+    nv, H = 7, 10
+    for _ in range(5):
+        A = rng.normal(size=(nv, nv))
+        M = A @ A.T + nv * np.eye(nv)
+        J_P, Jdot_v_P = rng.normal(size=(3, nv)), rng.normal(size=3)
+        p_WP, q, v = rng.normal(size=3), rng.normal(size=nv), rng.normal(size=nv)
+        references = rng.normal(size=(3, H))
+        rows = np.r_[0:3, 0:nv].astype(np.int64)
+        kinds, laws = np.array([0, 2]), np.array([0, 1])  # position PD, full posture impedance
+        starts = np.array([0, 3, H])
+        kp, kd = rng.uniform(1, 100, H), rng.uniform(1, 20, H)
+        C, Yt, M_inv = np.zeros((nv, nv)), np.empty((nv, H)), np.empty((nv, nv))
+        J_aug = np.empty((H, nv))
+        stacks = [np.empty(H) for _ in range(5)]
+        torques, status = np.empty((nv, 2)), np.empty(2, dtype=np.int64)
+        head = (M, J_P, Jdot_v_P, p_WP, q, v, references, rows, rows, kinds, laws, starts, kp, kd)
+        assert _forest_task_torques(*head, 1e12, C, Yt, J_aug, *stacks, torques, status)
+        assert _forest_task_kernel(*head, 1e12, M_inv, J_aug, *stacks, torques.copy(), status)
+        Jdot_v, x, xdot, error, error_dot = stacks
+        Mi = np.linalg.inv(M)
+        np.testing.assert_allclose(M_inv, Mi, rtol=0, atol=1e-10 * np.abs(Mi).max())
+        np.testing.assert_allclose(C @ C.T, M, rtol=0, atol=1e-10 * np.abs(M).max())
+        np.testing.assert_allclose(Yt.T @ Yt, J_aug @ Mi @ J_aug.T, rtol=0, atol=1e-10)
+        J = J_aug[:3]
+        command = references[2, :3] + kp[:3] * error[:3] + kd[:3] * error_dot[:3] - Jdot_v[:3]
+        tau_ee = J.T @ (np.linalg.inv(J @ Mi @ J.T) @ command)
+        post = slice(3, H)
+        F = M @ (references[2, post] - Jdot_v[post])
+        F += kp[post] * error[post] + kd[post] * error_dot[post]
+        for tau, expected in ((torques[:, 0], tau_ee), (torques[:, 1], J_aug[post].T @ F)):
+            np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+        assert np.all(status == 0)

@@ -28,6 +28,7 @@ from primo.systems.controllers.dynghc.fused_tick import (
     FUSED_OK,
     dynghc_fused_torque_kernel,
     pack_fused_tables,
+    pack_single_group,
 )
 from primo.systems.controllers.dynghc.prioritized import _PrioritizedTaskControllerMixin
 from primo.systems.controllers.dynghc.priority_projector import (
@@ -137,8 +138,8 @@ def DynGhcController_(T):
                 weighted=self._inverse_inertia,
                 actuated_v=self._actuated_v,
             )
-            self._fused_head = (*packed, self._forest.work)
-            self._u = np.empty(self.nu)
+            self._fused_packed, self._u = packed  # tables, scratch and u; u: a view of its end
+            self._single_of = self._single_packed = None  # _packed_single's memo
             self._default_single = self._kernel.single_group(self._default_priorities)
             # The kernel's inputs other than the state, a cache entry of those ports only: a
             # new state alone re-reads none of them (exact: Drake invalidates the entry
@@ -159,7 +160,7 @@ def DynGhcController_(T):
                 x = np.zeros(self.nq + self.nv)
                 x.setflags(write=False)  # the tick passes a read-only view of the port
                 dynghc_fused_torque_kernel(
-                    *self._fused_head, x, np.zeros((3, self.H)), *self._default_single, self._u
+                    self._fused_packed, x, np.zeros((3, self.H)), self._packed_single(None)
                 )
             self._fused_reason = (
                 "fused compiled tick (forest M, h, tasks and the single-group Σ N'_i τ_i in one "
@@ -177,7 +178,14 @@ def DynGhcController_(T):
             else:
                 single = self._default_single
             references = self._references_cache.Eval(context)
-            value.set_value(() if single is None else (references, *single))
+            value.set_value(() if single is None else (references, self._packed_single(single)))
+
+        def _packed_single(self, single):
+            """The kernel's packed single group (:func:`pack_single_group`), kept per group."""
+            single = self._default_single if single is None else single
+            if single is not self._single_of:  # single_group returns the same tuple for a Ψ
+                self._single_of, self._single_packed = single, pack_single_group(*single)
+            return self._single_packed
 
         def _calc_torque(self, context, output) -> None:
             # An up-to-date staged tick (an output asked for it at this state first, e.g. a
@@ -185,15 +193,13 @@ def DynGhcController_(T):
             if self._fused and self._tick_cache.is_out_of_date(context):
                 inputs = self._fused_inputs.Eval(context)
                 if inputs:
-                    u = self._u
                     status = dynghc_fused_torque_kernel(
-                        *self._fused_head,  # the packed tables and the forest's scratch
+                        self._fused_packed,  # the packed tables, the scratch and u
                         self._state.EvalBasicVector(context).get_value(),  # a view, read only
-                        *inputs,  # the references, the group's rows and −α
-                        u,
+                        *inputs,  # the references; the group's rows and −α
                     )
                     if status == FUSED_OK:
-                        output.SetFromVector(u)
+                        output.SetFromVector(self._u)
                         return
             # the staged tick (its cache entry; it raises primo's errors for bad input)
             _PrioritizedTaskControllerMixin._calc_torque(self, context, output)

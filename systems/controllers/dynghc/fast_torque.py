@@ -67,6 +67,7 @@ from primo.systems.controllers.dynghc.priority_projector import (
     priority_matrix_check,
 )
 from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS, _is_float, _stack
+from primo.systems.controllers.dynghc.single_group_kernel import _single_group_factored
 from primo.systems.numerics import compiled, linalg
 from primo.systems.numerics.jit import jit
 
@@ -108,61 +109,25 @@ def _single_group_kernel(J_s, T, M, A_t, eps2, pivot_rtol, tau_out) -> int:
     """:meth:`DynGhcTorque._fast_single` in one compiled call (float, W = M⁻¹ or W = I).
 
     The same steps and tests: M = C_M C_Mᵀ, the whitened rows X = B C_M⁻ᵀ of B = [J_s; τᵀ]
-    (X Xᵀ = B M⁻¹ Bᵀ; an empty M: W = I, X = B), 𝔊 = X Xᵀ + blockdiag(0, I) = C Cᵀ, the pivot
-    test C_kk² > ε² + rtol ‖x_k‖² of every kept row (Alg. 2's ε), v = Σ_i a_i ∘ z_i from the
-    factor's Zᵀ block, x = R⁻¹ v by back substitution and τ = J_sᵀ x + Σ_i τ_i (writes
-    ``tau_out``). Returns 0, or 1 (M not positive definite) / 2 (a pivot failed): the caller
-    then takes the LAPACK route, which raises or runs the exact ε-skipping group.
+    (an empty M: W = I, X = B), then :func:`_single_group_factored`. Returns 0, or 1 (M not
+    positive definite) / 2 (a pivot failed): the caller then takes the LAPACK route.
     """
     m, D = J_s.shape
     K = T.shape[1]
     n = m + K
-    X = np.empty((n, D))
-    for k in range(m):
-        for d in range(D):
-            X[k, d] = J_s[k, d]
-    for i in range(K):
-        for d in range(D):
-            X[m + i, d] = T[d, i]
-    if M.shape[0] > 0:
-        C_M = np.zeros((D, D))  # lower Cholesky factor of M
-        if not compiled.cholesky_lower_into(M, C_M, 0.0):
-            return 1
-        for row in range(n):  # X Cᵀ_M = B: forward substitution per row
-            compiled.solve_lower_into(C_M, X[row])
-    G = np.empty((n, n))
-    for a in range(n):
-        for b in range(a + 1):
-            t = 0.0
-            for d in range(D):
-                t += X[a, d] * X[b, d]
-            G[a, b] = t
-    for i in range(K):
-        G[m + i, m + i] += 1.0
-    norms2 = np.empty(m)
-    for k in range(m):
-        norms2[k] = G[k, k]
-    C = np.zeros((n, n))  # lower Cholesky factor of 𝔊 (its lower triangle)
-    if not compiled.cholesky_lower_into(G, C, 0.0):
-        return 2
-    for k in range(m):
-        if C[k, k] * C[k, k] <= norms2[k] * pivot_rtol + eps2:
-            return 2
-    x = np.empty(m)
-    for j in range(m):  # −Σ_i a_i ∘ z_i (A_t holds −α)
-        t = 0.0
-        for i in range(K):
-            t += A_t[i, j] * C[m + i, j]
-        x[j] = t
-    x = compiled.solve_lower_t(C[:m, :m], x)  # R x = v with R = C[:m, :m]ᵀ
+    Bt = np.empty((D, n))  # Bᵀ
     for d in range(D):
-        t = 0.0
-        for i in range(K):
-            t += T[d, i]
         for k in range(m):
-            t += J_s[k, d] * x[k]
-        tau_out[d] = t
-    return 0
+            Bt[d, k] = J_s[k, d]
+        for i in range(K):
+            Bt[d, m + i] = T[d, i]
+    if M.shape[0] == 0:
+        return _single_group_factored(J_s, T, Bt, A_t, eps2, pivot_rtol, tau_out)
+    C_M = np.zeros((D, D))  # lower Cholesky factor of M
+    if not compiled.cholesky_lower_into(M, C_M, 0.0):
+        return 1
+    Xt = compiled.solve_lower_columns(C_M, Bt)  # Xᵀ = C_M⁻¹ Bᵀ: X C_Mᵀ = B
+    return _single_group_factored(J_s, T, Xt, A_t, eps2, pivot_rtol, tau_out)
 
 
 class DynGhcTorque:

@@ -2,7 +2,9 @@
 
 :func:`_forest_task_kernel` computes, in one numba call, M⁻¹ and every position/posture task's
 J, J̇ q̇, x, x̃, x̃̇, Λ_i = (J_i M⁻¹ J_iᵀ)⁻¹ (sec. 2.1) and τ_i = J_iᵀ F_i with the PD (eq. 2.13)
-or impedance (eq. 2.16) force at h = 0, from the forest's M and point rows
+or impedance (eq. 2.16) force at h = 0, from the forest's M and point rows; its
+:func:`_forest_task_torques` does the tasks from M's Cholesky factor alone (triangular solves,
+no M⁻¹: the fused tick, :mod:`primo.systems.controllers.dynghc.fused_tick`)
 (:mod:`primo.systems.dynamics.kinematic_forest`). Used by
 :class:`primo.systems.controllers.dynghc.prioritized._PrioritizedTaskControllerMixin`.
 """
@@ -26,16 +28,43 @@ def _forest_task_kernel(
 ):  # fmt: skip
     """The tasks of the float forest tick in one compiled call (writes the outputs).
 
-    M⁻¹ (Cholesky, M = C Cᵀ), and per task i (rows starts[i]..starts[i+1] of the stacks):
-    J, J̇ q̇, x from the forest's point rows (position) or the selection (posture), x̃, x̃̇,
-    Λ_i = (J_i M⁻¹ J_iᵀ)⁻¹ (sec. 2.1; Λ = M for a posture of all joints) and
-    τ_i = J_iᵀ F_i with eq. 2.13 / 2.16 at h = 0 into column i of ``torques``. ``status[i]``
-    = 1 when tr G · tr G⁻¹ < ``bound`` does not certify that G = J_i M⁻¹ J_iᵀ is full rank
+    :func:`_forest_task_torques` (the task rows and torques, from M = C Cᵀ) and M⁻¹ = C⁻ᵀ C⁻¹
+    into ``M_inv`` (the staged tick's accelerations and couplings use it). Returns False when M
+    is not positive definite (nothing written but the stacks). ``references``: rows x_des,
+    ẋ_des, ẍ_des (3 × H).
+    """
+    nv = M.shape[0]
+    C = np.zeros((nv, nv))
+    Yt = np.empty((nv, J_aug.shape[0]))
+    if not _forest_task_torques(
+        M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
+        bound, C, Yt, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+    ):  # fmt: skip
+        return False
+    M_inv[:, :] = compiled.spd_inverse_from_factor(C)
+    return True
+
+
+@jit
+def _forest_task_torques(
+    M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
+    bound, C, Yt, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+):  # fmt: skip
+    """The task rows and torques of the float forest tick, by triangular solves (no M⁻¹).
+
+    M = C Cᵀ (lower C into ``C``, zeros passed), the whitened rows Y = J_aug C⁻ᵀ as the
+    columns of ``Yt`` = C⁻¹ J_augᵀ (nv × H; Y Yᵀ = J M⁻¹ Jᵀ), and per task i (rows
+    starts[i]..starts[i+1] of the stacks): J, J̇ q̇, x from the forest's point rows (position)
+    or the selection (posture), x̃, x̃̇, G_i = Y_i Y_iᵀ = J_i M⁻¹ J_iᵀ, Λ_i = G_i⁻¹ (sec. 2.1;
+    Λ = M for a posture of all joints, whose G is M⁻¹) and τ_i = J_iᵀ F_i with eq. 2.13 / 2.16
+    at h = 0 into column i of ``torques``. ``status[i]`` = 1 when tr G · tr G⁻¹ < ``bound``
+    does not certify that G is full rank
     (:func:`primo.systems.controllers.dynghc.task_inertia._well_conditioned_inverse`): the
     caller computes that column by the exact
     :func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv`. Returns False when
     M is not positive definite (nothing written but the stacks). ``references``: rows x_des,
-    ẋ_des, ẍ_des (3 × H).
+    ẋ_des, ẍ_des (3 × H). C and Yt are what the single-group kernel reuses
+    (:func:`primo.systems.controllers.dynghc.single_group_kernel._single_group_factored`).
     """
     nv = M.shape[0]
     H = J_aug.shape[0]
@@ -58,49 +87,47 @@ def _forest_task_kernel(
             xdot[r] = v[k]
         error[r] = references[0, r] - x[r]
         error_dot[r] = references[1, r] - xdot[r]
-    C = np.zeros((nv, nv))
     if not compiled.cholesky_lower_into(M, C, 0.0):
         return False
-    M_inv[:, :] = compiled.spd_inverse_from_factor(C)
-    trace_M = trace_M_inv = 0.0
-    for a in range(nv):
-        trace_M += M[a, a]
-        trace_M_inv += M_inv[a, a]
+    Yt[:, :] = compiled.solve_lower_columns(C, J_aug.T)
     K = kinds.shape[0]
+    scratch = np.empty(2 * H + 2 * H * H)  # one allocation: the commands, F, G_i, its factor
+    command = scratch[:H]
+    F = scratch[H : 2 * H]
     for i in range(K):
         s0, s1 = starts[i], starts[i + 1]
         m = s1 - s0
-        command = np.empty(m)
         for r in range(m):
             R = s0 + r
             if laws[i] == _PD:  # ẍ_cmd − J̇ q̇ (eq. 2.13's bracket, TaskState's order)
-                command[r] = references[2, R] + kp[R] * error[R] + kd[R] * error_dot[R] - Jdot_v[R]
+                command[R] = references[2, R] + kp[R] * error[R] + kd[R] * error_dot[R] - Jdot_v[R]
             else:  # ẍ_des − J̇ q̇ (eq. 2.16; K x̃ + D x̃̇ is added to F below)
-                command[r] = references[2, R] - Jdot_v[R]
+                command[R] = references[2, R] - Jdot_v[R]
         status[i] = 0
         if kinds[i] == _FULL_POSTURE:
+            trace_M = trace_M_inv = 0.0
+            for a in range(nv):
+                trace_M += M[a, a]
+            for r in range(s0, s1):  # tr M⁻¹ = ‖C⁻¹‖²_F: the whitened unit rows
+                for d in range(nv):
+                    trace_M_inv += Yt[d, r] * Yt[d, r]
             if not trace_M * trace_M_inv < bound:
                 status[i] = 1
                 continue
             Lambda = M
         else:
-            W = np.empty((m, nv))  # J M⁻¹
-            for r in range(m):
-                for d in range(nv):
-                    t = 0.0
-                    for k in range(nv):
-                        t += J_aug[s0 + r, k] * M_inv[k, d]
-                    W[r, d] = t
-            G = np.empty((m, m))
+            G = scratch[2 * H : 2 * H + m * m].reshape((m, m))
             trace_G = 0.0
             for a in range(m):
-                for b in range(m):
+                for b in range(a + 1):
                     t = 0.0
                     for k in range(nv):
-                        t += W[a, k] * J_aug[s0 + b, k]
+                        t += Yt[k, s0 + a] * Yt[k, s0 + b]
                     G[a, b] = t
+                    G[b, a] = t
                 trace_G += G[a, a]
-            L = np.zeros((m, m))
+            L = scratch[2 * H + m * m : 2 * H + 2 * m * m].reshape((m, m))
+            L[:, :] = 0.0
             if not compiled.cholesky_lower_into(G, L, 0.0):
                 status[i] = 1
                 continue
@@ -111,18 +138,17 @@ def _forest_task_kernel(
             if not trace_G * trace_Lambda < bound:
                 status[i] = 1
                 continue
-        F = np.empty(m)
         for a in range(m):
             t = 0.0
             for b in range(m):
-                t += Lambda[a, b] * command[b]
+                t += Lambda[a, b] * command[s0 + b]
             if laws[i] == _IMPEDANCE:
                 t += kp[s0 + a] * error[s0 + a] + kd[s0 + a] * error_dot[s0 + a]
-            F[a] = t
+            F[s0 + a] = t
         for d in range(nv):
             t = 0.0
             for a in range(m):
-                t += J_aug[s0 + a, d] * F[a]
+                t += J_aug[s0 + a, d] * F[s0 + a]
             torques[d, i] = t
     return True
 

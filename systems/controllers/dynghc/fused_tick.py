@@ -10,10 +10,14 @@ in the order of the staged forest tick
 
 1. :func:`~primo.systems.dynamics.forest_kernels.forest_dynamics_kernel` (M, h of eq. 2.9 and the
    position tasks' J, J̇ q̇, x),
-2. :func:`~primo.systems.controllers.dynghc.forest_task_kernel._forest_task_kernel` (M⁻¹ and the
-   task torques τ_i = J_iᵀ F_i of eqs. 2.13 / 2.16 with their Λ_i),
-3. :func:`~primo.systems.controllers.dynghc.fast_torque._single_group_kernel` (Σ_i N'_i τ_i of
-   eq. 4.26 with the shaped projectors of Alg. 1, exact to rounding),
+2. :func:`~primo.systems.controllers.dynghc.forest_task_kernel._forest_task_torques` (M = C Cᵀ,
+   the whitened rows J_aug C⁻ᵀ and the task torques τ_i = J_iᵀ F_i of eqs. 2.13 / 2.16 with
+   their Λ_i; the staged tick's ``_forest_task_kernel`` calls it too and adds M⁻¹),
+3. :func:`~primo.systems.controllers.dynghc.single_group_kernel._single_group_factored`
+   (Σ_i N'_i τ_i of eq. 4.26 with the shaped projectors of Alg. 1, exact to rounding), on rows
+   whitened by that same C (one Cholesky factor of M per tick, no M⁻¹): the staged tick's
+   ``_single_group_kernel`` factors M again and whitens the same rows by the same forward
+   substitution, so the two ticks agree to rounding (tests/test_dynghc_fused.py: 1e-12),
 
 and writes u = Bᵀ (h + Σ_i N'_i τ_i). Any tick it cannot finish exactly as the staged tick would —
 a non-finite state, M not positive definite, a task inertia not certified full rank (the staged
@@ -29,26 +33,30 @@ import math
 
 import numpy as np
 
-from primo.systems.controllers.dynghc.fast_torque import _single_group_kernel
-from primo.systems.controllers.dynghc.forest_task_kernel import _forest_task_kernel
+from primo.systems.controllers.dynghc.forest_task_kernel import _forest_task_torques
+from primo.systems.controllers.dynghc.single_group_kernel import _single_group_factored
 from primo.systems.dynamics.forest_kernels import forest_dynamics_kernel
+from primo.systems.numerics import compiled
 from primo.systems.numerics.jit import jit
 
 FUSED_OK = 0  # anything else: the controller runs the staged tick for this state
 
-__all__ = ["FUSED_OK", "dynghc_fused_torque_kernel", "pack_fused_tables"]
+__all__ = ["FUSED_OK", "dynghc_fused_torque_kernel", "pack_fused_tables", "pack_single_group"]
 
 
-# ints: nodes, int / float node-table widths, points b, stacked rows H, tasks K, actuators nu
-_I_HEADER = 7
+# ints: nodes, int / float node-table widths, points b, stacked rows H, tasks K, actuators nu,
+# the forest's scratch width
+_I_HEADER = 8
 _F_HEADER = 4  # floats: the trace bound, ε², the pivot rtol, weighted (1: W = M⁻¹, 0: W = I)
 
 
 def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, actuated_v):
-    """The kernel's constant arguments packed in two flat arrays (ints, floats).
+    """The kernel's constant arguments, its scratch and its output in one float64 array.
 
-    One int64 and one float64 array instead of 20 arguments: each argument of a numba call
-    costs its own type check (≈ 45 ns), which at this tick's size is a sixth of the kernel.
+    One array instead of 22 arguments: each argument of a numba call costs its own type check
+    (≈ 45 ns), which at this tick's size is a sixth of the kernel. Layout: [n; the n int64
+    words of the int tables (their bits, read back by ``view``); the floats; the forest's
+    scratch (a private copy, overwritten by each tick); u].
 
     Args:
         forest: the :class:`~primo.systems.dynamics.kinematic_forest.KinematicForest`.
@@ -62,15 +70,17 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
         actuated_v: the v index of each actuator (nu).
 
     Returns:
-        (ints, floats), the arguments ``packed_i``, ``packed_f`` of the kernel.
+        (packed, u): the kernel's argument ``packed`` and the view of its last nu entries,
+        where a tick with status :data:`FUSED_OK` writes the actuation.
     """
     rows, q_rows, kinds, laws, starts, kp, kd, bound = tables
     nodes_i = np.ascontiguousarray(forest.nodes_i, dtype=np.int64)
     nodes_f = np.ascontiguousarray(forest.nodes_f, dtype=float)
+    work = forest.workspace()
     header = [*nodes_i.shape, nodes_f.shape[1], points.bodies.size, rows.size, kinds.size]
     ints = np.concatenate(
         [
-            np.asarray(header + [np.size(actuated_v)], dtype=np.int64),
+            np.asarray(header + [np.size(actuated_v), work.shape[1]], dtype=np.int64),
             nodes_i.ravel(),
             points.bodies,
             rows,
@@ -92,33 +102,44 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
             kd,
         ]
     ).astype(float)
-    return ints, floats
+    nu = np.size(actuated_v)
+    head = [float(ints.size)]
+    packed = np.concatenate([head, ints.view(np.float64), floats, work.ravel(), np.zeros(nu)])
+    return packed, packed[packed.size - nu :]
+
+
+def pack_single_group(rows, A_t) -> np.ndarray:
+    """The single group's rows (m) and −α (K × m) as the kernel's ``single``: [m; rows; A_t]."""
+    return np.concatenate([[float(rows.size)], np.asarray(rows, dtype=float), np.ravel(A_t)])
 
 
 @jit
-def dynghc_fused_torque_kernel(packed_i, packed_f, work, x, references, single_rows, A_t, u_out):
+def dynghc_fused_torque_kernel(packed, x, references, single):
     """The actuation u = Bᵀ (h + Σ_i N'_i τ_i) of a forest tick with one priority group.
 
     Eqs. 2.9, 2.13 / 2.16, 4.26 with Alg. 1 (module docstring).
 
     Args:
-        packed_i: the constant ints of :func:`pack_fused_tables` (the forest's node table, the
-            points' nodes, the task tables, the actuated velocities).
-        packed_f: its constant floats (bound, ε², pivot rtol, weighting; the forest's float
-            node table and gravity, the points, the gains).
-        work: the forest's scratch array (overwritten).
+        packed: :func:`pack_fused_tables`'s array: the constant ints (the forest's node table,
+            the points' nodes, the task tables, the actuated velocities), floats (bound, ε²,
+            pivot rtol, weighting; the forest's float node table and gravity, the points, the
+            gains), the forest's scratch (overwritten) and the actuation u (nu) [N·m], written
+            when the status is :data:`FUSED_OK`.
         x: the state [q; v] (nq + nv), nq = nv (read only: may be a view of the port).
         references: rows x_des, ẋ_des, ẍ_des of the stacked tasks (3 × H), finite.
-        single_rows: the rows of J_aug of the single group (m), in Alg. 1's order.
-        A_t: −α of each task for each of those rows (K × m).
-        u_out: the actuation (nu) [N·m], written when the status is :data:`FUSED_OK`.
+        single: :func:`pack_single_group`'s [m; the rows of J_aug of the single group in Alg.
+            1's order; −α of each task for each of those rows (K × m)].
 
     Returns:
         :data:`FUSED_OK`, or a nonzero status (1 non-finite state, 2 M not positive definite,
         3 a task inertia not certified, 4 the single-group kernel declined, 5 non-finite u).
     """
+    n_ints = int(packed[0])
+    packed_i = packed[1 : 1 + n_ints].view(np.int64)
+    packed_f = packed[1 + n_ints :]
     n_nodes, width, node_floats = packed_i[0], packed_i[1], packed_i[2]
     b, H, K, nu = packed_i[3], packed_i[4], packed_i[5], packed_i[6]
+    work_width = packed_i[7]
     o = _I_HEADER
     nodes_i = packed_i[o : o + n_nodes * width].reshape((n_nodes, width))
     o += n_nodes * width
@@ -145,52 +166,81 @@ def dynghc_fused_torque_kernel(packed_i, packed_f, work, x, references, single_r
     f += 9 * b
     kp = packed_f[f : f + H]
     kd = packed_f[f + H : f + 2 * H]
+    f += 2 * H
+    work = packed_f[f : f + n_nodes * work_width].reshape((n_nodes, work_width))
+    u_out = packed_f[f + n_nodes * work_width : f + n_nodes * work_width + nu]
+    m = int(single[0])  # single[1 : 1 + m]: the group's rows (exact integers)
+    A_t = single[1 + m : 1 + m + K * m].reshape((K, m))
 
     nv = x.shape[0] // 2
-    q = np.empty(nv)  # own copies: x may be a read-only view of the port's value
-    v = np.empty(nv)
+    # every float array of the tick in one allocation (≈ 35 ns saved per array)
+    buf = np.empty(4 * nv + 2 * nv * nv + 3 * b * (nv + 2) + 12 * b + (2 * H + 2 * m + 2 * K) * nv
+                   + 5 * H)  # fmt: skip
+    q = buf[0:nv]  # own copies: x may be a read-only view of the port's value
+    v = buf[nv : 2 * nv]
+    o = 2 * nv
     for k in range(nv):
         q[k] = x[k]
         v[k] = x[nv + k]
         if not (math.isfinite(q[k]) and math.isfinite(v[k])):
             return 1
-    M = np.zeros((nv, nv))
-    h = np.zeros(nv)
-    J_P = np.empty((3 * b, nv))
-    Jdot_v_P = np.empty(3 * b)
-    X_WP = np.empty((b, 3, 4))
+    M = buf[o : o + nv * nv].reshape((nv, nv))
+    h = buf[o + nv * nv : o + nv * nv + nv]
+    M[:, :] = 0.0
+    h[:] = 0.0
+    o += nv * nv + nv
+    J_P = buf[o : o + 3 * b * nv].reshape((3 * b, nv))
+    o += 3 * b * nv
+    Jdot_v_P = buf[o : o + 3 * b]
+    o += 3 * b
+    X_WP = buf[o : o + 12 * b].reshape((b, 3, 4))
+    o += 12 * b
     forest_dynamics_kernel(
         nodes_i, nodes_f, gravity_W, work, q, v, bodies, p_BP, R_BF, M, h, J_P, Jdot_v_P, X_WP
     )
-    p_WP = np.empty(3 * b)
+    C = buf[o : o + nv * nv].reshape((nv, nv))  # M = C Cᵀ, shared by both stages below
+    C[:, :] = 0.0
+    o += nv * nv
+    Yt = buf[o : o + H * nv].reshape((nv, H))  # C⁻¹ J_augᵀ: the whitened rows as columns
+    o += H * nv
+    J_aug = buf[o : o + H * nv].reshape((H, nv))
+    o += H * nv
+    p_WP = buf[o : o + 3 * b]
     for j in range(b):
         for r in range(3):
             p_WP[3 * j + r] = X_WP[j, r, 3]
-    M_inv = np.empty((nv, nv))
-    J_aug = np.empty((H, nv))
-    Jdot_v = np.empty(H)
-    x_task = np.empty(H)
-    xdot = np.empty(H)
-    error = np.empty(H)
-    error_dot = np.empty(H)
-    torques = np.empty((nv, K))
+    o += 3 * b
+    Jdot_v = buf[o : o + H]
+    x_task = buf[o + H : o + 2 * H]
+    xdot = buf[o + 2 * H : o + 3 * H]
+    error = buf[o + 3 * H : o + 4 * H]
+    error_dot = buf[o + 4 * H : o + 5 * H]
+    o += 5 * H
+    torques = buf[o : o + nv * K].reshape((nv, K))
+    o += nv * K
     status = np.empty(K, dtype=np.int64)
-    if not _forest_task_kernel(
+    if not _forest_task_torques(
         M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
-        bound, M_inv, J_aug, Jdot_v, x_task, xdot, error, error_dot, torques, status,
+        bound, C, Yt, J_aug, Jdot_v, x_task, xdot, error, error_dot, torques, status,
     ):  # fmt: skip
         return 2
     for i in range(K):
         if status[i] != 0:
             return 3
-    m = single_rows.shape[0]
-    J_s = np.empty((m, nv))
-    for r in range(m):
-        for d in range(nv):
-            J_s[r, d] = J_aug[single_rows[r], d]
-    tau = np.empty(nv)
-    weighting = M if weighted else np.zeros((0, 0))
-    if _single_group_kernel(J_s, torques, weighting, A_t, eps2, pivot_rtol, tau) != 0:
+    J_s = buf[o : o + m * nv].reshape((m, nv))
+    o += m * nv
+    Xt = buf[o : o + (m + K) * nv].reshape((nv, m + K))  # C⁻¹ [J_s; τᵀ]ᵀ (W = M⁻¹) or [J_s; τᵀ]ᵀ
+    o += (m + K) * nv
+    T_w = compiled.solve_lower_columns(C, torques) if weighted else torques
+    for d in range(nv):
+        for r in range(m):
+            row = int(single[1 + r])
+            J_s[r, d] = J_aug[row, d]
+            Xt[d, r] = Yt[d, row] if weighted else J_s[r, d]
+        for i in range(K):
+            Xt[d, m + i] = T_w[d, i]
+    tau = buf[o : o + nv]
+    if _single_group_factored(J_s, torques, Xt, A_t, eps2, pivot_rtol, tau) != 0:
         return 4
     for k in range(nu):
         i = actuated_v[k]
