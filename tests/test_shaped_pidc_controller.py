@@ -1,0 +1,283 @@
+"""Tests of the Ψ-shaped PIDC LeafSystem (pidc/shaped_controller.py; kernel SP.1–SP.14)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+
+from primo import models
+from primo.diagrams.anymal.build import LEGS, foot_normals
+from primo.diagrams.anymal.schema import AnymalScenario
+from primo.diagrams.anymal.shaped import (
+    MakeShapedAnymalDiagram,
+    leg_posture_spec,
+    torso_pose_level,
+)
+from primo.systems.controllers.dynghc.controller import DynGhcController
+from primo.systems.controllers.dynghc.priority_projector import PriorityMatrixError
+from primo.systems.controllers.dynghc.task_spec import TaskSpec, make_task
+from primo.systems.controllers.pidc.config import Contact, PidcConfig
+from primo.systems.controllers.pidc.contact import ContactError
+from primo.systems.controllers.pidc.controller import ProjectedInverseDynamicsController
+from primo.systems.controllers.pidc.shaped_controller import ShapedPidcController
+from primo.systems.controllers.pidc.shaped_pidc import ShapedPidcTorque, TaskAcceleration
+from primo.systems.core.errors import (
+    ConfigError,
+    NonFiniteInputError,
+    PortSizeError,
+    UnknownNameError,
+)
+from primo.systems.core.ports import FixInput
+from primo.systems.dynamics.model_terms import ModelTerms
+
+PLANAR4_TASKS = [
+    TaskSpec("A", frame="tip", axes="yz", kp=200.0, kd=20.0, target=(-1.6, 0.0)),
+    TaskSpec("B", frame="link2_end", axes="yz", kp=200.0, kd=20.0, target=(-0.8, 0.2)),
+]
+FORCES = np.array([50.0, 40.0, 60.0, 45.0])  # [N] per foot into the ground
+_KV = JacobianWrtVariable.kV
+
+
+def _close(actual, expected, tol):
+    """Relative-to-scale comparison: |a − e| ≤ tol · max(1, max|e|) entrywise."""
+    scale = max(1.0, float(np.abs(expected).max()))
+    np.testing.assert_allclose(actual, expected, rtol=0.0, atol=tol * scale)
+
+
+@pytest.fixture(scope="module")
+def anymal():
+    """The ANYmal RobotModel (flat ground), shared by the module's tests."""
+    return models.load("anymal")
+
+
+def _contacts(legs=LEGS):
+    normals = foot_normals("anymal")
+    return tuple(Contact(f"{leg}_FOOT", "point", tuple(normals[LEGS.index(leg)])) for leg in legs)
+
+
+def _foot_rows(model, context, legs):
+    """(J_c, J̇_c q̇) of the feet's task frames by Drake's translational calls (eq. 2.32)."""
+    plant, W = model.plant, model.plant.world_frame()
+    frames = [model.frame(f"{leg}_FOOT") for leg in legs]
+    o = np.zeros(3)
+    J = [plant.CalcJacobianTranslationalVelocity(context, _KV, F, o, W, W) for F in frames]
+    a = [plant.CalcBiasTranslationalAcceleration(context, _KV, F, o, W, W) for F in frames]
+    return np.vstack(J), np.concatenate([np.ravel(x) for x in a])
+
+
+def _standing_state(model, rng, legs=LEGS):
+    """A perturbed standing state with q̇ on the contact constraint of ``legs`` (seeded)."""
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    q = model.default_q.copy()
+    q[4:7] += 0.01 * rng.normal(size=3)  # base position [m]
+    q[7:] += 0.05 * rng.normal(size=12)  # leg joints [rad]
+    plant.SetPositions(context, q)
+    J_c, _ = _foot_rows(model, context, legs)
+    v = 0.3 * rng.normal(size=plant.num_velocities())
+    v -= np.linalg.pinv(J_c) @ (J_c @ v)
+    return np.r_[q, v]
+
+
+def _torso_refs(model, x, rng):
+    """A torso reference near the pose at state x: p_ref, ṗ_ref, p̈_ref, quaternion."""
+    context = model.plant.CreateDefaultContext()
+    model.plant.SetPositionsAndVelocities(context, x)
+    p = model.frame("base").CalcPoseInWorld(context).translation()
+    quaternion = np.r_[1.0, 0.03 * rng.normal(size=3)]
+    return (p + 0.02 * rng.normal(size=3), 0.05 * rng.normal(size=3),
+            0.2 * rng.normal(size=3), quaternion / np.linalg.norm(quaternion))  # fmt: skip
+
+
+def _fix_torso(controller, context, refs):
+    p, pd, pdd, quaternion = refs
+    for kind, value in (("position", p), ("velocity", pd), ("acceleration", pdd)):
+        FixInput(controller.get_reference_input_port("torso_position", kind), context, value)
+    FixInput(controller.get_reference_input_port("torso_orientation"), context, quaternion)
+
+
+def test_limit_a_anymal_torso_pose_equals_todays_pidc(anymal, rng):
+    """Limit A: one torso pose level, Ψ = 0, anymal_circle's controller = PIDC's τ (1e-10 rel)."""
+    c = AnymalScenario().controller  # impedance law, the scenario's gains
+    config = PidcConfig(
+        contacts=_contacts(), constraint="absolute", force_direction="normal",
+        motion="object", law=c.law, kp=tuple(c.kp), kd=tuple(c.kd), task_frame="base",
+        delta=c.delta,
+    )  # fmt: skip
+    pidc = ProjectedInverseDynamicsController(anymal, config)
+    shaped = ShapedPidcController(anymal, [torso_pose_level(c)], _contacts())
+    for _ in range(3):
+        x = _standing_state(anymal, rng)
+        refs = _torso_refs(anymal, x, rng)
+        forces = FORCES * rng.uniform(0.5, 1.5, 4)
+        context = pidc.CreateDefaultContext()
+        inputs = dict(zip(pidc.reference_port_names(), refs[:3] + (refs[3],)))
+        for name, value in dict(state=x, contact_force_desired=forces, **inputs).items():
+            FixInput(pidc.GetInputPort(name), context, value)
+        expected = pidc.get_torque_output_port().Eval(context)
+        context = shaped.CreateDefaultContext()
+        FixInput(shaped.get_state_input_port(), context, x)
+        FixInput(shaped.get_contact_force_desired_input_port(), context, forces)
+        _fix_torso(shaped, context, refs)
+        _close(shaped.get_torque_output_port().Eval(context), expected, 1e-10)
+
+
+@pytest.mark.parametrize("Psi", [[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.4], [0.6, 0.0]]])
+def test_limit_b_planar4_no_contact_equals_dynghc(rng, Psi):
+    """Limit B: fixed base, no contacts, two tasks: equals DynGhcController with Ψ (1e-10 rel)."""
+    model = models.load("planar4")
+    Psi = np.asarray(Psi)
+    dynghc = DynGhcController(model.plant, PLANAR4_TASKS, Psi)
+    shaped = ShapedPidcController(model.plant, PLANAR4_TASKS, (), Psi)
+    for _ in range(3):
+        x = np.r_[model.default_q + rng.uniform(-0.3, 0.3, 4), rng.uniform(-0.5, 0.5, 4)]
+        refs = [(rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)) for _ in range(2)]
+        outputs = []
+        for controller in (dynghc, shaped):
+            context = controller.CreateDefaultContext()
+            FixInput(controller.get_state_input_port(), context, x)
+            for spec, ref in zip(PLANAR4_TASKS, refs):
+                for kind, value in zip(("position", "velocity", "acceleration"), ref):
+                    port = controller.get_reference_input_port(spec.name, kind)
+                    FixInput(port, context, value)
+            outputs.append(controller.get_torque_output_port().Eval(context))
+        _close(outputs[1], outputs[0], 1e-10)
+
+
+def test_anymal_two_levels_equals_the_kernel_on_drakes_terms(anymal, rng):
+    """Torso (PD) ▷ RH swing-foot position, soft Ψ, 3 stance feet: = ShapedPidcTorque (1e-10).
+
+    The kernel's inputs are built independently here (Drake's M, h, foot rows, the task terms on
+    a separate context, F_c,des = −f n); the passive part of τ vanishes (1e-9).
+    """
+    stance = ("LF", "RF", "LH")
+    c = AnymalScenario().controller
+    pose = tuple(
+        TaskSpec(s.name, s.kind, s.frame, s.axes, kp=(100.0,), kd=(20.0,), law="pd")
+        for s in torso_pose_level(c)
+    )
+    swing = TaskSpec("swing", frame="RH_FOOT", axes="xyz", kp=150.0, kd=25.0)
+    Psi = np.array([[0.0, 0.0], [0.7, 0.0]])
+    shaped = ShapedPidcController(anymal, [pose, swing], _contacts(stance), Psi)
+    plant = anymal.plant
+    # the plant frames of the task-frame names, resolved here independently of the controller
+    frame_specs = [replace(s, frame=anymal.frame(s.frame).name()) for s in (*pose, swing)]
+    for _ in range(2):
+        x = _standing_state(anymal, rng, stance)
+        refs = _torso_refs(anymal, x, rng)
+        swing_refs = (rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
+        forces = FORCES[:3] * rng.uniform(0.5, 1.5, 3)
+        context = shaped.CreateDefaultContext()
+        FixInput(shaped.get_state_input_port(), context, x)
+        FixInput(shaped.get_contact_force_desired_input_port(), context, forces)
+        _fix_torso(shaped, context, refs)
+        for kind, value in zip(("position", "velocity", "acceleration"), swing_refs):
+            FixInput(shaped.get_reference_input_port("swing", kind), context, value)
+        u = shaped.get_torque_output_port().Eval(context)
+
+        plant_context = plant.CreateDefaultContext()
+        terms = ModelTerms(plant, plant_context)
+        terms.set_state(x)
+        M = plant.CalcMassMatrix(plant_context)
+        h = plant.CalcBiasTerm(plant_context) - plant.CalcGravityGeneralizedForces(plant_context)
+        J_c, Jdot_c_v = _foot_rows(anymal, plant_context, stance)
+        normals = foot_normals("anymal")[:3]
+        F_des = (-forces[:, None] * normals).reshape(-1)
+        task_refs = [refs[:3], (refs[3], np.zeros(3), np.zeros(3)), swing_refs]
+        states = [
+            make_task(plant, spec).Evaluate(terms, *ref)
+            for spec, ref in zip(frame_specs, task_refs)
+        ]
+        levels = [
+            TaskAcceleration(
+                np.vstack([s.J for s in states[:2]]),
+                np.concatenate([s.Jdot_v for s in states[:2]]),
+                np.concatenate([s.acceleration_command() for s in states[:2]]),
+            ),
+            TaskAcceleration(states[2].J, states[2].Jdot_v, states[2].acceleration_command()),
+        ]
+        actuated = np.r_[np.zeros(6, dtype=bool), np.ones(12, dtype=bool)]
+        tick = ShapedPidcTorque([6, 3], 18).evaluate(
+            M, h, J_c, Jdot_c_v, F_des, levels, Psi, actuated
+        )
+        _close(u, tick.tau[6:], 1e-10)
+        _close(shaped.Evaluate(context).tau[:6], np.zeros(6), 1e-9)
+
+
+def test_contact_active_equals_the_smaller_contact_set(anymal, rng):
+    """``contact_active`` = (1, 1, 1, 0) gives the τ of a controller built with 3 feet (1e-12)."""
+    level = [torso_pose_level(AnymalScenario().controller)]
+    four = ShapedPidcController(anymal, level, _contacts())
+    three = ShapedPidcController(anymal, level, _contacts(("LF", "RF", "LH")))
+    x = _standing_state(anymal, rng, ("LF", "RF", "LH"))
+    refs = _torso_refs(anymal, x, rng)
+    outputs = []
+    for controller, forces, active in ((four, FORCES, [1, 1, 1, 0]), (three, FORCES[:3], None)):
+        context = controller.CreateDefaultContext()
+        FixInput(controller.get_state_input_port(), context, x)
+        FixInput(controller.get_contact_force_desired_input_port(), context, forces)
+        if active is not None:
+            FixInput(controller.get_contact_active_input_port(), context, active)
+        _fix_torso(controller, context, refs)
+        outputs.append(controller.get_torque_output_port().Eval(context))
+    _close(outputs[0], outputs[1], 1e-12)
+
+
+def test_bad_input_raises(anymal, rng):
+    """Bad Ψ, sizes, frames, contacts, forces and a NaN state raise primo's errors."""
+    c = AnymalScenario().controller
+    levels = [torso_pose_level(c), leg_posture_spec(anymal)]
+    with pytest.raises(PortSizeError):
+        ShapedPidcController(anymal, levels, _contacts(), np.zeros(3))
+    with pytest.raises(PriorityMatrixError):
+        ShapedPidcController(anymal, levels, _contacts(), [[0.0, 0.0], [1.5, 0.0]])
+    with pytest.raises(ConfigError):
+        ShapedPidcController(anymal, levels, (Contact("LF_FOOT", "full", (0.0, 0.0, 1.0)),))
+    with pytest.raises(ConfigError):
+        ShapedPidcController(anymal, [], _contacts())
+    with pytest.raises(UnknownNameError):
+        ShapedPidcController(anymal, levels, (Contact("no_foot", "point", (0.0, 0.0, 1.0)),))
+    controller = ShapedPidcController(anymal, levels, _contacts())
+    x = _standing_state(anymal, rng)
+
+    def evaluate(**inputs):
+        context = controller.CreateDefaultContext()
+        controller.get_state_input_port().FixValue(context, inputs.pop("state", x))
+        for name, value in inputs.items():
+            controller.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+        return controller.get_torque_output_port().Eval(context)
+
+    assert np.all(np.isfinite(evaluate(contact_force_desired=FORCES)))
+    with pytest.raises(PriorityMatrixError):
+        evaluate(priorities=[0.0, 0.0, 1.2, 0.0])
+    with pytest.raises(NonFiniteInputError):
+        evaluate(priorities=[0.0, 0.0, np.nan, 0.0])
+    with pytest.raises(NonFiniteInputError):
+        evaluate(state=np.where(np.arange(x.size) == 9, np.nan, x))
+    with pytest.raises(ContactError):
+        evaluate(contact_force_desired=-FORCES)
+    with pytest.raises(ContactError):
+        evaluate(contact_active=np.zeros(4))
+    with pytest.raises(PortSizeError):
+        FixInput(controller.get_state_input_port(), controller.CreateDefaultContext(), x[:-1])
+
+
+def test_closed_loop_anymal_stands_under_torso_over_posture():
+    """0.5 s of SAP simulation, torso ▷ leg posture (strict Ψ), 4 feet at 50 N.
+
+    The torso stays within 5 mm and 0.01 rad of its start; the state stays finite.
+    """
+    built = MakeShapedAnymalDiagram()
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    built.plant.SetPositions(plant_context, built.initial_q)
+    simulator.AdvanceTo(0.5)
+    data = built.loggers["state"].FindLog(context).data()
+    assert np.all(np.isfinite(data))
+    assert np.abs(data[4:7] - built.p0[:, None]).max() < 5e-3  # base position [m]
+    quaternion = data[:4] * np.sign(data[:1])
+    angle = 2.0 * np.arccos(np.clip(quaternion.T @ built.quaternion0, -1.0, 1.0))
+    assert angle.max() < 1e-2  # [rad]
