@@ -135,6 +135,58 @@ def test_rotated_kernel_matches_numpy_kernels(options):
     np.testing.assert_allclose(tau[passive], 0.0, atol=1e-10 * np.abs(tau).max())  # (I − S)τ = 0
 
 
+@pytest.mark.parametrize("use_wrench", [True, False])
+def test_rotated_into_with_a_selection_equals_the_dense_selection_matrix(use_wrench):
+    """rotated_pidc_into with ``sel`` (J Q = Q[sel]) = the dense J and the numpy kernels.
+
+    A pose task's J selects 6 velocities: the selection path must give the dense product's
+    τ, λ (1e-13 relative: only the rounding of the skipped zeros may differ) and the
+    numpy/LAPACK reference (1e-11), and write nothing else on a failing status.
+    """
+    from primo.systems.controllers.pidc.projection_kernels import rotated_pidc_into
+
+    p = _problem(5)
+    sel = np.r_[30:33, 27:30].astype(np.int64)  # [v; ω] of a body, as the controller packs it
+    J = np.zeros((K_TASK, D))
+    J[np.arange(K_TASK), sel] = 1.0
+    p = dict(p, J=J)
+    tau, lam = np.full(D, np.nan), np.full(M_ROWS, np.nan)
+    status = rotated_pidc_into(
+        p["M"], p["h"], p["J_c"], p["Jdot_c_v"], p["F_c"], False, p["tau_u"], np.zeros((1, 1)),
+        sel, p["rhs"], p["wrench"], use_wrench, p["tau_0"], PASSIVE, tau, lam,
+    )  # fmt: skip
+    assert status == FUSED_OK
+    status, tau_dense, lam_dense = _kernel(p, use_wrench=use_wrench)
+    assert status == FUSED_OK
+    np.testing.assert_allclose(tau, tau_dense, rtol=0, atol=1e-13 * np.abs(tau_dense).max())
+    np.testing.assert_allclose(lam, lam_dense, rtol=0, atol=1e-13 * np.abs(lam_dense).max())
+    tau_ref, lam_ref = _reference(p, use_wrench=use_wrench)
+    np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=1e-11 * np.abs(tau_ref).max())
+    np.testing.assert_allclose(lam, lam_ref, rtol=0, atol=1e-11 * np.abs(lam_ref).max())
+
+
+def test_in_place_solves_equal_the_copying_solves():
+    """solve_lower_columns_into, solve_lower_t_into, cho_solve_into = their copying versions.
+
+    The same loops in the same order: equal to the last bit (seeded SPD factors, 6 × 6).
+    """
+    from primo.systems.numerics import compiled
+
+    rng = np.random.default_rng(6)
+    A = rng.normal(size=(6, 6))
+    L, ok = compiled.cholesky_lower(A @ A.T + np.eye(6), 0.0)
+    assert ok
+    X, b = rng.normal(size=(6, 4)), rng.normal(size=6)
+    X_in, b_t, b_c = X.copy(), b.copy(), b.copy()
+    compiled.solve_lower_columns_into(L, X_in)
+    compiled.solve_lower_t_into(L, b_t)
+    compiled.cho_solve_into(L, b_c)
+    np.testing.assert_array_equal(X_in, compiled.solve_lower_columns(L, X))
+    np.testing.assert_array_equal(b_t, compiled.solve_lower_t(L, b))
+    np.testing.assert_array_equal(b_c, compiled.cho_solve(L, b))
+    np.testing.assert_allclose((L @ L.T) @ b_c, b, atol=1e-12)  # an independent check
+
+
 def test_rotated_kernel_status_codes():
     """Dependent rows, NaN, a singular K or Λ_c and rank(B) < n_u give their status codes."""
     p = _problem(2)

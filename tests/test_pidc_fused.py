@@ -214,6 +214,12 @@ def test_fused_tick_is_chosen_at_construction_with_a_reason(hand):
         ),
     )
     assert task.fused_tick_reason().startswith("staged:"), task.fused_tick_reason()
+    # The kernel uses J Q = Q[sel]: a pose Jacobian that is not that selection is refused.
+    fused._pose_J = fused._pose_J.copy()
+    fused._pose_J[0, 0] += 0.5
+    reason = fused._prepare_fused(_hand_config())
+    assert reason.startswith("staged: the pose task's Jacobian"), reason
+    assert fused._fused_args is None
 
 
 def test_fused_inputs_are_packed_as_documented(hand):

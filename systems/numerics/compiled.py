@@ -217,6 +217,37 @@ def solve_lower_t(L, b):
 
 
 @njit
+def solve_lower_columns_into(L, X):
+    """In place X ← L⁻¹X (L lower triangular, X a matrix; :func:`solve_lower_columns`)."""
+    n, k = X.shape
+    for i in range(n):
+        for c in range(i):
+            f = L[i, c]
+            for j in range(k):
+                X[i, j] -= f * X[c, j]
+        f = 1.0 / L[i, i]
+        for j in range(k):
+            X[i, j] *= f
+
+
+@njit
+def solve_lower_t_into(L, x):
+    """In place x ← L⁻ᵀx (L lower triangular; :func:`solve_lower_t` without a copy)."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        for c in range(i + 1, n):
+            x[i] -= L[c, i] * x[c]
+        x[i] /= L[i, i]
+
+
+@njit
+def cho_solve_into(L, x):
+    """In place x ← (LLᵀ)⁻¹x from the lower Cholesky factor L (:func:`cho_solve`, no copies)."""
+    solve_lower_into(L, x)
+    solve_lower_t_into(L, x)
+
+
+@njit
 def cho_solve(L, b):
     """(LLᵀ)⁻¹b from the lower Cholesky factor L."""
     return solve_lower_t(L, solve_lower(L, b))

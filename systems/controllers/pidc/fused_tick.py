@@ -13,8 +13,9 @@ block, eqs. 5.13–5.14), :func:`~primo.systems.controllers.pidc.kernels.point_r
 rigid-grasp rows, eq. 2.36 with eqs. 5.11–5.12, and the centroid forces of sec. 5.4.1),
 :func:`~primo.systems.controllers.pidc.kernels.pose_motion_kernel` (x̃, ẍ_cmd, the impedance
 wrench of eq. 5.17, τ₀ of eq. 5.16) and
-:func:`~primo.systems.controllers.pidc.projection_kernels.rotated_pidc_kernel` (eqs. 2.47–2.51
-and 5.7) — so it equals the staged tick to rounding (tested, 1e-10 relative).
+:func:`~primo.systems.controllers.pidc.projection_kernels.rotated_pidc_into` (eqs. 2.47–2.51
+and 5.7, with the pose task's Jacobian as the selection it is) — so it equals the staged tick to
+rounding (tested, 1e-10 relative).
 
 The call takes its ~25 constant arguments packed in two arrays and the per-input ones in a
 third (:func:`fused_pidc_tick_packed`; numba's dispatch costs ≈ 70 ns per argument) and returns
@@ -45,7 +46,7 @@ from pydrake.systems.framework import ValueProducer
 from primo.systems.controllers.pidc.contact import GRAVITY_W
 from primo.systems.controllers.pidc.kernels import point_rows_kernel, pose_motion_kernel
 from primo.systems.controllers.pidc.object_dynamics import free_body_terms_kernel
-from primo.systems.controllers.pidc.projection_kernels import rotated_pidc_kernel
+from primo.systems.controllers.pidc.projection_kernels import rotated_pidc_into
 from primo.systems.core.errors import PrimoError
 from primo.systems.dynamics.forest_kernels import forest_dynamics_kernel, free_body_pose_kernel
 from primo.systems.numerics.jit import njit
@@ -141,8 +142,9 @@ def fused_pidc_tick_kernel(
     X_pose = np.zeros((3, 4))
     v = x[nq:].copy()
     q = x[:nq]
-    if not np.isfinite(x).all():
-        return 1, np.zeros(0)
+    for value in x:  # (a loop: no temporary array)
+        if not math.isfinite(value):
+            return 1, np.zeros(0)
     forest_dynamics_kernel(
         nodes_i, nodes_f, gravity_W, work, q, v, bodies, p_BP, R_BF, M, h, J_c, Jdot_c_v, X_WP
     )
@@ -173,15 +175,18 @@ def fused_pidc_tick_kernel(
     )  # fmt: skip
     if not finite:
         return 4, np.zeros(0)
-    status, tau, lam = rotated_pidc_kernel(
-        M, h, J_c, Jdot_c_v, F_c, False, h, pose_J, a_cmd, wrench, wrench.size > 0, tau_0,
-        passive,
-    )  # fmt: skip
+    tau = np.empty(nv)
+    lam = np.empty(3 * B)
+    status = rotated_pidc_into(
+        M, h, J_c, Jdot_c_v, F_c, False, h, pose_J, sel, a_cmd, wrench, wrench.size > 0, tau_0,
+        passive, tau, lam,
+    )  # fmt: skip  (J = pose_J is the selection sel: JQ = Q[sel])
     if status:
         return 5, np.zeros(0)
     u = tau[actuated_v]
-    if not np.isfinite(u).all():
-        return 6, np.zeros(0)
+    for value in u:
+        if not math.isfinite(value):
+            return 6, np.zeros(0)
     return FUSED_TICK_OK, _pack(tau, u, lam, error, J_c, v, p_WC, p_WO)
 
 
@@ -348,6 +353,10 @@ class PidcFusedTick:
         pose_q = -1 if self._pose_is_object else provider._pose_q
         if pose_q < 0 and not self._pose_is_object:
             return "staged: the pose body's pose is not the forest's"
+        selection = np.zeros_like(self._pose_J)
+        selection[np.arange(6), self._pose_sel] = 1.0
+        if not np.array_equal(self._pose_J, selection):  # the kernel uses J Q = Q[sel]
+            return "staged: the pose task's Jacobian is not the selection of its velocities"
         B = self.num_contacts
         normals = self._unit_normals if self._unit_normals is not None else np.zeros((B, 3))
         params, posture_q, vi, qi = self._secondary_args

@@ -40,8 +40,9 @@ def point_rows_kernel(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, cent
     b = index.size
     p_WC = np.zeros((b, 3))
     F_c = np.zeros(3 * b)
-    if not np.isfinite(f).all():
-        return 2, p_WC, F_c
+    for value in f:  # (a loop: no temporary array)
+        if not math.isfinite(value):
+            return 2, p_WC, F_c
     for k in range(b):
         if f[index[k]] < 0.0:
             return 2, p_WC, F_c
@@ -161,7 +162,13 @@ def pose_motion_kernel(
     vi, qi). ``finite`` is False when a reference is not finite (the caller then raises for
     the port).
     """
-    finite = np.isfinite(p_ref).all() and np.isfinite(v_ref).all() and np.isfinite(a_ref).all()
+    finite = True  # (loops: no temporary arrays)
+    for value in p_ref:
+        finite = finite and math.isfinite(value)
+    for value in v_ref:
+        finite = finite and math.isfinite(value)
+    for value in a_ref:
+        finite = finite and math.isfinite(value)
     R_err = np.zeros((3, 3))  # R_ref Rᵀ
     for i in range(3):
         for j in range(3):
