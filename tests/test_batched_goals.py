@@ -82,6 +82,8 @@ def test_batched_goals_equal_single_goal_simulations(planar3, step):
     on some and runs to 4 s on others, so each stop rule and the not-at-rest case are met.
     """
     config = _config(planar3, step)
+    if step != 0.002:  # 2 s runs at the fine step: the suite's time (the end is "ran out")
+        config["duration"] = 2.0
     picks = (0, 3, 9, 14, 22, 31) if step == 0.002 else (3, 14, 31)
     goals = [planar3.train_goals[k] for k in picks]
     lams = [planar3.lam_init, THESIS_BEST]
@@ -94,8 +96,8 @@ def test_batched_goals_equal_single_goal_simulations(planar3, step):
             single = simulate_goal(config, lam, goal)
             for key in KEYS:
                 assert batch[r][k][key] == single[key], (r, k, key)
-            seen.add("failed" if single["failed"] else "rest" if single["at_rest"] else "4 s")
-    assert seen == ({"failed", "rest", "4 s"} if step == 0.002 else {"rest", "4 s"})
+            seen.add("failed" if single["failed"] else "rest" if single["at_rest"] else "end")
+    assert seen == ({"failed", "rest", "end"} if step == 0.002 else {"rest", "end"})
 
 
 def test_batched_stop_rules_equal_stop_rules_on_scripted_states():

@@ -8,7 +8,7 @@ scored with the ch. 3 cost terms (eq. Ψ.2) on goal sets of conflicting target p
 name                   experiment
 =====================  =========================================================================
 ``planar4_psi``        8 training / 8 test goals, 10 episodes × 2 trials (6 roll-outs each)
-``planar4_psi_short``  1 s runs, 2 / 2 goals, 2 episodes, 1 trial (the default test suite)
+``planar4_psi_short``  0.5 s runs, 2 / 2 goals, 2 episodes, 1 trial (the default test suite)
 =====================  =========================================================================
 
 Goals (:func:`psi_goals`): task A's target (the tip) at radius r_A and angle θ from the
@@ -114,9 +114,9 @@ def planar4_psi() -> Experiment:
 
 
 def planar4_psi_short() -> Experiment:
-    """``planar4_psi_short``: 1 s runs, 2 / 2 goals, 2 episodes, 1 trial."""
+    """``planar4_psi_short``: 0.5 s runs, 2 / 2 goals, 2 episodes, 1 trial."""
     return make_psi_experiment(
-        name="planar4_psi_short", episodes=2, trials=1, overrides=("duration=1.0",), short=True
+        name="planar4_psi_short", episodes=2, trials=1, overrides=("duration=0.5",), short=True
     )
 
 
