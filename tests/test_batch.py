@@ -405,7 +405,7 @@ def test_ctrl_c_keeps_the_finished_cases_and_resume_finishes(tmp_path):
         "name: three\ncases:\n"
         + "".join(
             f"- {{id: c{k}, scenario: lwr_joint_motion, duration: {d}}}\n"
-            for k, d in enumerate((0.2, 40.0, 0.2))
+            for k, d in enumerate((0.2, 15.0, 0.2))
         )
     )
     out = tmp_path / "out"
@@ -421,7 +421,7 @@ def test_ctrl_c_keeps_the_finished_cases_and_resume_finishes(tmp_path):
         if journal.exists() and len(journal.read_text().splitlines()) >= 1:
             break
         time.sleep(0.05)
-    time.sleep(0.5)  # now inside the 40 s case (≈ 3–4 s of wall time at the demo's ≥ 10×)
+    time.sleep(0.5)  # now inside the 15 s case (≥ 1 s of wall time at the demo's 10–15×)
     child.send_signal(signal.SIGINT)
     _, err = child.communicate(timeout=120)
     assert child.returncode == 130, err

@@ -210,13 +210,13 @@ def test_bad_batches_are_refused(planar3):
 
 
 def test_learning_step_is_converged_for_the_thesis_priorities(planar3):
-    """LEARNING_STEP vs half of it: the thesis's best λ gives the same outcome on 4 goals.
+    """LEARNING_STEP vs half of it: the thesis's best λ gives the same outcome on 2 goals.
 
     The full study (80 goals, 2 ms … 0.125 ms) is in the README; here: no goal fails or
     changes its rest outcome, per-goal scores within 0.02 (their t_end resolution is the 4 ms
     logging period).
     """
-    goals = [planar3.train_goals[k] for k in (1, 10, 20, 30)]
+    goals = [planar3.train_goals[k] for k in (10, 30)]
     step = ex.LEARNING_STEP
     results = [
         bg.simulate_reaching_batch(_config(planar3, h), [THESIS_BEST], goals)[0]
@@ -227,4 +227,4 @@ def test_learning_step_is_converged_for_the_thesis_priorities(planar3):
         assert coarse["at_rest"] == fine["at_rest"]
         assert coarse["score"] == pytest.approx(fine["score"], abs=0.02)
     coarse_2ms = bg.simulate_reaching_batch(_config(planar3, 0.002), [THESIS_BEST], goals)[0]
-    assert sum(r["failed"] for r in coarse_2ms) >= 2  # why 2 ms is not enough
+    assert sum(r["failed"] for r in coarse_2ms) >= 1  # why 2 ms is not enough

@@ -114,9 +114,14 @@ def planar4_psi() -> Experiment:
 
 
 def planar4_psi_short() -> Experiment:
-    """``planar4_psi_short``: 0.5 s runs, 2 / 2 goals, 2 episodes, 1 trial."""
+    """``planar4_psi_short``: 0.5 s runs, 2 / 2 goals, 2 episodes of 4 roll-outs, 1 trial."""
     return make_psi_experiment(
-        name="planar4_psi_short", episodes=2, trials=1, overrides=("duration=0.5",), short=True
+        name="planar4_psi_short",
+        episodes=2,
+        trials=1,
+        popsize=4,
+        overrides=("duration=0.5",),
+        short=True,
     )
 
 
