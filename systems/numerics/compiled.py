@@ -192,15 +192,7 @@ def solve_lower(L, b):
 def solve_lower_columns(L, B):
     """L⁻¹B (L lower triangular, B a matrix)."""
     X = B.copy()
-    n, k = B.shape
-    for i in range(n):
-        for c in range(i):
-            f = L[i, c]
-            for j in range(k):
-                X[i, j] -= f * X[c, j]
-        f = 1.0 / L[i, i]
-        for j in range(k):
-            X[i, j] *= f
+    solve_lower_columns_into(L, X)
     return X
 
 
@@ -208,11 +200,7 @@ def solve_lower_columns(L, B):
 def solve_lower_t(L, b):
     """L⁻ᵀb (L lower triangular; = R⁻¹b for the upper triangular R = Lᵀ)."""
     x = b.copy()
-    n = L.shape[0]
-    for i in range(n - 1, -1, -1):
-        for c in range(i + 1, n):
-            x[i] -= L[c, i] * x[c]
-        x[i] /= L[i, i]
+    solve_lower_t_into(L, x)
     return x
 
 
