@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
 
@@ -281,3 +282,45 @@ def test_closed_loop_anymal_stands_under_torso_over_posture():
     quaternion = data[:4] * np.sign(data[:1])
     angle = 2.0 * np.arccos(np.clip(quaternion.T @ built.quaternion0, -1.0, 1.0))
     assert angle.max() < 1e-2  # [rad]
+
+
+def test_autodiff_torque_equals_float_and_its_gradient_central_differences(anymal, rng):
+    """AutoDiffXd: u = the float u (1e-10 rel), ∂u/∂x = central differences of it (1e-6 rel).
+
+    Three stance feet, torso (impedance) ▷ LF swing foot ▷ posture with a soft Ψ, so every
+    scalar-generic path runs (Alg. 1 on object arrays, eq. 5.7 by PidcProjection, (SC.1)); a
+    seeded state off the standing pose. Measured: 5e-14 on |u| ≈ 36 N·m, 1e-7 on |∂u/∂x| ≈ 240
+    (step 1e-6 [rad, m, rad/s, m/s]).
+    """
+    stance = ("RF", "LH", "RH")
+    levels = [
+        torso_pose_level(AnymalScenario().controller),
+        TaskSpec("swing", frame="LF_FOOT", axes="xyz", kp=150.0, kd=25.0),
+        leg_posture_spec(anymal),
+    ]
+    Psi = np.array([[0.0, 0.5, 0.0], [0.5, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    shaped = ShapedPidcController(anymal, levels, _contacts(stance), Psi)
+    autodiff = shaped.ToAutoDiffXd()
+    assert autodiff.get_name() == shaped.get_name()
+    x = _standing_state(anymal, rng, stance)
+    refs = _torso_refs(anymal, x, rng)
+
+    def torque(controller, state):
+        context = controller.CreateDefaultContext()
+        controller.get_state_input_port().FixValue(context, state)
+        controller.get_contact_force_desired_input_port().FixValue(context, FORCES[:3])
+        p, pd, pdd, quaternion = refs
+        for kind, value in (("position", p), ("velocity", pd), ("acceleration", pdd)):
+            controller.get_reference_input_port("torso_position", kind).FixValue(context, value)
+        controller.get_reference_input_port("torso_orientation").FixValue(context, quaternion)
+        return controller.get_torque_output_port().Eval(context)
+
+    u = torque(autodiff, InitializeAutoDiff(x).reshape(-1))
+    expected = torque(shaped, x)
+    _close(ExtractValue(u).reshape(-1), expected, 1e-10)
+    step = 1e-6
+    columns = [
+        (torque(shaped, x + step * e) - torque(shaped, x - step * e)) / (2.0 * step)
+        for e in np.eye(x.size)
+    ]
+    _close(ExtractGradient(u), np.column_stack(columns), 1e-6)

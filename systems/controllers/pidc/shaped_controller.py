@@ -36,8 +36,14 @@ assembled:
   J_c (and F_c,des) for the tick: N_c then changes discontinuously (sec. 5.3.2); fading a contact
   into a task through the priority schedule is issue 16 item 2, not done here.
 
-Float only: the system is a ``LeafSystem`` of float, not a ``TemplateSystem`` (the kernel's
-LAPACK path); AutoDiffXd and ``Linearize`` are not supported yet. Bad input raises primo's
+Scalar types: a ``TemplateSystem`` of float and AutoDiffXd (``Linearize`` of the closed loop,
+:mod:`primo.diagrams.anymal.shaped_linearization`). The float system takes the float provider
+above and the kernel's LAPACK paths (unchanged, bit for bit); AutoDiffXd takes pydrake's calls
+on the converted plant (:class:`~primo.systems.controllers.pidc.model_terms.DrakeModelTerms`,
+the feet's rows from :class:`~primo.systems.dynamics.model_terms.ModelTerms`) and the kernel's
+scalar-generic paths (Alg. 1 literally, eq. 5.7 by
+:class:`~primo.systems.controllers.pidc.pidc_projection.PidcProjection`; every rank and sort
+decision on the float values, so both scalars take the same branch). Bad input raises primo's
 errors: a NaN/inf on any input (:class:`~primo.systems.core.errors.NonFiniteInputError`), Ψ
 outside [0, 1] (:class:`~primo.systems.controllers.dynghc.priority_projector.PriorityMatrixError`),
 negative force magnitudes or a configured contact set with no active contact, M singular on the
@@ -52,7 +58,8 @@ from dataclasses import replace
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo.systems.controllers.dynghc.priority_projector import (
     PriorityMatrixError,
@@ -70,7 +77,7 @@ from primo.systems.controllers.pidc.config import Contact
 from primo.systems.controllers.pidc.contact import ContactError
 from primo.systems.controllers.pidc.contact_forces import pushing_contact_forces
 from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
-from primo.systems.controllers.pidc.model_terms import FloatDrakeModelTerms
+from primo.systems.controllers.pidc.model_terms import DrakeModelTerms, FloatDrakeModelTerms
 from primo.systems.controllers.pidc.pidc_projection import actuated_mask
 from primo.systems.controllers.pidc.shaped_pidc import (
     ShapedPidcTick,
@@ -78,8 +85,9 @@ from primo.systems.controllers.pidc.shaped_pidc import (
     TaskAcceleration,
 )
 from primo.systems.core.errors import ConfigError, PortSizeError, UnknownNameError
+from primo.systems.core.scalar import values_of
 
-__all__ = ["ShapedPidcController", "task_levels"]
+__all__ = ["ShapedPidcController", "ShapedPidcController_", "task_levels"]
 
 
 def task_levels(tasks) -> list[tuple[TaskSpec, ...]]:
@@ -108,70 +116,22 @@ def task_levels(tasks) -> list[tuple[TaskSpec, ...]]:
     return levels
 
 
-class ShapedPidcController(LeafSystem, TorqueControllerMixin):
-    """τ of a Ψ-shaped task hierarchy inside PIDC's constrained, actuated space (float).
+def _values(array) -> np.ndarray:
+    """The float values of a port's float or AutoDiffXd vector (for the decisions on it)."""
+    return array if array.dtype != object else values_of(array)
 
-    Per tick, with the model terms at the state (module docstring):
 
-        τ_i  = J_iᵀ Λ_{c,i} (ẍ_cmd,i − J̇_i q̇ − J_i q̈_b)               (SP.4, eq. 2.51; (SC.1))
-        τ_u  = h + Σ_i N'_{c,i} τ_i                                     (SP.8–SP.9, eqs. 4.26, 4.28)
-        τ_c  = J_cᵀ F_c,des + h + M q̈(τ_u)                              (SP.12, eq. 2.48)
-        τ    = (N_c S)⁺ N_c τ_u + [I − ((I − S)(I − N_c))⁺](I − N_c) τ_c   (SP.13, eq. 5.7)
+class _ShapedPidcMixin:
+    """The tick of :data:`ShapedPidcController` for every scalar type (its docstring)."""
 
-    with N_c = I − J_c⁺J_c (eqs. 2.42–2.43), W_c = M_c⁻¹N_c (SP.1, eq. 2.47), the shaped
-    projectors N'_{c,i} of Alg. 1 on the completion W̃_c (SP.5) and the projected Jacobians J_iN_c
-    (SP.6); S = the actuated joints (eq. 5.15). Output u = Bᵀτ.
 
-    .. pydrake_system::
-
-        name: ShapedPidcController
-        input_ports:
-        - state
-        - priorities
-        - <task>.position_desired
-        - <task>.velocity_desired
-        - <task>.acceleration_desired
-        - contact_force_desired
-        - contact_active (optional)
-        output_ports:
-        - torque
-
-    - ``priorities`` (K·K): Ψ row-major (row i = level i); unconnected: the default Ψ.
-    - ``<task>.*_desired``: per TaskSpec (orientation: a quaternion (w, x, y, z) and ω, α);
-      unconnected: the spec's ``target``, at rest.
-    - ``contact_force_desired`` (B) [N]: magnitudes f_k ≥ 0 along −n_k; unconnected: zero.
-    - ``contact_active`` (B): > 0.5 active; unconnected: all configured contacts active.
-
-    Args:
-        model: the controller's own :class:`primo.models.registry.RobotModel` (its task-frame
-            names, as PIDC) or a finalized float MultibodyPlant (its frame names); floating
-            base allowed.
-        tasks: the K levels (a TaskSpec or a tuple of TaskSpecs each; the order of Ψ).
-        contacts: the point contacts (:class:`~primo.systems.controllers.pidc.config.Contact`
-            of kind ``"point"`` with an outward normal; may be empty).
-        priorities: the default Ψ (K × K or K² entries in [0, 1]; None: zeros).
-        eps: Alg. 2's ε.
-
-    Raises:
-        ConfigError: bad task levels, a contact that is not a point with a normal.
-        UnknownNameError: an unknown task or contact frame.
-        PortSizeError, PriorityMatrixError: a bad default Ψ.
-    """
-
-    def __init__(
-        self,
-        model,
-        tasks: Sequence,
-        contacts: Sequence[Contact] = (),
-        priorities=None,
-        *,
-        eps: float = DEFAULT_EPS,
-    ):
-        LeafSystem.__init__(self)
+    def _init_shaped(self, T, model, tasks, contacts, priorities, eps: float) -> None:
+        """The construction shared by every scalar type (ports, tasks, contacts, provider)."""
         self.set_name("shaped_pidc")
         plant = model if isinstance(model, MultibodyPlant) else model.plant
         self._model = None if isinstance(model, MultibodyPlant) else model
-        self._init_controller(float, plant)
+        self._model_arg, self._tasks_arg = model, tasks
+        self._init_controller(T, plant)
         self._levels = [
             tuple(
                 replace(spec, frame=self._frame(spec.frame).name()) if spec.frame else spec
@@ -215,14 +175,26 @@ class ShapedPidcController(LeafSystem, TorqueControllerMixin):
         self.num_contacts = B = len(self._contacts)
         self._normals = np.array(normals, dtype=float).reshape(B, 3)
         pushing_contact_forces(self._normals, np.zeros(B))  # raises ContactError: zero normal
-        self._provider = FloatDrakeModelTerms(
-            self._terms,
-            None,
-            list(zip(frames, offsets)),
-            False,
-            "drake_float: pydrake's M, h and point-contact rows on the float plant (the task "
-            "terms evaluate on the same context; the kinematic-forest provider is not wired yet)",
-        )
+        self._points = list(zip(frames, offsets))
+        if T is float:
+            self._provider = FloatDrakeModelTerms(
+                self._terms,
+                None,
+                self._points,
+                False,
+                "drake_float: pydrake's M, h and point-contact rows on the float plant (the task "
+                "terms evaluate on the same context; the kinematic-forest provider is not wired "
+                "yet)",
+            )
+        else:
+            self._provider = DrakeModelTerms(
+                self._terms,
+                f"drake (generic stages): scalar {T.__name__} (the kernel's LAPACK paths are "
+                "float-only); the point-contact rows from ModelTerms",
+            )
+        # −n̂_k per contact: F_k = f_k (−n̂_k) of the generic tick (pushing_contact_forces with
+        # unit magnitudes, so the direction convention stays that function's)
+        self._unit_push = pushing_contact_forces(self._normals, np.ones(B))
         self._actuated = actuated_mask(plant)
         self._eps = float(eps)
         default = np.zeros((self.K, self.K)) if priorities is None else priorities
@@ -232,21 +204,26 @@ class ShapedPidcController(LeafSystem, TorqueControllerMixin):
         self._active = self.DeclareVectorInputPort("contact_active", B)
         self._kernel = ShapedPidcTorque(self.task_dims, self.nv, eps=self._eps)
         self._all_index = list(range(B))
+        self._contacts_arg, self._priorities_arg = contacts, priorities
 
     def _frame(self, name: str):
         """The plant frame of a task-frame name of the model (else of a plant frame name).
 
         A RobotModel's task frames can differ from the plant frames of the same name (ANYmal's
-        ``LF_FOOT`` is the sole point ``LF_FOOT_center``), as PIDC resolves them.
+        ``LF_FOOT`` is the sole point ``LF_FOOT_center``), as PIDC resolves them; resolved on the
+        float plant, returned in the controller's plant of scalar T.
         """
+        plant = self._plant_float
         if self._model is not None and name in self._model.frames:
-            return self._model.frame(name)
-        if self._plant.HasFrameNamed(name):
-            return self._plant.GetFrameByName(name)
-        if self._model is not None:
-            self._model.frame(name)  # raises UnknownNameError listing the task frames
-        names = [self._plant.get_frame(i).name() for i in range(self._plant.num_frames())]
-        raise UnknownNameError("frame", name, names)
+            frame = self._model.frame(name)
+        elif plant.HasFrameNamed(name):
+            frame = plant.GetFrameByName(name)
+        else:
+            if self._model is not None:
+                self._model.frame(name)  # raises UnknownNameError listing the task frames
+            names = [plant.get_frame(i).name() for i in range(plant.num_frames())]
+            raise UnknownNameError("frame", name, names)
+        return self._plant.get_frame(frame.index())  # the same frame of the plant of scalar T
 
     # -- accessors ----------------------------------------------------------------------------
     def model_terms_reason(self) -> str:
@@ -299,7 +276,11 @@ class ShapedPidcController(LeafSystem, TorqueControllerMixin):
     def _psi(self, context) -> np.ndarray:
         if not self._priorities.HasValue(context):
             return self._default_priorities
-        return self._check_priorities(self._eval(self._priorities, context), "priorities")
+        Psi = self._eval(self._priorities, context)
+        if Psi.dtype != object:
+            return self._check_priorities(Psi, "priorities")
+        self._check_priorities(values_of(Psi), "priorities")  # raises, naming the entry
+        return Psi.reshape(self.K, self.K)  # AutoDiffXd: Ψ keeps its derivatives
 
     def _contact_terms(self, context, tick_terms):
         """(J_c, J̇_c q̇, F_c,des) of the active contacts (rows of eq. 2.32, sign of eq. 2.9)."""
@@ -308,7 +289,7 @@ class ShapedPidcController(LeafSystem, TorqueControllerMixin):
             return np.zeros((0, self.nv)), np.zeros(0), np.zeros(0)
         active = np.ones(B, dtype=bool)
         if self._active.HasValue(context):
-            active = self._eval(self._active, context) > 0.5
+            active = _values(self._eval(self._active, context)) > 0.5
         if not active.any():
             raise ContactError(
                 f"system {self.get_name()!r}: no active contact (port 'contact_active'); the "
@@ -317,14 +298,20 @@ class ShapedPidcController(LeafSystem, TorqueControllerMixin):
         f = np.zeros(B)
         if self._force_desired.HasValue(context):
             f = self._eval(self._force_desired, context)
-        if np.any(f < 0):
+        if np.any(_values(f) < 0):
             raise ContactError(
                 f"system {self.get_name()!r}, port 'contact_force_desired': magnitudes must be "
-                f"≥ 0 [N], got {f.tolist()}"
+                f"≥ 0 [N], got {_values(f).tolist()}"
             )
         index = np.flatnonzero(active)
-        J_c, Jdot_c_v, _, _ = self._provider.point_rows(tick_terms, index, bool(active.all()))
-        F_des = pushing_contact_forces(self._normals[index], f[index]).reshape(-1)
+        if self._T is float:
+            J_c, Jdot_c_v, _, _ = self._provider.point_rows(tick_terms, index, bool(active.all()))
+            F_des = pushing_contact_forces(self._normals[index], f[index]).reshape(-1)
+            return J_c, Jdot_c_v, F_des
+        terms, points = tick_terms.terms, [self._points[k] for k in index]
+        J_c = np.concatenate([terms.jacobian_translational(F, o) for F, o in points])
+        Jdot_c_v = np.concatenate([terms.jdot_v_translational(F, o) for F, o in points])
+        F_des = (f[index][:, None] * self._unit_push[index]).reshape(-1)
         return J_c, Jdot_c_v, F_des
 
     def _references(self, context, k: int):
@@ -373,10 +360,97 @@ class ShapedPidcController(LeafSystem, TorqueControllerMixin):
             M, h, J_c, Jdot_c_v, F_des, levels, self._psi(context), self._actuated
         )
 
-    def CalcGeneralizedForces(self, context, terms) -> np.ndarray:
+    def CalcGeneralizedForces(self, context, terms):
         """τ (nv) of (SP.13) at ``context`` (``terms`` is set by :meth:`Evaluate` itself)."""
         return self.Evaluate(context).tau
 
     def _calc_torque(self, context, output) -> None:
         """Output ``torque`` u = Bᵀτ (never NaN: NonFiniteOutputError)."""
         self._set_finite_torque(output, self.Evaluate(context).tau[self._actuated_v])
+
+
+@TemplateSystem.define("ShapedPidcController_")
+def ShapedPidcController_(T):
+    """Template over the scalar type (float, AutoDiffXd); use :data:`ShapedPidcController`."""
+
+    class Impl(LeafSystem_[T], _ShapedPidcMixin, TorqueControllerMixin):
+        """τ of a Ψ-shaped task hierarchy inside PIDC's constrained, actuated space.
+
+        Per tick, with the model terms at the state (module docstring):
+
+            τ_i = J_iᵀ Λ_{c,i} (ẍ_cmd,i − J̇_i q̇ − J_i q̈_b)           (SP.4, eq. 2.51; (SC.1))
+            τ_u = h + Σ_i N'_{c,i} τ_i                                 (SP.8–SP.9, eqs. 4.26, 4.28)
+            τ_c = J_cᵀ F_c,des + h + M q̈(τ_u)                          (SP.12, eq. 2.48)
+            τ   = (N_c S)⁺ N_c τ_u + [I − ((I − S)(I − N_c))⁺](I − N_c) τ_c     (SP.13, eq. 5.7)
+
+        with N_c = I − J_c⁺J_c (eqs. 2.42–2.43), W_c = M_c⁻¹N_c (SP.1, eq. 2.47), the shaped
+        projectors N'_{c,i} of Alg. 1 on the completion W̃_c (SP.5) and the projected Jacobians
+        J_iN_c (SP.6); S = the actuated joints (eq. 5.15). Output u = Bᵀτ. Float and AutoDiffXd
+        (module docstring).
+
+        .. pydrake_system::
+
+            name: ShapedPidcController
+            input_ports:
+            - state
+            - priorities
+            - <task>.position_desired
+            - <task>.velocity_desired
+            - <task>.acceleration_desired
+            - contact_force_desired
+            - contact_active (optional)
+            output_ports:
+            - torque
+
+        - ``priorities`` (K·K): Ψ row-major (row i = level i); unconnected: the default Ψ.
+        - ``<task>.*_desired``: per TaskSpec (orientation: a quaternion (w, x, y, z) and ω, α);
+          unconnected: the spec's ``target``, at rest.
+        - ``contact_force_desired`` (B) [N]: magnitudes f_k ≥ 0 along −n_k; unconnected: zero.
+        - ``contact_active`` (B): > 0.5 active; unconnected: all configured contacts active.
+
+        Args:
+            model: the controller's own :class:`primo.models.registry.RobotModel` (its task-frame
+                names, as PIDC) or a finalized float MultibodyPlant (its frame names); floating
+                base allowed.
+            tasks: the K levels (a TaskSpec or a tuple of TaskSpecs each; the order of Ψ).
+            contacts: the point contacts (:class:`~primo.systems.controllers.pidc.config.Contact`
+                of kind ``"point"`` with an outward normal; may be empty).
+            priorities: the default Ψ (K × K or K² entries in [0, 1]; None: zeros).
+            eps: Alg. 2's ε.
+
+        Raises:
+            ConfigError: bad task levels, a contact that is not a point with a normal.
+            UnknownNameError: an unknown task or contact frame.
+            PortSizeError, PriorityMatrixError: a bad default Ψ.
+        """
+
+        def _construct(
+            self,
+            model,
+            tasks: Sequence,
+            contacts: Sequence[Contact] = (),
+            priorities=None,
+            *,
+            eps: float = DEFAULT_EPS,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            self._init_shaped(T, model, tasks, contacts, priorities, eps)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self,
+                other._model_arg,
+                other._tasks_arg,
+                other._contacts_arg,
+                other._default_priorities,
+                eps=other._eps,
+                converter=converter,
+            )
+            self.set_name(other.get_name())
+
+    return Impl
+
+
+ShapedPidcController = ShapedPidcController_[None]
+"""The float ShapedPidcController."""

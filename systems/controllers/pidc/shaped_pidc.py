@@ -3,7 +3,9 @@
 Thesis ch. 6, "Future Directions", item 2: fuse the projection shaping of ch. 4 (DynGHC,
 eqs. 4.25–4.31, Alg. 1/2) with the projector that resolves underactuation in ch. 5 (PIDC,
 eq. 5.7). This module is the numerical kernel of that fusion; it is a pure function of the
-model terms (no LeafSystem yet) built from the existing kernels: the contact nullspace and M_c
+model terms (its LeafSystem:
+:mod:`primo.systems.controllers.pidc.shaped_controller`; float and AutoDiffXd inputs) built from
+the existing kernels: the contact nullspace and M_c
 of :class:`primo.systems.controllers.pidc.contact_nullspace.ContactNullspace`, the shaped projectors
 of :class:`primo.systems.controllers.dynghc.fast_torque.DynGhcTorque`, the task inertia of
 :func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv` and the eq. 5.7
@@ -125,8 +127,8 @@ underactuated projection (eq. 5.7), and names their fusion as future work (ch. 6
 here: the SPD completion (SP.5) that lets Alg. 1/2 run on the singular W_c with the projected
 Jacobians (SP.6) and its invariance (SP.7); the motion torque (SP.9); the constrained coupling
 (SP.10) and the exact top task (SP.11); the statement (SP.14) of which contact wrench PIDC
-controls under underactuation. Not here: a LeafSystem, contact switching (the discontinuity
-of N_c, sec. 5.3.2) and learned Ψ (ch. 3).
+controls under underactuation. Not here: contact switching (the discontinuity of N_c, sec.
+5.3.2) and learned Ψ (ch. 3).
 """
 
 from __future__ import annotations
@@ -149,6 +151,11 @@ __all__ = [
     "TaskAcceleration",
     "shaped_pidc_torque",
 ]
+
+
+def _as_float(a) -> np.ndarray:
+    """``a`` as a float array (the float tick's LAPACK paths)."""
+    return np.asarray(a, dtype=float)
 
 
 class TaskAcceleration(NamedTuple):
@@ -193,7 +200,10 @@ class ShapedPidcTorque:
 
     Keeps one :class:`primo.systems.controllers.dynghc.fast_torque.DynGhcTorque` (its sort-order
     plans are cached), as a
-    controller would. Float inputs only (the LAPACK paths of the kernels it calls).
+    controller would. Float inputs take the LAPACK paths of the kernels it calls; any object
+    (AutoDiffXd) input their scalar-generic paths (the literal Alg. 1 and the eq. 5.7 projection
+    of :class:`primo.systems.controllers.pidc.pidc_projection.PidcProjection`, every rank and
+    sort decision taken on the float values), so ``Linearize`` can differentiate the tick.
 
     Args:
         task_dims: m_1 … m_K, the row counts of the K task Jacobians (order = Ψ's order).
@@ -238,17 +248,21 @@ class ShapedPidcTorque:
             ContactError: bad J_c, or M singular on the motion space.
             PriorityMatrixError: bad Ψ. ValueError: sizes that do not match the task dims.
         """
-        M, h = np.asarray(M, dtype=float), np.asarray(h, dtype=float)
+        tasks = [TaskAcceleration(*task) for task in tasks]
+        arrays = (M, h, J_c, Jdot_c_v, F_c_desired, Psi, *[a for task in tasks for a in task])
+        generic = "O" in [np.asarray(a).dtype.kind for a in arrays]  # ≈ 4 µs per tick
+        # float: LAPACK paths on float arrays; any object (AutoDiffXd) input: the generic paths
+        as_array = np.asarray if generic else _as_float
+        M, h = as_array(M), as_array(h)
         D = self.D
-        J_c = np.asarray(J_c, dtype=float).reshape(-1, D)
-        Jdot_c_v = np.asarray(Jdot_c_v, dtype=float).reshape(-1)
-        F_c_desired = np.asarray(F_c_desired, dtype=float).reshape(-1)
+        J_c = as_array(J_c).reshape(-1, D)
+        Jdot_c_v = as_array(Jdot_c_v).reshape(-1)
+        F_c_desired = as_array(F_c_desired).reshape(-1)
         if Jdot_c_v.shape != (J_c.shape[0],) or F_c_desired.shape != (J_c.shape[0],):
             raise ContactError(
                 f"ShapedPidcTorque: J_c has {J_c.shape[0]} rows but J̇_c q̇ has "
                 f"{Jdot_c_v.size} and F_c,des {F_c_desired.size} entries"
             )
-        tasks = [TaskAcceleration(*task) for task in tasks]
         if tuple(np.shape(task.J)[0] for task in tasks) != self.task_dims:
             raise ValueError(
                 f"ShapedPidcTorque: task dims {self.task_dims}, got "
@@ -265,12 +279,12 @@ class ShapedPidcTorque:
         else:
             qdd_b = np.zeros(D)
         projected = []
-        torques = np.empty((D, len(tasks)))
+        torques = np.empty((D, len(tasks)), dtype=object if generic else float)
         for i, task in enumerate(tasks):
-            J = np.asarray(task.J, dtype=float)
+            J = as_array(task.J)
             J_bar = J @ N_c  # (SP.6)
             Lambda = task_inertia_pinv(J_bar, W_tilde, eps=self.eps)  # (SP.4) via (SP.7)
-            rhs = np.asarray(task.xdd_cmd, float) - np.asarray(task.Jdot_v, float) - J @ qdd_b
+            rhs = as_array(task.xdd_cmd) - as_array(task.Jdot_v) - J @ qdd_b
             torques[:, i] = J.T @ (Lambda @ rhs)  # (SP.4)
             projected.append(J_bar)
         tau_u = h + self._shaped(Psi, np.vstack(projected), torques, W=W_tilde)  # (SP.8), (SP.9)
