@@ -11,6 +11,8 @@ PIP := PIP_DISABLE_PIP_VERSION_CHECK=1 $(PY) -m pip
 PYTHON312 ?= $(shell for p in python3.12 $(HOME)/.pyenv/versions/3.12*/bin/python3.12 /usr/local/bin/python3.12 /usr/bin/python3.12; do \
 	$$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && echo $$p && break; done)
 OUT ?= out/demo
+# pytest-xdist processes for `make test` (whole test files per process: module fixtures run once).
+TEST_WORKERS ?= 2
 
 # `make lock` resolves pyproject.toml's ranges (extras dev, dask) plus pip and the build backend
 # as the package index stood on LOCK_DATE (uv's --exclude-newer), so the same command gives the
@@ -37,7 +39,7 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 	@PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
 		$(PIP) install --quiet --no-deps --no-build-isolation -e .
 	@echo "primo: compiling the numba kernels (once; numba caches them next to the sources)"
-	@OPENBLAS_NUM_THREADS=1 $(PY) -m primo.diagrams.precompile
+	@OPENBLAS_NUM_THREADS=1 $(PY) -m primo.diagrams.precompile --workers $(TEST_WORKERS)
 	@touch $@
 
 demo: $(VENV)/.installed
@@ -48,7 +50,7 @@ test: $(VENV)/.installed
 	@# the layers (pyproject.toml, [tool.importlinter]): all output on a broken contract
 	@out=$$($(VENV)/bin/lint-imports --no-cache 2>&1) || { echo "$$out"; exit 1; }; \
 		echo "$$out" | grep -E "KEPT|Contracts:"
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: $(VENV)/.installed
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -m slow
