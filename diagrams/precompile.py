@@ -45,9 +45,8 @@ BATCHED = "batched"
 def _compile_one(name: str, duration: float) -> str:
     """Runs one short simulation of scenario ``name`` (or the batched roll-out)."""
     if name == BATCHED:
-        from primo.diagrams.soft_priority.batched_goals import (  # lazy: learning only
-            simulate_reaching_batch,
-        )
+        # lazy: only this worker needs the batched learning roll-out
+        from primo.diagrams.soft_priority.batched_goals import simulate_reaching_batch
 
         scenario = load_scenario("planar3_reaching", [f"duration={duration!r}"])
         goal = {"target": list(scenario.reaching.target), "initial_q": list(scenario.initial_q)}

@@ -50,7 +50,7 @@ SCENARIO_MODULES: dict[str, tuple[str, ...]] = {
     "primo.diagrams.soft_priority.entries": (
         "planar3_reaching", "coman_force", "coman_tracking", "coman_switching",
     ),
-    "primo.diagrams.anymal.entries": ("anymal_circle", "anymal_ramp"),
+    "primo.diagrams.anymal.entries": ("anymal_circle", "anymal_ramp", "anymal_foot_lift"),
     "primo.diagrams.contact.entries": (
         "lwr_wiping", "hand_box_circle", "hand_cylinder_mass_change", "hand_gravity_assist",
     ),

@@ -5,6 +5,7 @@ description: every registered scenario at full length (golden-metric regression)
 cases:
 - {id: anymal_circle, scenario: anymal_circle, overrides: [logger.rerun=false]}
 - {id: anymal_ramp, scenario: anymal_ramp, overrides: [logger.rerun=false]}
+- {id: anymal_foot_lift, scenario: anymal_foot_lift, overrides: [logger.rerun=false]}
 - {id: coman_force, scenario: coman_force, overrides: [logger.rerun=false]}
 - {id: coman_switching, scenario: coman_switching, overrides: [logger.rerun=false]}
 - {id: coman_tracking, scenario: coman_tracking, overrides: [logger.rerun=false]}

@@ -12,6 +12,14 @@ cases:
 - {id: lwr_priority_swap_ghc, scenario: lwr_priority_swap, duration: 1.0,
    overrides: ['weightings=[ghc]']}
 - {id: planar4_ghc, scenario: planar4_ghc, duration: 1.0}
+- {id: anymal_foot_lift_faded, scenario: anymal_foot_lift, duration: 0.9,
+   overrides: [com_shift_fraction=0.4, schedule.shift_start=0.05, schedule.release=0.55,
+               schedule.swing_duration=0.3, schedule.swap_duration=0.075, schedule.load_duration=0.1,
+               schedule.return_duration=0.6, schedule.apex=0.04, schedule.mode=faded, logger.rerun=false]}
+- {id: anymal_foot_lift_hard, scenario: anymal_foot_lift, duration: 0.9,
+   overrides: [com_shift_fraction=0.4, schedule.shift_start=0.05, schedule.release=0.55,
+               schedule.swing_duration=0.3, schedule.swap_duration=0.075, schedule.load_duration=0.1,
+               schedule.return_duration=0.6, schedule.apex=0.04, schedule.mode=hard, logger.rerun=false]}
 - {id: anymal_ramp, scenario: anymal_ramp, duration: 1.0}
 - {id: anymal_circle, scenario: anymal_circle, duration: 1.0}
 - {id: lwr_toppra_motion, scenario: lwr_toppra_motion, duration: 1.0}

@@ -224,3 +224,160 @@ ANYMAL_METRIC_SPECS = (
     MetricSpec("spring_damper_mass", "kg", "both", "mass of the fitted m ẍ + D ẋ + K x = 0"),
     MetricSpec("spring_damper_fit_error", "1", "higher", "relative rms of that fit"),
 )
+
+
+def _foot_positions(built, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sole centres (4 × 3 × samples) and the swing task's point P (3 × samples), world [m].
+
+    From the logged plant states through the simulated plant's frames.
+    """
+    plant = built.plant
+    context = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    feet = np.empty((len(built.foot_frames), 3, x.shape[1]))
+    point = np.empty((3, x.shape[1]))
+    swing_frame = built.foot_frames[built.schedule.foot_index]
+    for k in range(x.shape[1]):
+        plant.SetPositions(context, x[:nq, k])
+        for i, frame in enumerate(built.foot_frames):
+            feet[i, :, k] = frame.CalcPoseInWorld(context).translation()
+        point[:, k] = swing_frame.CalcPoseInWorld(context) @ built.swing_point
+    return feet, point
+
+
+def foot_lift_metrics(built, scenario, root_context) -> Metrics:
+    """Torso, swing-foot, torque-transition and stance metrics of ``anymal_foot_lift``.
+
+    Everything is read off the simulated plant (its logged state through the foot and base
+    frames, its contact results through the FootContactMonitor) and the applied torque; t₁ is
+    the release, t_td the touchdown, the swing is [t₁, t_td), its central half
+    [t₁ + T/4, t_td − T/4]:
+
+    - ``torso_position_error_max`` / ``_rms`` [m]: ‖p_T,des − p_T‖ during the swing;
+      ``torso_orientation_error_max`` / ``_rms`` [rad]: the angle of the torso's rotation from
+      its standing orientation (the reference) during the swing;
+    - ``swing_foot_error_max`` / ``_rms`` [m]: ‖p_F,des − p_F‖ of the swing foot during the
+      swing (P: the task's point, ``swing_point_offset`` up the foot from the sole centre);
+      ``swing_foot_min_height`` [m]: the sole centre's lowest height above its start in the central
+      half (the reference is ≥ 0.42 apex there), ``swing_foot_peak_height`` [m];
+      ``swing_foot_left_ground``: zero measured normal force on it in the central half and a
+      positive min height; ``touchdown_impact_force`` [N]: its largest normal force from the
+      last quarter of the swing (it lands before t_td, ``schedule.touchdown_depth``) to
+      ``metrics.transition_window`` after t_td; ``swing_foot_return_offset`` [m]: its final
+      horizontal distance from its start;
+    - ``torque_jump_release`` / ``_touchdown`` [N·m]: max_j |τ_j(t_k) − τ_j(t_{k−1})| at the
+      first logged sample t_k ≥ t₁ (t_td): the jump of τ at the switch (one log period,
+      ``logger.signal_period``; = one control tick when it equals ``time_step``);
+      ``torque_rate_peak_release`` / ``_touchdown`` [N·m/s]: max_k max_j |Δτ_j/Δt| over
+      [t − w, t + w], w = ``metrics.transition_window``; ``torque_rate_peak_swing`` over the
+      central half (the rate without a transition);
+    - ``stance_contact_displacement_max`` [m]: the largest horizontal displacement of a stance
+      foot's sole centre (above its contact point) from its start over the run: rolling of
+      the foot sphere as the legs turn plus sliding; ``stance_slip_max`` [m]: the largest
+      sliding distance ∫ v_slip dt of a stance foot (the contact's tangential speed from the
+      plant's contact results, rolling excluded, as ``anymal_circle``); ``feet_slipped``: it
+      exceeds ``metrics.slip_tolerance``; ``stance_normal_force_max`` / ``_min`` [N]: the stance
+      feet's measured normal forces during the swing (min > 0: they kept contact); ``fell``: the
+      torso dropped more than ``metrics.fall_height``.
+    """
+    m, s = scenario.metrics, scenario.schedule
+    t, x = log_arrays(built, "state", root_context)
+    t_tau, tau = log_arrays(built, "torque", root_context)
+    _, p_des = log_arrays(built, "torso_position_desired", root_context)
+    _, p_F_des = log_arrays(built, "swing_position_desired", root_context)
+    t_f, f_n = log_arrays(built, "normal_forces", root_context)
+    n = min(t.size, p_des.shape[1], p_F_des.shape[1], t_f.size)
+    t, x, p_des, p_F_des, f_n = t[:n], x[:, :n], p_des[:, :n], p_F_des[:, :n], f_n[:, :n]
+    foot = built.schedule.foot_index
+    stance = [k for k in range(len(LEGS)) if k != foot]
+    t1, t_td, T = s.release, s.touchdown, s.swing_duration
+    snap = 1e-9  # [s] the switches' rounding guard (contact_schedule.TIME_SNAP)
+    swing = (t >= t1 - snap) & (t < t_td - snap)
+    central = (t >= t1 + 0.25 * T) & (t <= t_td - 0.25 * T)
+    metrics = Metrics(duration=float(t[-1]) if t.size else 0.0)
+    p = x[4:7]  # base position [m]
+    quaternion = x[:4] * np.where(x[:1] < 0, -1.0, 1.0)
+    angle = 2.0 * np.arccos(np.clip(np.abs(built.quaternion0 @ quaternion), 0.0, 1.0))  # [rad]
+    torso_error = np.linalg.norm(p_des - p, axis=0)
+    p_F, p_P = _foot_positions(built, x)  # [m]
+    foot_error = np.linalg.norm(p_F_des - p_P, axis=0)
+    height = p_F[foot, 2] - built.geometry.p_feet_W[foot, 2]
+    needs = f"samples in the swing [{t1:g}, {t_td:g}) s"
+    metrics.window("torso_position_error_max", torso_error[swing], np.max, needs)
+    metrics.window("torso_position_error_rms", torso_error[swing], rms, needs)
+    metrics.window("torso_orientation_error_max", angle[swing], np.max, needs)
+    metrics.window("torso_orientation_error_rms", angle[swing], rms, needs)
+    metrics.window("swing_foot_error_max", foot_error[swing], np.max, needs)
+    metrics.window("swing_foot_error_rms", foot_error[swing], rms, needs)
+    metrics.window("swing_foot_peak_height", height[swing], np.max, needs)
+    needs_central = (
+        f"samples in the swing's central half [{t1 + 0.25 * T:g}, {t_td - 0.25 * T:g}] s"
+    )
+    metrics.window("swing_foot_min_height", height[central], np.min, needs_central)
+    if metrics["swing_foot_min_height"] is None:
+        metrics.mark_missing("swing_foot_left_ground", f"needs {needs_central}")
+    else:
+        metrics["swing_foot_left_ground"] = bool(
+            np.all(f_n[foot, central] <= 0.0) and metrics["swing_foot_min_height"] > 0.0
+        )
+    landing = (t >= t_td - 0.25 * T) & (t <= t_td + m.transition_window)
+    metrics.window(
+        "touchdown_impact_force", f_n[foot, landing], np.max, f"samples around t_td = {t_td:g} s"
+    )
+    if t[-1] >= t_td:
+        metrics["swing_foot_return_offset"] = float(
+            np.linalg.norm(p_F[foot, :2, -1] - built.geometry.p_feet_W[foot, :2])
+        )
+    else:
+        metrics.mark_missing("swing_foot_return_offset", f"needs samples after t_td = {t_td:g} s")
+    # Torque jumps and rates from the applied torque's samples.
+    dtau = np.abs(np.diff(tau, axis=1)).max(axis=0) if tau.shape[1] > 1 else np.zeros(0)  # [N·m]
+    rate = dtau / np.diff(t_tau) if dtau.size else dtau  # [N·m/s] at t_tau[1:]
+    for name, instant in (("release", t1), ("touchdown", t_td)):
+        k = int(np.searchsorted(t_tau, instant - snap))
+        if 1 <= k < t_tau.size:
+            metrics[f"torque_jump_{name}"] = float(dtau[k - 1])
+        else:
+            metrics.mark_missing(f"torque_jump_{name}", f"needs samples around {instant:g} s")
+        window = np.abs(t_tau[1:] - instant) <= m.transition_window
+        metrics.window(
+            f"torque_rate_peak_{name}", rate[window], np.max, f"samples around {instant:g} s"
+        )
+    tau_central = (t_tau[1:] >= t1 + 0.25 * T) & (t_tau[1:] <= t_td - 0.25 * T)
+    metrics.window("torque_rate_peak_swing", rate[tau_central], np.max, needs_central)
+    shift = np.linalg.norm(p_F[stance, :2] - p_F[stance, :2, :1], axis=1)  # (3, samples) [m]
+    metrics["stance_contact_displacement_max"] = float(shift.max()) if shift.size else None
+    t_s, speeds = log_arrays(built, "slip_speeds", root_context)
+    if t_s.size > 1:
+        slid = np.trapezoid(speeds[stance], t_s, axis=1)  # ∫ slip speed dt per stance foot [m]
+        metrics["stance_slip_max"] = float(slid.max())
+        metrics["feet_slipped"] = bool(slid.max() > m.slip_tolerance)
+    else:
+        metrics.mark_missing("stance_slip_max", "needs two samples")
+        metrics.mark_missing("feet_slipped", "needs two samples")
+    metrics.window("stance_normal_force_max", f_n[stance][:, swing].reshape(-1), np.max, needs)
+    metrics.window("stance_normal_force_min", f_n[stance][:, swing].reshape(-1), np.min, needs)
+    metrics["fell"] = bool(np.any(p[2] < built.p0[2] - m.fall_height))
+    return metrics
+
+
+#: How :func:`foot_lift_metrics` are compared (primo.diagrams.metric_spec).
+FOOT_LIFT_METRIC_SPECS = (
+    Exact("fell", "bool", "higher", "the torso dropped more than metrics.fall_height"),
+    Exact("feet_slipped", "bool", "higher", "a stance foot moved more than metrics.slip_tolerance"),
+    Exact("swing_foot_left_ground", "bool", "lower", "no force on the swing foot mid-swing"),
+    MetricSpec("duration", "s", "both", "simulated time"),
+    MetricSpec("torso_position_error_*", "m", "higher", "torso position error during the swing"),
+    MetricSpec("torso_orientation_error_*", "rad", "higher", "torso angle error in the swing"),
+    MetricSpec("swing_foot_error_*", "m", "higher", "swing-foot tracking error"),
+    MetricSpec("swing_foot_min_height", "m", "lower", "lowest mid-swing foot height"),
+    MetricSpec("swing_foot_peak_height", "m", "both", "highest swing-foot height"),
+    MetricSpec("swing_foot_return_offset", "m", "higher", "final horizontal foot offset"),
+    MetricSpec("touchdown_impact_force", "N", "higher", "swing foot's peak force at touchdown"),
+    MetricSpec("torque_jump_*", "N·m", "higher", "max |Δτ| over the switch's tick"),
+    MetricSpec("torque_rate_peak_*", "N·m/s", "higher", "peak |Δτ/Δt| around a transition"),
+    MetricSpec("stance_slip_max", "m", "higher", "largest stance-foot sliding distance"),
+    MetricSpec("stance_contact_displacement_max", "m", "higher", "stance sole-centre drift"),
+    MetricSpec("stance_normal_force_max", "N", "higher", "peak stance normal force in the swing"),
+    MetricSpec("stance_normal_force_min", "N", "lower", "least stance normal force in the swing"),
+)

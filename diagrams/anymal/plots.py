@@ -86,3 +86,59 @@ def plot_anymal(
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _foot_lift_panels(axes, built, scenario, root_context, label: str, style: dict) -> None:
+    """Draws one run's torques, forces, torso error and swing height on the four ``axes``."""
+    s = scenario.schedule
+    t, x = log_arrays(built, "state", root_context)
+    t_tau, tau = log_arrays(built, "torque", root_context)
+    _, p_des = log_arrays(built, "torso_position_desired", root_context)
+    t_f, f_n = log_arrays(built, "normal_forces", root_context)
+    _, f_des = log_arrays(built, "contact_force_desired", root_context)
+    n = min(t.size, p_des.shape[1])
+    error = np.linalg.norm(p_des[:, :n] - x[4:7, :n], axis=0)  # [m]
+    foot = built.schedule.foot_index
+    rate = np.abs(np.diff(tau, axis=1)).max(axis=0) / np.diff(t_tau)  # [N·m/s]
+    axes[0].plot(t_tau, tau.T, linewidth=0.6, **style)
+    axes[1].semilogy(t_tau[1:], np.maximum(rate, 1e-3), label=label, linewidth=0.8, **style)
+    axes[2].plot(t_f, f_n[foot], label=f"{label}: {LEGS[foot]} measured", linewidth=0.9, **style)
+    axes[2].plot(t_f, f_des[foot, : t_f.size], linestyle="--", linewidth=0.8, **style)
+    axes[3].plot(t[:n], 1e3 * error, label=label, linewidth=0.9, **style)
+    for ax in axes:
+        ax.axvspan(s.release, s.touchdown, color="orange", alpha=0.12)
+
+
+def plot_foot_lift(built, scenario, root_context, out_dir: Path, runs=()) -> list[Path]:
+    """Joint torques, peak torque rate, the lifting foot's normal force and the torso error.
+
+    ``runs``: more ``(label, built, scenario, root_context)`` drawn on the same axes (the
+    faded-vs-hard comparison); the swing [t₁, t_td) is shaded.
+    """
+    # Lazy: matplotlib loads only when figures are asked for (start-up speed).
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    colors = ("blue", "red", "green")
+    all_runs = [(scenario.schedule.mode, built, scenario, root_context), *runs]
+    for k, (label, run, run_scenario, context) in enumerate(all_runs):
+        _foot_lift_panels(axes, run, run_scenario, context, label, {"color": colors[k % 3]})
+    axes[0].set_ylabel("joint torques [N·m]")
+    axes[1].set_ylabel("max |Δτ/Δt| [N·m/s]")
+    axes[2].set_ylabel("normal force [N]\n(dashed: desired)")
+    axes[3].set_ylabel("torso error [mm]")
+    axes[3].set_xlabel("t [s]")
+    for ax in axes[1:]:
+        ax.legend(fontsize=8, loc="upper right")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    name = "anymal_foot_lift" + ("" if runs else f"_{scenario.schedule.mode}")
+    fig.suptitle(f"{name}: 4 → 3 → 4 contacts (swing shaded)")
+    fig.tight_layout()
+    path = Path(out_dir) / f"{name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]

@@ -1,4 +1,4 @@
-"""The typed schema of ``anymal_circle`` and ``anymal_ramp`` (thesis sec. 5.5), loaded from YAML.
+"""The typed schemas of ``anymal_circle``, ``anymal_ramp`` (sec. 5.5) and ``anymal_foot_lift``.
 
 Fault-study keys (their defaults change nothing):
 
@@ -29,6 +29,7 @@ from typing import ClassVar
 
 from primo.diagrams.joint_motion.schema import LoggerConfig
 from primo.diagrams.validation import DISCRETE_CONTACT_STEP
+from primo.systems.sources.contact_schedule import FootLiftSchedule
 
 
 @dataclass
@@ -105,5 +106,53 @@ class AnymalScenario:
     reference: TorsoReferenceConfig = field(default_factory=TorsoReferenceConfig)
     push: PushConfig = field(default_factory=PushConfig)
     metrics: AnymalMetricsConfig = field(default_factory=AnymalMetricsConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    seed: int = 0  # unused (deterministic scenario), kept for batch runs
+
+
+@dataclass
+class FootLiftControllerConfig:
+    """The Ψ-shaped PIDC of ``anymal_foot_lift``: levels [swing foot, torso pose, leg posture]."""
+
+    law: str = "impedance"  # torso pose law: "impedance" (eq. 5.17, K [N/m]) or "pd" ([1/s²])
+    # K and D of the torso pose [x, y, z, rx, ry, rz] (world axes), as anymal_circle:
+    kp: list[float] = field(default_factory=lambda: [1000.0, 1000.0, 1000.0, 300.0, 300.0, 300.0])
+    kd: list[float] = field(default_factory=lambda: [350.0, 350.0, 350.0, 40.0, 40.0, 40.0])
+    swing_kp: float = 400.0  # swing-foot position PD (eq. 2.13) [1/s²]
+    swing_kd: float = 40.0  # [1/s] (critical damping for swing_kp = 400)
+    posture_kp: float = 25.0  # leg posture PD toward the standing joint angles [1/s²]
+    posture_kd: float = 10.0  # [1/s]
+
+
+@dataclass
+class FootLiftMetricsConfig:
+    """Windows and thresholds of the foot-lift metrics."""
+
+    transition_window: float = 0.1  # torque-rate windows: [t − w, t + w] around t₁ and t_td [s]
+    slip_tolerance: float = 0.005  # a stance foot moving more than this horizontally slips [m]
+    fall_height: float = 0.1  # the torso dropping more than this below p0 counts as a fall [m]
+
+
+@dataclass
+class AnymalFootLiftScenario:
+    """Scenario schema of ``anymal_foot_lift`` (issue 16 item 2: 4 → 3 → 4 contacts)."""
+
+    FIELD_RULES: ClassVar[dict] = {"time_step": DISCRETE_CONTACT_STEP}
+
+    model: str = "anymal"  # flat ground only
+    duration: float = 3.0  # [s]
+    time_step: float = 2.5e-3  # plant time step (SAP) [s]; the controller runs once per step
+    mu: float = 0.8  # Coulomb friction of feet and ground (URDF Gazebo mu)
+    visuals: str = "primitive"  # simulated plant's visuals: "primitive" or "mesh"
+    controller: FootLiftControllerConfig = field(default_factory=FootLiftControllerConfig)
+    # The lift (primo.systems.sources.contact_schedule): mode faded | hard, foot, times, apex.
+    schedule: FootLiftSchedule = field(default_factory=FootLiftSchedule)
+    # The CoM target is c₀ + com_shift_fraction · (centroid of the stance triangle − c₀) [-], in
+    # (0, 1]; 1 puts the CoM on the centroid.
+    com_shift_fraction: float = 0.6
+    # The swing task's point P: this far along the lifting foot's z axis from its sole centre
+    # [m], > 0 (a task on the contact point itself is a zero level while the foot is a contact).
+    swing_point_offset: float = 0.05
+    metrics: FootLiftMetricsConfig = field(default_factory=FootLiftMetricsConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0  # unused (deterministic scenario), kept for batch runs

@@ -85,6 +85,22 @@ def leg_posture_spec(model, kp: float = 25.0, kd: float = 10.0) -> TaskSpec:
     return replace(spec, target=tuple(np.asarray(model.default_q)[q_indices]))
 
 
+def AddTorsoOrientationHold(builder, controller, quaternion0) -> ConstantVectorSource:
+    """Adds the constant reference ``quaternion0`` (w, x, y, z) of the ``torso_orientation`` task.
+
+    Connected to ``controller``'s ``torso_orientation.position_desired`` (its ω, α stay
+    unconnected: at rest); returns the source (named ``torso_orientation_reference``).
+    """
+    orientation = builder.AddSystem(ConstantVectorSource(np.asarray(quaternion0, dtype=float)))
+    orientation.set_name("torso_orientation_reference")
+    Connect(
+        builder,
+        orientation.get_output_port(),
+        controller.get_reference_input_port("torso_orientation"),
+    )
+    return orientation
+
+
 def MakeShapedAnymalDiagram(
     scenario: AnymalScenario | None = None,
     *,
@@ -133,13 +149,7 @@ def MakeShapedAnymalDiagram(
         for kind, port in ports.items():
             Connect(builder, port, controller.get_reference_input_port("torso_position", kind))
     if "torso_orientation" in names:
-        orientation = builder.AddSystem(ConstantVectorSource(quaternion0))
-        orientation.set_name("torso_orientation_reference")
-        Connect(
-            builder,
-            orientation.get_output_port(),
-            controller.get_reference_input_port("torso_orientation"),
-        )
+        AddTorsoOrientationHold(builder, controller, quaternion0)
     forces = builder.AddSystem(
         ConstantVectorSource(np.full(len(LEGS), scenario.controller.contact_force))
     )
