@@ -9,6 +9,61 @@ provenance:
   host: vm
   cpu: AMD EPYC
 cases:
+  # anymal_foot_lift_*: added from a run of 0e6c95f (the other cases keep the provenance above)
+  anymal_foot_lift_faded:
+    scenario: anymal_foot_lift
+    status: ok
+    metrics:
+      duration: 0.9
+      feet_slipped: 0.0
+      fell: 0.0
+      stance_contact_displacement_max: 0.004527741588418551
+      stance_normal_force_max: 139.52212069130314
+      stance_normal_force_min: 29.65071207979262
+      stance_slip_max: 3.910241666020938e-05
+      swing_foot_error_max: 0.003283977954854126
+      swing_foot_error_rms: 0.0013664120905155217
+      swing_foot_left_ground: 1.0
+      swing_foot_min_height: 0.014576224357478827
+      swing_foot_peak_height: 0.0414008062915439
+      swing_foot_return_offset: 0.018268022785496045
+      torque_jump_release: 2.6084053864338936
+      torque_jump_touchdown: 1.0288449437042706
+      torque_rate_peak_release: 1043.3621545735334
+      torque_rate_peak_swing: 66.14927702701159
+      torque_rate_peak_touchdown: 772.4324707059541
+      torso_orientation_error_max: 0.001419299787967471
+      torso_orientation_error_rms: 0.0007684264274751614
+      torso_position_error_max: 0.00028385446503752145
+      torso_position_error_rms: 0.0002477184172847378
+      touchdown_impact_force: 83.87956008832688
+  anymal_foot_lift_hard:
+    scenario: anymal_foot_lift
+    status: ok
+    metrics:
+      duration: 0.9
+      feet_slipped: 0.0
+      fell: 0.0
+      stance_contact_displacement_max: 0.004541603235891123
+      stance_normal_force_max: 138.79439339811822
+      stance_normal_force_min: 30.895411104763735
+      stance_slip_max: 3.948355310833942e-05
+      swing_foot_error_max: 0.005404787383424862
+      swing_foot_error_rms: 0.0015273348075884297
+      swing_foot_left_ground: 1.0
+      swing_foot_min_height: 0.012039707864988671
+      swing_foot_peak_height: 0.038714940389415406
+      swing_foot_return_offset: 0.003670222446668814
+      torque_jump_release: 11.331851555576566
+      torque_jump_touchdown: 11.085923989538044
+      torque_rate_peak_release: 4532.740622230522
+      torque_rate_peak_swing: 65.08862935138131
+      torque_rate_peak_touchdown: 4434.369595815312
+      torso_orientation_error_max: 0.0018552348321826337
+      torso_orientation_error_rms: 0.001014631445867129
+      torso_position_error_max: 0.0003101041248183352
+      torso_position_error_rms: 0.00027576841151159544
+      touchdown_impact_force: 117.56237922594042
   anymal_circle:
     scenario: anymal_circle
     status: ok
