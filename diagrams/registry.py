@@ -53,6 +53,7 @@ SCENARIO_MODULES: dict[str, tuple[str, ...]] = {
     "primo.diagrams.anymal.entries": ("anymal_circle", "anymal_ramp", "anymal_foot_lift"),
     "primo.diagrams.contact.entries": (
         "lwr_wiping", "hand_box_circle", "hand_cylinder_mass_change", "hand_gravity_assist",
+        "hand_regrasp",
     ),
     "primo.diagrams.toppra.entries": ("lwr_toppra_motion",),
 }  # fmt: skip

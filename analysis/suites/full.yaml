@@ -11,6 +11,7 @@ cases:
 - {id: coman_tracking, scenario: coman_tracking, overrides: [logger.rerun=false]}
 - {id: hand_box_circle, scenario: hand_box_circle, overrides: [logger.rerun=false]}
 - {id: hand_cylinder_mass_change, scenario: hand_cylinder_mass_change, overrides: [logger.rerun=false]}
+- {id: hand_regrasp, scenario: hand_regrasp, overrides: [logger.rerun=false]}
 - {id: hand_gravity_assist, scenario: hand_gravity_assist, overrides: [logger.rerun=false]}
 - {id: lwr11_extended_sot, scenario: lwr11_extended_sot, overrides: [logger.rerun=false]}
 - {id: lwr_joint_motion, scenario: lwr_joint_motion, overrides: [logger.rerun=false]}

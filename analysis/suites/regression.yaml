@@ -26,6 +26,7 @@ cases:
 - {id: lwr_wiping, scenario: lwr_wiping, duration: 1.0}
 - {id: lwr11_extended_sot, scenario: lwr11_extended_sot, duration: 1.0}
 - {id: coman_switching, scenario: coman_switching, duration: 0.5}
+- {id: hand_regrasp, scenario: hand_regrasp, duration: 3.0, overrides: [logger.rerun=false]}
 - {id: hand_gravity_assist, scenario: hand_gravity_assist, duration: 1.0}
 - {id: coman_force, scenario: coman_force, duration: 0.5}
 - {id: hand_box_circle, scenario: hand_box_circle, duration: 1.0}

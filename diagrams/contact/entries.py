@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 from primo.diagrams.contact.build import MakeContactDiagram
-from primo.diagrams.contact.metrics import CONTACT_METRIC_SPECS, contact_metrics
-from primo.diagrams.contact.plots import contact_plots
-from primo.diagrams.contact.schema import HandScenario, WipingScenario
+from primo.diagrams.contact.metrics import (
+    CONTACT_METRIC_SPECS,
+    REGRASP_METRIC_SPECS,
+    contact_metrics,
+    regrasp_metrics,
+)
+from primo.diagrams.contact.plots import contact_plots, regrasp_plots
+from primo.diagrams.contact.regrasp import MakeHandRegraspDiagram
+from primo.diagrams.contact.schema import HandRegraspScenario, HandScenario, WipingScenario
 from primo.diagrams.registry import ScenarioEntry
 
 _DESCRIPTIONS = {
@@ -27,3 +33,12 @@ SCENARIOS: dict[str, ScenarioEntry] = {
     )
     for name, description in _DESCRIPTIONS.items()
 }
+SCENARIOS["hand_regrasp"] = ScenarioEntry(
+    schema=HandRegraspScenario,
+    filename="hand_regrasp.yaml",
+    build=MakeHandRegraspDiagram,
+    metrics=regrasp_metrics,
+    plots=regrasp_plots,
+    description="hand: one finger releases, moves away and re-places; faded vs hard (issue 16)",
+    metric_specs=REGRASP_METRIC_SPECS,
+)

@@ -1,15 +1,22 @@
-"""The metrics of the ch. 5 experiments (wiping, hand) and how the batch compares them."""
+"""The metrics of the ch. 5 experiments (wiping, hand, the hand re-grasp) and their specs."""
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from primo.diagrams.contact.build import HandBuilt
 from primo.diagrams.contact.build_wiping import MakeWipingDiagram, WipingBuilt
 from primo.diagrams.contact.control import FINGERTIP_POINT
-from primo.diagrams.contact.schema import ContactScenario, HandScenario, WipingScenario
+from primo.diagrams.contact.regrasp import FINGERS, HandRegraspBuilt, MakeHandRegraspDiagram
+from primo.diagrams.contact.schema import (
+    ContactScenario,
+    HandRegraspScenario,
+    HandScenario,
+    WipingScenario,
+)
 from primo.diagrams.metric_spec import MetricSpec
 from primo.diagrams.signals import Metrics, log_arrays, rms
 from primo.diagrams.simulate import SimulateBuilt
@@ -232,6 +239,167 @@ def contact_metrics(built, scenario: ContactScenario, root_context) -> Metrics:
     if isinstance(scenario, WipingScenario):
         return wiping_metrics(built, scenario, root_context)
     return hand_metrics(built, scenario, root_context)
+
+
+def regrasp_forces(built: HandRegraspBuilt, root_context):
+    """Per sample: the plant's contact force on each fingertip and the contact geometry.
+
+    The force on fingertip i, F_i = (J_iᵀ)⁺ τ_contact,i (J_i the 6 × 7 spatial Jacobian of the
+    ``fingertip`` frame in arm i's joints; the fingertip is the only arm body in contact), its
+    normal part f_n = F·ν and tangential part ‖F − f_n ν‖, ν the object's outward horizontal
+    normal at the contact point (radial in the object frame: the cylinder's side, the box's
+    face centres), the contact points p_OC in the object frame and their normal velocity.
+
+    Returns:
+        (t [s] (K), f_n (4 × K) [N], f_t (4 × K) [N], p_OC (4 × K × 3) [m], ν·v_rel (4 × K)
+        [m/s], R_WO angle from the start (K) [rad]).
+    """
+    t, x = log_arrays(built, "state", root_context)
+    plant = built.plant
+    context = plant.CreateDefaultContext()
+    body = plant.GetBodyByName("object")
+    frames, columns, torques = [], [], []
+    for name in FINGERS:
+        instance = plant.GetModelInstanceByName(name)
+        frames.append(plant.GetFrameByName("fingertip", instance))
+        joints = [plant.get_joint(j) for j in plant.GetJointIndices(instance)]
+        columns.append([j.velocity_start() for j in joints if j.num_velocities() == 1])
+        torques.append(log_arrays(built, f"{name}.contact_torque", root_context)[1])
+    world = plant.world_frame()
+    point = np.asarray(FINGERTIP_POINT)
+    K = t.size
+    f_n, f_t, v_n = np.zeros((4, K)), np.zeros((4, K)), np.zeros((4, K))
+    p_OC, angle = np.zeros((4, K, 3)), np.zeros(K)
+    for k in range(K):
+        plant.SetPositionsAndVelocities(context, x[:, k])
+        X_WO = plant.EvalBodyPoseInWorld(context, body)
+        V_WO = plant.EvalBodySpatialVelocityInWorld(context, body)
+        angle[k] = X_WO.rotation().ToAngleAxis().angle()
+        for i, frame in enumerate(frames):
+            J = plant.CalcJacobianSpatialVelocity(
+                context, JacobianWrtVariable.kV, frame, point, world, world
+            )[:, columns[i]]
+            wrench = np.linalg.lstsq(J.T, torques[i][:, k], rcond=None)[0]  # [m; f] at C
+            p_WC = frame.CalcPoseInWorld(context).multiply(point)
+            p = X_WO.inverse().multiply(p_WC)
+            p_OC[i, k] = p
+            radial_O = p * np.array([1.0, 1.0, 0.0])
+            nu = X_WO.rotation().multiply(radial_O / np.linalg.norm(radial_O))
+            F = wrench[3:]
+            f_n[i, k] = F @ nu
+            f_t[i, k] = np.linalg.norm(F - f_n[i, k] * nu)
+            v_C = J @ x[plant.num_positions() :, k][columns[i]]  # [ω; v] of the tip point
+            v_O = V_WO.translational() + np.cross(V_WO.rotational(), p_WC - X_WO.translation())
+            v_n[i, k] = (v_C[3:] - v_O) @ nu
+    return t, f_n, f_t, p_OC, v_n, angle
+
+
+def regrasp_signals(built: HandRegraspBuilt, scenario: HandRegraspScenario, root_context):
+    """The numbers of one re-grasp run (:func:`regrasp_metrics`; missing windows: None)."""
+    g = scenario.regrasp
+    t1, t3, t4 = g.release, g.touch, g.touch + g.fade_in
+    t0 = g.fade_start  # both modes' release window starts here (the faded fade)
+    t, f_n, f_t, p_OC, v_n, angle = regrasp_forces(built, root_context)
+    _, true = log_arrays(built, "object_true", root_context)
+    _, u = log_arrays(built, "torque", root_context)
+    geometry = built.geometry
+    r, holders = geometry.finger, [i for i in range(4) if i != geometry.finger]
+    out = Metrics()
+    during = t >= g.fade_start - 1e-9
+    needs = f"samples after regrasp.fade_start = {g.fade_start:g} s"
+    position = np.linalg.norm(true[:3] - built.p0[:, None], axis=0)
+    out.window("object_position_error_max", position[during], np.max, needs)  # [m]
+    out.window("object_position_error_rms", position[during], rms, needs)  # [m]
+    out.window("object_orientation_error_max", angle[during], np.max, needs)  # [rad]
+    out.window("object_orientation_error_rms", angle[during], rms, needs)  # [rad]
+    rate = np.abs(np.diff(u, axis=1)).max(axis=0) / np.maximum(np.diff(t), 1e-12)  # [N·m/s]
+    t_rate = t[1:]
+    for key, a, b in (("release", t0 - 0.05, t1 + 0.1), ("touch", t3 - 0.1, t4 + 0.05)):
+        window = (t_rate >= a) & (t_rate <= b)
+        out.window(f"torque_rate_{key}_max", rate[window], np.max, f"samples in [{a:g}, {b:g}] s")
+    mu = scenario.contact_mu
+    ratio = f_t[holders] / (mu * np.maximum(f_n[holders], 1e-9))
+    out.window("holder_friction_ratio_max", ratio[:, during].ravel(), np.max, needs)  # [-]
+    out.window("holder_normal_force_min", f_n[holders][:, during].ravel(), np.min, needs)  # [N]
+    if during.any():  # displacement in the object frame since t₀ (the settled grasp) [m]
+        k0 = int(np.argmax(during))
+        slip = np.linalg.norm(p_OC[holders] - p_OC[holders, k0 : k0 + 1], axis=2)
+        out["holder_slip_max"] = float(slip[:, during].max())
+    else:
+        out.mark_missing("holder_slip_max", f"needs {needs}")
+    for i in range(4):
+        out.window(f"arm{i}_normal_force_max", f_n[i], np.max, "samples")  # [N]
+    before = (t < t1 - 1e-9) & (t >= t1 - 0.011)
+    out.window("release_normal_force", f_n[r, before], np.max, f"samples just before {t1:g} s")
+    released = (t >= t1 + 0.1) & (t < t3 - 0.1)
+    nu0 = p_OC[r, 0] * np.array([1.0, 1.0, 0.0]) / np.linalg.norm(p_OC[r, 0, :2])
+    away = (p_OC[r] - p_OC[r, :1]) @ nu0  # the fingertip's retreat along the normal [m]
+    out.window("finger_away_max", away[released], np.max, f"samples in ({t1:g}, {t3:g}) s")
+    # the touch: the first sample after the finger left with a plant normal force > 0.5 N
+    back = np.flatnonzero((t >= t1 + 0.1) & (f_n[r] > 0.5))
+    if back.size and t[back[0]] <= t3 + 0.1:
+        out["touch_time"] = float(t[back[0]])  # [s]
+        out["touch_normal_velocity"] = float(abs(v_n[r, max(back[0] - 1, 0)]))  # [m/s]
+    else:
+        for key in ("touch_time", "touch_normal_velocity"):
+            out.mark_missing(key, f"needs the released finger back on the object by {t3 + 0.1:g} s")
+    three = (t >= t1 + 0.2) & (t < t3)
+    for i in holders:  # [N] the plant's normal force of each holder in the three-finger hold
+        out.window(
+            f"arm{i}_three_finger_normal_force_mean",
+            f_n[i, three],
+            np.mean,
+            f"samples in [{t1 + 0.2:g}, {t3:g}) s",
+        )
+    return out
+
+
+def regrasp_metrics(built: HandRegraspBuilt, scenario: HandRegraspScenario, root_context):
+    """Both modes' re-grasp numbers (``compare_modes``: the other mode simulated too).
+
+    Keys ``<mode>_<name>`` of :func:`regrasp_signals`, the force sets' numbers, and
+    ``torque_rate_{release,touch}_ratio`` = faded / hard.
+    """
+    mode = built.mode
+    runs = {mode: regrasp_signals(built, scenario, root_context)}
+    if scenario.regrasp.compare_modes:
+        other = "hard" if mode == "faded" else "faded"
+        built_other = MakeHandRegraspDiagram(scenario, mode=other)
+        simulator, _ = SimulateBuilt(built_other, root_context.get_time())
+        runs[other] = regrasp_signals(built_other, scenario, simulator.get_context())
+        built.other_run = (built_other, simulator)
+    out = Metrics(mode=mode)
+    out["duration"] = float(root_context.get_time())
+    out["release_squeeze"] = float(built.geometry.F_release[built.geometry.finger])  # f₀ + f_ε
+    out["pair_tilt"] = float(built.geometry.theta)  # [rad]
+    for name, signals in runs.items():
+        for key, value in signals.items():
+            out[f"{name}_{key}"] = value
+        out.missing.update({f"{name}_{key}": why for key, why in signals.missing.items()})
+    for key in ("release", "touch"):
+        faded = out.get(f"faded_torque_rate_{key}_max")
+        hard = out.get(f"hard_torque_rate_{key}_max")
+        if faded is not None and hard:
+            out[f"torque_rate_{key}_ratio"] = faded / hard
+        else:
+            out.mark_missing(f"torque_rate_{key}_ratio", "needs both modes' torque rates")
+    return out
+
+
+#: The re-grasp's metrics (``<mode>_`` prefixes), compared as the batch does.
+REGRASP_METRIC_SPECS = (
+    MetricSpec("duration", "s", "both", "simulated time"),
+    MetricSpec("release_squeeze", "N", "both", "f₀ + f_ε: r's squeeze at the switches"),
+    MetricSpec("*_touch_time", "s", "both", "the released finger's plant contact is back"),
+    MetricSpec("pair_tilt", "rad", "both", "the pair's force tilt θ (RG.1)"),
+    MetricSpec("*_torque_rate_*_max", "N·m/s", "higher", "peak |Δτ/Δt| at release / touch"),
+    MetricSpec("torque_rate_*_ratio", "1", "higher", "faded / hard peak torque rate"),
+    MetricSpec("*_friction_ratio_max", "1", "higher", "holders' max |f_t|/(μ f_n) (< 1: no slip)"),
+    MetricSpec("*_orientation_error_*", "rad", "higher", "object orientation error"),
+    MetricSpec("*_normal_force*", "N", "both", "plant normal forces"),
+    MetricSpec("*_touch_normal_velocity", "m/s", "higher", "released fingertip speed at touch"),
+    MetricSpec("*", "m", "higher", "object position error, holder slip, finger retreat"),
+)
 
 
 #: How the chapter-5 contact metrics are compared (primo.diagrams.metric_spec); one tuple for the

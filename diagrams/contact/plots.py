@@ -1,4 +1,4 @@
-"""The figures of the ch. 5 experiments (thesis Figs. 5.3, 5.7 and 5.9)."""
+"""The figures of the ch. 5 experiments (thesis Figs. 5.3, 5.7 and 5.9) and the re-grasp."""
 
 from __future__ import annotations
 
@@ -8,7 +8,14 @@ import numpy as np
 
 from primo.diagrams.contact.build import HandBuilt
 from primo.diagrams.contact.build_wiping import WipingBuilt
-from primo.diagrams.contact.schema import ContactScenario, HandScenario, WipingScenario
+from primo.diagrams.contact.metrics import regrasp_forces
+from primo.diagrams.contact.regrasp import FINGERS, HandRegraspBuilt
+from primo.diagrams.contact.schema import (
+    ContactScenario,
+    HandRegraspScenario,
+    HandScenario,
+    WipingScenario,
+)
 from primo.diagrams.signals import log_arrays
 
 
@@ -109,3 +116,47 @@ def contact_plots(built, scenario: ContactScenario, root_context, out_dir: Path)
     if isinstance(scenario, WipingScenario):
         return plot_wiping(built, scenario, root_context, out_dir)
     return plot_hand(built, scenario, root_context, out_dir)
+
+
+def regrasp_plots(
+    built: HandRegraspBuilt, scenario: HandRegraspScenario, root_context, out_dir: Path
+) -> list:
+    """The re-grasp: normal forces of every finger, object error and |Δτ/Δt|, both modes."""
+    # Lazy: matplotlib loads only when figures are asked for (start-up speed).
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [(built.mode, built, root_context)]
+    if built.other_run is not None:
+        other, simulator = built.other_run
+        runs.append((other.mode, other, simulator.get_context()))
+    fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 9), squeeze=False)
+    for column, (mode, b, context) in enumerate(runs):
+        t, f_n, _, _, _, _ = regrasp_forces(b, context)
+        _, true = log_arrays(b, "object_true", context)
+        _, u = log_arrays(b, "torque", context)
+        ax = axes[0, column]
+        for i, name in enumerate(FINGERS):
+            ax.plot(t, f_n[i], label=name)
+        ax.set_ylabel("plant normal force f_n [N]")
+        ax.set_title(f"{mode}")
+        ax.legend(fontsize=8)
+        ax = axes[1, column]
+        ax.plot(t, np.linalg.norm(true[:3] - b.p0[:, None], axis=0) * 1e3)
+        ax.set_ylabel("object position error [mm]")
+        ax = axes[2, column]
+        ax.semilogy(t[1:], np.maximum(np.abs(np.diff(u, axis=1)).max(axis=0) / np.diff(t), 1e-3))
+        ax.set_ylabel("max |Δτ/Δt| [N·m/s]")
+        ax.set_xlabel("t [s]")
+        g = scenario.regrasp
+        for a in axes[:, column]:
+            for tk in (g.release, g.touch):
+                a.axvline(tk, color="k", linestyle="--", linewidth=0.6)
+    fig.suptitle("hand_regrasp: one finger releases and re-places (PIDC, eq. 5.7)")
+    fig.tight_layout()
+    path = Path(out_dir) / "regrasp.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]

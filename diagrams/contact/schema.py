@@ -5,7 +5,9 @@ One schema per experiment, both with the common keys of :class:`ContactScenarioB
 - :class:`WipingScenario` (``lwr_wiping``): the keys of ``wiping`` (:class:`WipingConfig`);
 - :class:`HandScenario` (``hand_box_circle``, ``hand_cylinder_mass_change``,
   ``hand_gravity_assist``): ``obj``, ``fingertip``, ``contact_mu``, ``motion``, ``controller``,
-  ``mass_change``, ``sensor_noise`` and ``push``.
+  ``mass_change``, ``sensor_noise`` and ``push``;
+- :class:`HandRegraspScenario` (``hand_regrasp``): the hand's keys and ``regrasp``
+  (:class:`RegraspConfig`).
 
 The registry gives each scenario its own schema, so a key of the other experiment is an
 unknown key (``--set wiping.force=3`` on a hand scenario names the valid keys). The YAMLs'
@@ -203,6 +205,39 @@ class HandScenario(ContactScenarioBase):
     mass_change: MassChangeConfig = field(default_factory=MassChangeConfig)
     sensor_noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)
     push: PushConfig = field(default_factory=PushConfig)
+
+
+@dataclass
+class RegraspConfig:
+    """Issue 16: one finger releases the object, moves away and re-places (4 → 3 → 4 contacts).
+
+    The schedule of :mod:`primo.systems.sources.grasp_schedule` ((GS.1)–(GS.5)); the force sets
+    of :mod:`primo.diagrams.contact.regrasp` (module docstring). Times [s], forces [N].
+    """
+
+    mode: str = "faded"  # "faded": eq. 4.35 force fades; "hard": contact set + forces in one tick
+    finger: str = "arm0"  # the released finger (arm0 … arm3)
+    fade_start: float = 0.5  # t₀: the squeeze starts to fade (faded mode) [s]
+    release: float = 1.0  # t₁ > t₀: the finger leaves the contact set [s]
+    touch: float = 2.0  # t₃ > t₁: back on the surface, the contact re-enters the set [s]
+    fade_in: float = 0.5  # t₄ − t₃: the squeeze fades back in (faded mode) [s]
+    away_distance: float = 0.025  # the fingertip moves this far along the contact normal [m]
+    away_duration: float = 0.4  # T: each way (quintic), 2T ≤ touch − release [s]
+    pair_squeeze: float = 100.0  # the two neighbours of the released finger [N]
+    third_squeeze: float = 50.0  # the finger opposite the released one, 3-finger hold [N]
+    release_squeeze: float = 50.0  # the released finger, 4-finger hold [N]
+    # The released finger's predicted normal force when it leaves / re-enters the set [N]: ≥ its
+    # share of the weight / μ (PIDC's prediction gives it m g/4), so it stays in its cone.
+    release_force: float = 10.0
+    compare_modes: bool = True  # metrics also simulate the other mode
+    linearize_hold: str = "three"  # `primo linearize`: "four" or "three"-finger hold
+
+
+@dataclass
+class HandRegraspScenario(HandScenario):
+    """Scenario schema of ``hand_regrasp`` (issue 16: a finger re-grasps, faded vs hard)."""
+
+    regrasp: RegraspConfig = field(default_factory=RegraspConfig)
 
 
 #: Either experiment's schema.
