@@ -151,6 +151,56 @@ cases:
       yaw_error_max: 3.817515661808102e-06
       z_drop_after_mass_change: -0.00015953758115649919
       z_error_before_mass_change: 0.00015912726212324868
+  # hand_regrasp: added from a run of dc54a21
+  hand_regrasp:
+    scenario: hand_regrasp
+    status: ok
+    metrics:
+      duration: 3.0
+      faded_arm0_normal_force_max: 36.39947432183033
+      faded_arm1_normal_force_max: 83.16900745917252
+      faded_arm1_three_finger_normal_force_mean: 69.35318885898386
+      faded_arm2_normal_force_max: 86.45730969657178
+      faded_arm2_three_finger_normal_force_mean: 50.011927447015
+      faded_arm3_normal_force_max: 83.18399675458424
+      faded_arm3_three_finger_normal_force_mean: 69.35012527028917
+      faded_finger_away_max: 0.025205480225875803
+      faded_holder_friction_ratio_max: 0.4201281034872433
+      faded_holder_normal_force_min: 50.00319937328943
+      faded_holder_slip_max: 0.0005089863151109917
+      faded_object_orientation_error_max: 0.001349565482206591
+      faded_object_orientation_error_rms: 0.0008103181372654924
+      faded_object_position_error_max: 0.00029726021481149957
+      faded_object_position_error_rms: 0.00017018038446819591
+      faded_release_normal_force: 10.02706780889333
+      faded_torque_rate_release_max: 1136.5190096110287
+      faded_torque_rate_touch_max: 1133.0861486287447
+      faded_touch_normal_velocity: 0.008384237016115799
+      faded_touch_time: 1.975
+      hard_arm0_normal_force_max: 68.63098431204133
+      hard_arm1_normal_force_max: 83.27282784838383
+      hard_arm1_three_finger_normal_force_mean: 69.35168194578355
+      hard_arm2_normal_force_max: 97.68395238557622
+      hard_arm2_three_finger_normal_force_mean: 50.010579703692585
+      hard_arm3_normal_force_max: 83.35248598086324
+      hard_arm3_three_finger_normal_force_mean: 69.34835262096666
+      hard_finger_away_max: 0.025117056870720605
+      hard_holder_friction_ratio_max: 0.4202546736955361
+      hard_holder_normal_force_min: 49.99888056179191
+      hard_holder_slip_max: 0.0005021742807819208
+      hard_object_orientation_error_max: 0.0011789299345109144
+      hard_object_orientation_error_rms: 0.0007032563529617327
+      hard_object_position_error_max: 0.0003059157301679989
+      hard_object_position_error_rms: 0.00019633192647890038
+      hard_release_normal_force: 36.333488327518204
+      hard_torque_rate_release_max: 2407.1044595178146
+      hard_torque_rate_touch_max: 2404.998396808979
+      hard_touch_normal_velocity: 0.011292967466526593
+      hard_touch_time: 1.97
+      pair_tilt: 0.25268025514207865
+      release_squeeze: 23.676246404932407
+      torque_rate_release_ratio: 0.47215192723239496
+      torque_rate_touch_ratio: 0.4711380058016487
   hand_gravity_assist:
     scenario: hand_gravity_assist
     status: ok
