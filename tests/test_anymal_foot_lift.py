@@ -10,9 +10,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from primo.diagrams.anymal.foot_lift import MakeAnymalFootLiftDiagram
+from primo.analysis.linearization import AnalyzeStability, FiniteDifferenceA, RunLinearize
+from primo.diagrams.anymal.foot_lift import (
+    MakeAnymalFootLiftDiagram,
+    MakeAnymalFootLiftLinearizationDiagram,
+)
 from primo.diagrams.anymal.metrics import foot_lift_metrics
-from primo.diagrams.registry import load_scenario
+from primo.diagrams.anymal.shaped_linearization import stance_forces
+from primo.diagrams.registry import get_scenario, load_scenario
 from primo.diagrams.signals import log_arrays
 from primo.systems.core.errors import ConfigError
 from primo.systems.sources.contact_schedule import (
@@ -281,3 +286,80 @@ def test_full_foot_lift_scenario(mode):
     assert not metrics["fell"] and not metrics["feet_slipped"]
     assert metrics["swing_foot_left_ground"]
     assert metrics["torso_position_error_max"] < 5e-3
+
+
+# The frozen instants of the linearization: stance feet, Ψ written out from (CS.5)–(CS.6), the
+# swing point's rise above its standing height (CS.3) as a function of the schedule.
+LINEARIZATION_CASES = {
+    "mid_swing": (
+        ("RF", "LH", "RH"),
+        [[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]],
+        lambda s: s.apex - 0.5 * s.touchdown_depth,  # b(½) = 1, S(½) = ½
+    ),
+    "release": (
+        ("LF", "RF", "LH", "RH"),
+        [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        lambda s: 0.0,
+    ),
+}
+
+
+@pytest.mark.parametrize("instant", sorted(LINEARIZATION_CASES))
+def test_foot_lift_linearizes_as_finite_differences_and_is_stable(instant):
+    """The stance-chart loop at mid-swing / t₁−: an equilibrium, A = FiniteDifferenceA, stable.
+
+    The instant is the schedule's (stance set, Ψ, the swing point's rise to 1e-12 m, planned
+    torso shift); max |ż(0)| < 1e-10 (measured ≈ 1e-13); |A − A_fd| ≤ 1e-6 · max |A| (measured
+    1.5e-7 on 424 at mid-swing, 3.2e-7 on 309 at t₁−); spectral abscissa −4.060 (mid-swing, 18
+    states) and −4.086 (t₁−, 12 states); the welded feet's KKT forces push inside μ (mid-swing
+    119 / 120 / 61 N; t₁−: LF 4.5 N = its λ_r share, the others > 60 N).
+    """
+    stance, Psi, rise = LINEARIZATION_CASES[instant]
+    scenario = load_scenario("anymal_foot_lift", ["logger.rerun=false"])
+    built = MakeAnymalFootLiftLinearizationDiagram(scenario, instant=instant)
+    assert built.stance_feet == stance
+    np.testing.assert_array_equal(built.priorities, Psi)
+    model, plant = built.model, built.model.plant
+    standing, star = plant.CreateDefaultContext(), plant.CreateDefaultContext()
+    plant.SetPositions(standing, model.default_q)
+    plant.SetPositions(star, built.equilibrium[: plant.num_positions()])
+    # mid-swing: the swing task's point P rises; t₁−: LF's sole centre stays (a stance foot)
+    p_FP = [0.0, 0.0, scenario.swing_point_offset if instant == "mid_swing" else 0.0]
+    p_P = [model.frame("LF_FOOT").CalcPoseInWorld(c) @ p_FP for c in (standing, star)]
+    np.testing.assert_allclose(p_P[1] - p_P[0], [0, 0, rise(scenario.schedule)], atol=1e-12)
+    shift = model.frame("base").CalcPoseInWorld(star).translation()
+    shift = shift - model.frame("base").CalcPoseInWorld(standing).translation()
+    assert np.linalg.norm(shift[:2]) > 0.05  # the planned weight shift [m]
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    report = AnalyzeStability(built.diagram, context, equilibrium_tolerance=1e-10)
+    assert report.A.shape == (2 * (18 - 3 * len(stance)),) * 2
+    A_fd = FiniteDifferenceA(built.diagram, context)
+    np.testing.assert_allclose(report.A, A_fd, rtol=0.0, atol=1e-6 * np.abs(A_fd).max())
+    assert report.stable and report.margin < -1.0, report.verdict()
+    u = built.controller.get_torque_output_port().Eval(
+        built.controller.GetMyContextFromRoot(context)
+    )
+    forces = stance_forces(model, built.equilibrium, stance, u)
+    normal = -forces[:, 2]  # [N] (eq. 2.9's sign: the ground pushes up)
+    loaded = normal if instant == "mid_swing" else normal[1:]  # LF at λ_r f⁽⁴⁾ before t₁
+    assert np.all(loaded > 10.0) and np.all(normal > 0.0), forces
+    assert np.all(np.linalg.norm(forces[:, :2], axis=1) < scenario.mu * normal), forces
+
+
+def test_primo_linearize_foot_lift_is_the_mid_swing_instant(tmp_path):
+    """``primo linearize anymal_foot_lift`` (RunLinearize): stable, the builder's mid-swing A."""
+    report = RunLinearize(
+        "anymal_foot_lift", overrides=["logger.rerun=false"], out=tmp_path, quiet=True
+    )
+    assert report.stable and (tmp_path / "eigenvalues.json").is_file()
+    scenario = load_scenario("anymal_foot_lift", ["logger.rerun=false"])
+    built = get_scenario("anymal_foot_lift").build(scenario, linearization=True)
+    assert built.stance_feet == LINEARIZATION_CASES["mid_swing"][0]
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    A = AnalyzeStability(built.diagram, context).A
+    np.testing.assert_allclose(report.A, A, rtol=0.0, atol=1e-12 * np.abs(A).max())
+    with pytest.raises(ConfigError) as error:
+        MakeAnymalFootLiftLinearizationDiagram(scenario, instant="touchdown")
+    assert error.value.key == "instant"

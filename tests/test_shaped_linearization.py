@@ -13,7 +13,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from primo import models
 from primo.analysis.linearization import AnalyzeStability, FiniteDifferenceA
 from primo.diagrams.anymal.schema import AnymalScenario
-from primo.diagrams.anymal.shaped import leg_posture_spec, torso_pose_level
+from primo.diagrams.anymal.shaped import feet_fixed_ik, leg_posture_spec, torso_pose_level
 from primo.diagrams.anymal.shaped_linearization import (
     SWING_TASK,
     MakeShapedAnymalLinearizationDiagram,
@@ -190,3 +190,29 @@ def test_level_order_does_not_change_the_linearization():
         built.set_initial_state(context)
         A.append(AnalyzeStability(built.diagram, context).A)
     np.testing.assert_allclose(A[1], A[0], rtol=0.0, atol=1e-9 * np.abs(A[0]).max())
+
+
+def test_feet_fixed_ik_places_points_and_names_the_key_when_out_of_reach():
+    """feet_fixed_ik: points P of the feet on their targets (Drake's CalcPointsPositions, 1e-12 m).
+
+    The base is not moved; a target out of reach raises ConfigError naming the caller's key.
+    """
+    model = models.load("anymal")
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, model.default_q)
+    frames = [model.frame(f"{leg}_FOOT") for leg in ("LF", "RF", "LH", "RH")]
+    points = [np.array([0.0, 0.0, 0.05]), np.zeros(3), np.array([0.01, 0.0, 0.0]), np.zeros(3)]
+    W = plant.world_frame()
+    start = [plant.CalcPointsPositions(context, F, p, W).ravel() for F, p in zip(frames, points)]
+    targets = [p + d for p, d in zip(start, ([0.0, 0.0, 0.06], [0.02, 0.0, 0.0], [0.0] * 3,
+                                             [0.0, -0.01, 0.01]))]  # fmt: skip
+    base = plant.GetPositions(context)[:7].copy()
+    feet_fixed_ik(plant, context, frames, targets, points_F=points, key="k")
+    for F, p, target in zip(frames, points, targets):
+        np.testing.assert_allclose(plant.CalcPointsPositions(context, F, p, W).ravel(), target,
+                                   rtol=0.0, atol=1e-12)  # fmt: skip
+    np.testing.assert_array_equal(plant.GetPositions(context)[:7], base)
+    with pytest.raises(ConfigError) as error:
+        feet_fixed_ik(plant, context, frames, [t + [0.0, 0.0, 1.0] for t in targets], key="k")
+    assert error.value.key == "k"

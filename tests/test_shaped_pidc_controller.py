@@ -324,3 +324,91 @@ def test_autodiff_torque_equals_float_and_its_gradient_central_differences(anyma
         for e in np.eye(x.size)
     ]
     _close(ExtractGradient(u), np.column_stack(columns), 1e-6)
+
+
+
+def _contact_point_levels(anymal, swing_offset=None):
+    """[LF swing point ▷ torso ▷ posture] levels and strict Ψ; None: without the swing level."""
+    c = AnymalScenario().controller
+    rest = [torso_pose_level(c), leg_posture_spec(anymal)]
+    if swing_offset is None:
+        return rest, np.array([[0.0, 0.0], [1.0, 0.0]])
+    swing = TaskSpec("swing", frame="LF_FOOT", axes="xyz", offset=swing_offset, kp=400.0, kd=40.0)
+    return [swing, *rest], np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+
+
+def _four_feet_context(controller, state, refs, swing_refs=()):
+    """A context: 4 feet at FORCES, the torso references and, if given, the swing ones."""
+    context = controller.CreateDefaultContext()
+    controller.get_state_input_port().FixValue(context, state)
+    controller.get_contact_force_desired_input_port().FixValue(context, FORCES)
+    p, pd, pdd, quaternion = refs
+    for kind, value in (("position", p), ("velocity", pd), ("acceleration", pdd)):
+        controller.get_reference_input_port("torso_position", kind).FixValue(context, value)
+    controller.get_reference_input_port("torso_orientation").FixValue(context, quaternion)
+    for kind, value in zip(("position", "velocity", "acceleration"), swing_refs):
+        controller.get_reference_input_port("swing", kind).FixValue(context, value)
+    return context
+
+
+def _four_feet_torque(controller, state, refs, swing_refs=()):
+    """The torque u of ``controller`` at :func:`_four_feet_context`."""
+    context = _four_feet_context(controller, state, refs, swing_refs)
+    return controller.get_torque_output_port().Eval(context)
+
+
+def test_task_on_an_active_contact_point_gets_no_torque(anymal, rng):
+    """(SP.4a): a position task on LF_FOOT's contact point while LF is a contact = no task.
+
+    4 stance feet, [LF swing ▷ torso ▷ posture] vs [torso ▷ posture], a seeded state and swing
+    references away from the foot: u equal within 1e-9 relative (measured 4e-16), float and
+    AutoDiffXd (value and ∂u/∂x). Before (SP.4a) the swing level's J_iW_cJ_iᵀ ≈ 1e-32 was
+    inverted and |u| reached 1e16 N·m.
+    """
+    levels, Psi = _contact_point_levels(anymal, (0.0, 0.0, 0.0))
+    fixed = ShapedPidcController(anymal, levels, _contacts(), Psi)
+    levels, Psi = _contact_point_levels(anymal)
+    without = ShapedPidcController(anymal, levels, _contacts(), Psi)
+    x = _standing_state(anymal, rng)
+    refs = _torso_refs(anymal, x, rng)
+    swing_refs = (np.array([0.3, 0.2, 0.1]), rng.normal(size=3), rng.normal(size=3))
+    tick = fixed.Evaluate(_four_feet_context(fixed, x, refs, swing_refs))
+    assert np.array_equal(tick.task_torques[:, 0], np.zeros(18))
+    u = _four_feet_torque(fixed, x, refs, swing_refs)
+    expected = _four_feet_torque(without, x, refs)
+    assert np.all(np.isfinite(u)) and np.abs(expected).max() > 1.0
+    _close(u, expected, 1e-9)
+    x_ad = InitializeAutoDiff(x).reshape(-1)
+    u_ad = _four_feet_torque(fixed.ToAutoDiffXd(), x_ad, refs, swing_refs)
+    expected_ad = _four_feet_torque(without.ToAutoDiffXd(), x_ad, refs)
+    _close(ExtractValue(u_ad).reshape(-1), expected, 1e-9)
+    _close(ExtractGradient(u_ad), ExtractGradient(expected_ad), 1e-9)
+
+
+@pytest.mark.parametrize("offset", [0.05, 0.01])
+def test_contact_fixed_rule_leaves_partly_free_levels_as_before(anymal, rng, monkeypatch, offset):
+    """(SP.4a) leaves a level with free rows on the old path: u bit-identical to it.
+
+    A swing point 5 cm / 1 cm up LF's foot while LF is a contact (J_iN_c of rank 2; the ratio
+    tr(J_iW_cJ_iᵀ)/(‖J_i‖²tr W_c) is ≈ 1e-6 at 1 cm vs RANK_RTOL = 1e-9): array_equal to the tick
+    with the rule switched off (the code before it), at 3 seeded states. On the contact point
+    itself the old path gives |u| > 1e6 N·m, so the comparison can fail.
+    """
+    import primo.systems.controllers.pidc.shaped_pidc as shaped_pidc  # lazy: monkeypatched
+
+    levels, Psi = _contact_point_levels(anymal, (0.0, 0.0, offset))
+    controller = ShapedPidcController(anymal, levels, _contacts(), Psi)
+    point = ShapedPidcController(
+        anymal, _contact_point_levels(anymal, (0.0, 0.0, 0.0))[0], _contacts(), Psi
+    )
+    cases = []
+    for _ in range(3):
+        x = _standing_state(anymal, rng)
+        refs = _torso_refs(anymal, x, rng)
+        cases.append((x, refs, tuple(rng.normal(size=3) for _ in range(3))))
+    new = [_four_feet_torque(controller, *case) for case in cases]
+    assert np.abs(_four_feet_torque(point, *cases[0])).max() < 1e3
+    monkeypatch.setattr(shaped_pidc, "_fixed_by_contacts", lambda *args: False)
+    for case, u_new in zip(cases, new):
+        assert np.array_equal(_four_feet_torque(controller, *case), u_new)
+    assert np.abs(_four_feet_torque(point, *cases[0])).max() > 1e6

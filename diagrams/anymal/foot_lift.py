@@ -14,13 +14,14 @@ task change in one step at release and touchdown, with the torso on top througho
 Planning (at build time, on the simulated plant's standing pose): the CoM target is
 c₀ + ``com_shift_fraction`` (centroid of the stance triangle − c₀); the torso shift Δ_T that
 puts the CoM there with the feet kept in place is found by a leg inverse kinematics (Newton
-on the 12 leg joints, feet fixed) and two fixed-point corrections of Δ_T, and the CoM of that
-pose is the plan's c₁ (the legs move less than the torso, so Δ_T > c₁ − c₀). CoM and weight are
-the robot's alone (the scene's welded ground body has a mass of its own). The swing task's
-point P is ``swing_point_offset`` up the lifting foot from its sole centre (not the contact
-point itself: see :mod:`primo.systems.sources.contact_schedule`), and its start p_F0 is latched
-from the measured state at the release (:class:`SwingStartLatch`: the stance foot's sphere rolls
-as the torso shifts, so a planned p_F0 would be ≈ 2 cm off).
+on the 12 leg joints, feet fixed: :func:`primo.diagrams.anymal.shaped.feet_fixed_ik`) and two
+fixed-point corrections of Δ_T, and the CoM of that pose is the plan's c₁ (the legs move less
+than the torso, so Δ_T > c₁ − c₀). CoM and weight are the robot's alone (the scene's welded
+ground body has a mass of its own). The swing task's point P is ``swing_point_offset`` up the
+lifting foot from its sole centre (not the contact point itself: see
+:mod:`primo.systems.sources.contact_schedule`), and its start p_F0 is latched from the measured
+state at the release (:class:`SwingStartLatch`: the stance foot's sphere rolls as the torso
+shifts, so a planned p_F0 would be ≈ 2 cm off).
 
 Diagram::
 
@@ -34,6 +35,19 @@ Diagram::
 
 The controller runs once per SAP step (direct feedthrough, as ``anymal_circle``); the latch
 updates at the same period.
+
+**Linearization** (``primo linearize anymal_foot_lift``,
+:func:`MakeAnymalFootLiftLinearizationDiagram`). The SAP plant cannot be differentiated, so the
+loop is linearized on the stance chart of
+:func:`primo.diagrams.anymal.shaped_linearization.MakeShapedAnymalLinearizationDiagram` (the
+stance feet welded to the ground, the same three levels and gains) at an instant t* of the
+schedule, frozen: Ψ(t*), the stance set and forces f(t*) of (CS.4)–(CS.7), the torso shift
+s(t*) Δ_T of (CS.1)–(CS.2) from this scenario's own :func:`plan_stance`, and the swing task's
+point P h b(u) − d S(u) straight above its standing position (CS.3). ``mid_swing`` (the CLI's
+instant): u = ½, three stance feet, the torso on top (α_{0,1} = 1, eq. 4.35 done);
+``release``: t₁−, four feet with the weight shifted, the lifting foot at λ_r of its force and
+the swing task removed (α_{0,0} = 1). The scenario schema has no key for the instant, so the
+CLI linearizes at mid-swing; ``release`` is the Python argument ``instant``.
 """
 
 from __future__ import annotations
@@ -46,11 +60,20 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from primo import models
 from primo.diagrams.anymal.build import LEGS, AddAnymalPlant, foot_normals
-from primo.diagrams.anymal.schema import AnymalFootLiftScenario
+from primo.diagrams.anymal.schema import (
+    AnymalControllerConfig,
+    AnymalFootLiftScenario,
+    AnymalScenario,
+)
 from primo.diagrams.anymal.shaped import (
     AddTorsoOrientationHold,
+    feet_fixed_ik,
     leg_posture_spec,
     torso_pose_level,
+)
+from primo.diagrams.anymal.shaped_linearization import (
+    MakeShapedAnymalLinearizationDiagram,
+    StanceLinearizationBuilt,
 )
 from primo.diagrams.built import BuiltDiagram
 from primo.models.anymal import FOOT_SPHERE_RADIUS
@@ -61,12 +84,14 @@ from primo.systems.core.errors import ConfigError
 from primo.systems.core.ports import Connect
 from primo.systems.monitors.foot_contact_monitor import FootContactMonitor
 from primo.systems.sources.contact_schedule import (
+    TIME_SNAP,
     ContactSchedule,
     StanceGeometry,
     SwingStartLatch,
 )
 
 SWING_TASK = "swing_foot"
+LINEARIZATION_INSTANTS = ("mid_swing", "release")  # the instants t* of the linearization
 
 
 @dataclass(kw_only=True)
@@ -94,40 +119,6 @@ class FootLiftBuilt(BuiltDiagram):
     swing_point: np.ndarray
 
 
-def _feet_fixed_ik(plant, context, foot_frames, p_feet_W, iterations: int = 20) -> None:
-    """Sets the leg joints of ``context`` so that the feet are at ``p_feet_W`` (Newton, in place).
-
-    The floating base stays where ``context`` has it; the actuated joints' velocities are
-    their position rates (revolute legs).
-    """
-    # Lazy: pydrake's JacobianWrtVariable only for this build-time solve.
-    from pydrake.multibody.tree import JacobianWrtVariable
-
-    B = plant.MakeActuationMatrix()
-    legs_v = np.argmax(B, axis=0)  # actuated velocity indices
-    q_of_v = {}
-    for index in plant.GetJointIndices():
-        joint = plant.get_joint(index)
-        if joint.num_velocities() == 1:
-            q_of_v[joint.velocity_start()] = joint.position_start()
-    legs_q = np.array([q_of_v[v] for v in legs_v])
-    world = plant.world_frame()
-    for _ in range(iterations):
-        residual, rows = [], []
-        for frame, target in zip(foot_frames, p_feet_W):
-            residual.append(frame.CalcPoseInWorld(context).translation() - target)
-            J = plant.CalcJacobianTranslationalVelocity(
-                context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world
-            )
-            rows.append(J[:, legs_v])
-        r = np.concatenate(residual)
-        if np.linalg.norm(r) < 1e-12:
-            return
-        q = plant.GetPositions(context)
-        q[legs_q] -= np.linalg.lstsq(np.vstack(rows), r, rcond=None)[0]
-        plant.SetPositions(context, q)
-
-
 def swing_point_offset(scenario: AnymalFootLiftScenario) -> np.ndarray:
     """p_FP_F: the swing task's point P in the lifting foot's sole-centre frame (3) [m].
 
@@ -149,7 +140,8 @@ def plan_stance(sim, scenario: AnymalFootLiftScenario) -> StanceGeometry:
     """The :class:`StanceGeometry` of the standing pose with the CoM shift (module docstring).
 
     Raises:
-        ConfigError: ``com_shift_fraction`` outside (0, 1], an unknown foot.
+        ConfigError: ``com_shift_fraction`` outside (0, 1] or a shift the legs cannot reach
+            with the feet in place, an unknown foot.
     """
     fraction = scenario.com_shift_fraction
     if not (np.isfinite(fraction) and 0.0 < fraction <= 1.0):
@@ -186,7 +178,7 @@ def plan_stance(sim, scenario: AnymalFootLiftScenario) -> StanceGeometry:
         q = q0.copy()
         q[4:7] = p0 + shift  # base position (q = [quaternion, p_WB, legs])
         plant.SetPositions(context, q)
-        _feet_fixed_ik(plant, context, foot_frames, p_feet)
+        feet_fixed_ik(plant, context, foot_frames, p_feet, key="com_shift_fraction")
         c1 = plant.CalcCenterOfMassPositionInWorld(context, robot)[:2]
         if k < 2:
             shift[:2] += target - c1
@@ -217,6 +209,80 @@ def _check(scenario: AnymalFootLiftScenario) -> None:
         raise ConfigError("time_step must be > 0 (discrete SAP plant) [s]", key="time_step")
 
 
+def _levels(scenario: AnymalFootLiftScenario, ctrl_model) -> list:
+    """The controller's levels [swing foot, torso pose, leg posture] (module docstring)."""
+    c = scenario.controller
+    return [
+        TaskSpec(
+            SWING_TASK,
+            frame=f"{scenario.schedule.foot}_FOOT",
+            axes="xyz",
+            offset=tuple(swing_point_offset(scenario)),
+            kp=c.swing_kp,
+            kd=c.swing_kd,
+        ),
+        torso_pose_level(c),
+        leg_posture_spec(ctrl_model, kp=c.posture_kp, kd=c.posture_kd),
+    ]
+
+
+def _schedule(scenario: AnymalFootLiftScenario, geometry, K: int) -> ContactSchedule:
+    """The scenario's :class:`ContactSchedule` of K levels on ``geometry``."""
+    return ContactSchedule(
+        scenario.schedule,
+        geometry,
+        K,
+        key_prefix="schedule.",
+        geometry_key="com_shift_fraction",
+    )
+
+
+def MakeAnymalFootLiftLinearizationDiagram(
+    scenario: AnymalFootLiftScenario, *, instant: str = "mid_swing"
+) -> StanceLinearizationBuilt:
+    """The stance-chart loop of the foot lift at ``instant`` (module docstring, Linearization).
+
+    Args:
+        scenario: the typed scenario (its schedule, plan, gains and mode).
+        instant: ``"mid_swing"`` (t₁ + swing/2, 3 stance feet) or ``"release"`` (t₁−, 4 feet).
+
+    Raises:
+        ConfigError: an unknown instant, inconsistent scenario values (named by key).
+    """
+    if instant not in LINEARIZATION_INSTANTS:
+        raise ConfigError(
+            f"instant must be one of {LINEARIZATION_INSTANTS}, got {instant!r}",
+            key="instant",
+            value=instant,
+        )
+    _check(scenario)
+    sim = AddAnymalPlant(DiagramBuilder(), scenario)  # the plan's plant only (not simulated)
+    geometry = plan_stance(sim, scenario)
+    ctrl_model = models.load(scenario.model, mu=scenario.mu)
+    levels = _levels(scenario, ctrl_model)
+    s = scenario.schedule
+    # t₁− : the last instant before the release ((CS.6) switches at t₁ − TIME_SNAP)
+    t = s.release + 0.5 * s.swing_duration if instant == "mid_swing" else s.release - 2 * TIME_SNAP
+    values = _schedule(scenario, geometry, len(levels)).values(t)
+    stance = values.contact_active > 0.5
+    p_swing = values.swing[0]  # (CS.3) from the planned start geometry.p_swing_W [m]
+    c = scenario.controller
+    return MakeShapedAnymalLinearizationDiagram(
+        AnymalScenario(
+            model=scenario.model,
+            mu=scenario.mu,
+            controller=AnymalControllerConfig(law=c.law, kp=list(c.kp), kd=list(c.kd)),
+        ),
+        stance_feet=tuple(leg for leg, active in zip(LEGS, stance) if active),
+        levels=levels,
+        priorities=values.priorities,
+        lift=float(p_swing[2] - geometry.p_swing_W[2]) if not stance.all() else 0.0,
+        lift_point=swing_point_offset(scenario),  # the task's point P rises, as in (CS.3)
+        torso_shift=values.torso[0] - geometry.p_torso_W,  # s(t*) Δ_T (CS.2) [m]
+        contact_force=values.contact_force_desired[stance],
+    )
+
+
 def MakeAnymalFootLiftDiagram(
     scenario: AnymalFootLiftScenario,
     *,
@@ -228,47 +294,24 @@ def MakeAnymalFootLiftDiagram(
     Args:
         scenario: the typed scenario (``schedule.mode``: ``faded`` or ``hard``).
         rerun_path: where to write the ``.rrd`` recording (``None``: no rerun logger).
-        linearization: not supported (contact through the discrete SAP plant); ConfigError.
+        linearization: the stance-chart loop at mid-swing instead
+            (:func:`MakeAnymalFootLiftLinearizationDiagram`).
 
     Raises:
-        ConfigError: inconsistent scenario values (named by key), ``linearization=True``.
+        ConfigError: inconsistent scenario values (named by key).
     """
     if linearization:
-        raise ConfigError(
-            "anymal_foot_lift cannot be linearized (contact through the discrete SAP plant); use "
-            "`primo simulate`",
-            key="linearization",
-        )
+        return MakeAnymalFootLiftLinearizationDiagram(scenario)
     _check(scenario)
     normals = foot_normals(scenario.model)
     builder = DiagramBuilder()
     sim = AddAnymalPlant(builder, scenario)
     plant = sim.plant
     geometry = plan_stance(sim, scenario)
-    c = scenario.controller
     ctrl_model = models.load(scenario.model, mu=scenario.mu)
     foot = scenario.schedule.foot
-    levels = [
-        TaskSpec(
-            SWING_TASK,
-            frame=f"{foot}_FOOT",
-            axes="xyz",
-            offset=tuple(swing_point_offset(scenario)),
-            kp=c.swing_kp,
-            kd=c.swing_kd,
-        ),
-        torso_pose_level(c),
-        leg_posture_spec(ctrl_model, kp=c.posture_kp, kd=c.posture_kd),
-    ]
-    schedule = builder.AddSystem(
-        ContactSchedule(
-            scenario.schedule,
-            geometry,
-            len(levels),
-            key_prefix="schedule.",
-            geometry_key="com_shift_fraction",
-        )
-    )
+    levels = _levels(scenario, ctrl_model)
+    schedule = builder.AddSystem(_schedule(scenario, geometry, len(levels)))
     latch = builder.AddSystem(
         SwingStartLatch(
             plant,

@@ -151,7 +151,8 @@ class AnymalFootLiftScenario:
     # (0, 1]; 1 puts the CoM on the centroid.
     com_shift_fraction: float = 0.6
     # The swing task's point P: this far along the lifting foot's z axis from its sole centre
-    # [m], > 0 (a task on the contact point itself is a zero level while the foot is a contact).
+    # [m], > 0 (a task on the contact point itself is a zero level while the foot is a contact:
+    # no torque, (SP.4a) of shaped_pidc.py).
     swing_point_offset: float = 0.05
     metrics: FootLiftMetricsConfig = field(default_factory=FootLiftMetricsConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
@@ -37,6 +38,7 @@ from primo.diagrams.built import BuiltDiagram
 from primo.systems.controllers.dynghc.task_spec import TaskSpec, make_task
 from primo.systems.controllers.pidc.config import Contact
 from primo.systems.controllers.pidc.shaped_controller import ShapedPidcController
+from primo.systems.core.errors import ConfigError
 from primo.systems.core.ports import Connect
 
 STRICT_TWO_LEVELS = ((0.0, 0.0), (1.0, 0.0))  # torso ▷ posture
@@ -83,6 +85,74 @@ def leg_posture_spec(model, kp: float = 25.0, kd: float = 10.0) -> TaskSpec:
     spec = TaskSpec("posture", kind="posture", joints=joints, kp=kp, kd=kd)
     q_indices = make_task(plant, spec).q_indices
     return replace(spec, target=tuple(np.asarray(model.default_q)[q_indices]))
+
+
+def feet_fixed_ik(
+    plant,
+    context,
+    foot_frames,
+    p_feet_W,
+    *,
+    points_F=None,
+    iterations: int = 20,
+    key: str = "feet",
+) -> None:
+    """Sets the leg joints of ``context`` so that the feet are at ``p_feet_W`` (Newton, in place).
+
+    The floating base stays where ``context`` has it. Gauss–Newton on the stacked translational
+    rows of the feet (eq. 2.32's J_c restricted to the actuated joints, which are the legs'
+    revolute joints, so a velocity column is its position rate): Δq = −J⁺ r, until ‖r‖₂ <
+    1e-12 m. Used by the foot lift's plan (:func:`primo.diagrams.anymal.foot_lift.plan_stance`)
+    and the stance chart's instant
+    (:func:`primo.diagrams.anymal.shaped_linearization.stance_configuration`).
+
+    Args:
+        plant: the float MultibodyPlant (ANYmal).
+        context: its context; the leg positions are overwritten.
+        foot_frames: the frames F whose points P are placed.
+        p_feet_W: the targets of the points, world (one row per frame) [m].
+        points_F: p_FP per frame [m] (None: the frames' origins).
+        iterations: the most Newton steps.
+        key: the scenario key the ConfigError names.
+
+    Raises:
+        ConfigError: ‖r‖₂ ≥ 1e-12 m after ``iterations`` steps, or a non-finite step (a target
+            out of reach).
+    """
+    B = plant.MakeActuationMatrix()
+    legs_v = np.argmax(B, axis=0)  # actuated velocity indices
+    q_of_v = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() == 1:
+            q_of_v[joint.velocity_start()] = joint.position_start()
+    legs_q = np.array([q_of_v[v] for v in legs_v])
+    world = plant.world_frame()
+    if points_F is None:
+        points_F = np.zeros((len(foot_frames), 3))
+    points_F = [np.asarray(p_FP, dtype=float) for p_FP in points_F]
+    for step in range(iterations + 1):
+        residual, rows = [], []
+        for frame, p_FP, target in zip(foot_frames, points_F, p_feet_W):
+            residual.append(frame.CalcPoseInWorld(context) @ p_FP - target)  # = p_WF at P = 0
+            J = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, frame, p_FP, world, world
+            )
+            rows.append(J[:, legs_v])
+        r = np.concatenate(residual)
+        if np.linalg.norm(r) < 1e-12:
+            return
+        q = plant.GetPositions(context)
+        if step == iterations or not np.all(np.isfinite(q)):
+            break
+        q[legs_q] -= np.linalg.lstsq(np.vstack(rows), r, rcond=None)[0]
+        plant.SetPositions(context, q)
+    raise ConfigError(
+        f"the feet {[f.name() for f in foot_frames]} cannot reach their targets "
+        f"{np.asarray(p_feet_W).round(4).tolist()} m (residual {np.linalg.norm(r):.3g} m after "
+        f"{iterations} Newton steps)",
+        key=key,
+    )
 
 
 def AddTorsoOrientationHold(builder, controller, quaternion0) -> ConstantVectorSource:

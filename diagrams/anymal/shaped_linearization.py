@@ -13,8 +13,9 @@ true state with constant references at x*.
 standing orientation; the stance feet at their standing positions; a lifted foot (the leg not in
 ``stance_feet``) ``lift`` above its standing position. q*'s leg joints solve the feet's positions
 with the base fixed (Newton per leg, :func:`stance_configuration`). The references are those of
-x*: the torso pose (position p*, quaternion*), the swing foot at p_foot*, the leg posture at q*'s
-joints, all at rest; the feet push with ``contact_force`` each (the scenario's).
+x*: the torso pose (position p*, quaternion*), the swing task's point (its ``offset`` on the
+foot) at x*, the leg posture at q*'s joints, all at rest; the feet push with ``contact_force``
+each (the scenario's).
 
 **Why x* is an equilibrium (exact model).** At v = 0 every task error, velocity and J̇v vanish
 and q̈_b = M_c⁻¹Ṅ_c v = 0, so τ_i = 0 in (SP.4) and τ_u = h (SP.9); with the underactuation
@@ -42,7 +43,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from primo import models
 from primo.diagrams.anymal.build import LEGS, foot_normals
 from primo.diagrams.anymal.schema import AnymalScenario
-from primo.diagrams.anymal.shaped import leg_posture_spec, torso_pose_level
+from primo.diagrams.anymal.shaped import feet_fixed_ik, leg_posture_spec, torso_pose_level
 from primo.diagrams.contact.linearization import RigidGraspBuilt
 from primo.systems.controllers.dynghc.task_spec import TaskSpec, make_task
 from primo.systems.controllers.pidc.config import Contact
@@ -98,16 +99,19 @@ def midswap_priorities(K: int, i: int, j: int, alpha: float = 0.5) -> np.ndarray
     return Psi
 
 
-def stance_configuration(model, *, stance_feet, lift: float, torso_shift) -> np.ndarray:
-    """q* of the instant: base at the standing pose + ``torso_shift``, feet solved per leg.
+def stance_configuration(
+    model, *, stance_feet, lift: float, torso_shift, lift_point=(0.0, 0.0, 0.0)
+) -> np.ndarray:
+    """q* of the instant: base at the standing pose + ``torso_shift``, the legs' joints solved.
 
-    The stance feet stay at their standing positions, the lifted leg's foot goes ``lift`` [m]
-    straight up; each leg's three joints by Newton on the foot's translational Jacobian
-    (columns of that leg), to 1e-12 m.
+    The stance feet's sole centres stay at their standing positions; the lifted leg's point
+    ``lift_point`` (p_FP in its ``<leg>_FOOT`` frame [m]; default the sole centre) goes ``lift``
+    [m] straight up from its standing position. The legs' joints by
+    :func:`primo.diagrams.anymal.shaped.feet_fixed_ik` (Newton with the base fixed, to 1e-12 m).
 
     Raises:
         ConfigError: an unknown or repeated leg, fewer than three stance feet, or a foot target
-            out of reach (Newton does not converge).
+            out of reach (Newton does not converge; key ``lift``).
     """
     stance_feet = tuple(stance_feet)
     if not set(stance_feet) <= set(LEGS) or len(set(stance_feet)) != len(stance_feet):
@@ -125,45 +129,20 @@ def stance_configuration(model, *, stance_feet, lift: float, torso_shift) -> np.
     plant = model.plant
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, model.default_q)
-    world = plant.world_frame()
-    q_of_v = np.zeros(plant.num_velocities(), dtype=int)  # the 1-DoF joints' q index per v
-    for index in plant.GetJointIndices():
-        joint = plant.get_joint(index)
-        if joint.num_velocities() == 1:
-            q_of_v[joint.velocity_start()] = joint.position_start()
+    frames = [model.frame(f"{leg}_FOOT") for leg in LEGS]
+    points = [
+        np.zeros(3) if leg in stance_feet else np.asarray(lift_point, dtype=float) for leg in LEGS
+    ]
+    rise = np.array([0.0, 0.0, lift])
+    targets = [
+        frame.CalcPoseInWorld(context) @ p_FP + (0.0 if leg in stance_feet else rise)
+        for leg, frame, p_FP in zip(LEGS, frames, points)
+    ]
     q = np.array(model.default_q, dtype=float)
     q[4:7] += np.asarray(torso_shift, dtype=float)  # q = [quaternion, p_WB, legs] [m]
-    for leg in LEGS:
-        frame = model.frame(f"{leg}_FOOT")
-        target = frame.CalcPoseInWorld(context).translation() + (
-            np.zeros(3) if leg in stance_feet else np.array([0.0, 0.0, lift])
-        )
-        work = plant.CreateDefaultContext()
-        plant.SetPositions(work, q)
-        J = plant.CalcJacobianTranslationalVelocity(work, _KV, frame, np.zeros(3), world, world)
-        columns = np.flatnonzero(np.abs(J[:, 6:]).sum(axis=0) > 0.0) + 6  # this leg's v
-        unreached = True
-        for _ in range(30):
-            plant.SetPositions(work, q)
-            residual = frame.CalcPoseInWorld(work).translation() - target
-            if np.abs(residual).max() < 1e-12:
-                unreached = False
-                break
-            J = plant.CalcJacobianTranslationalVelocity(
-                work, _KV, frame, np.zeros(3), world, world
-            )
-            try:
-                q[q_of_v[columns]] -= np.linalg.solve(J[:, columns], residual)
-            except np.linalg.LinAlgError:
-                break  # a singular leg: out of reach
-        if unreached or not np.all(np.isfinite(q)):
-            raise ConfigError(
-                f"the {leg} foot cannot reach {target.tolist()} (lift {lift} m, torso shift "
-                f"{list(torso_shift)} m)",
-                key="lift",
-                value=lift,
-            )
-    return q
+    plant.SetPositions(context, q)
+    feet_fixed_ik(plant, context, frames, targets, points_F=points, iterations=30, key="lift")
+    return plant.GetPositions(context)
 
 
 def stance_forces(model, x_star, stance_feet, u) -> np.ndarray:
@@ -202,6 +181,7 @@ def MakeShapedAnymalLinearizationDiagram(
     levels=None,
     priorities=None,
     lift: float = 0.05,
+    lift_point=(0.0, 0.0, 0.0),
     torso_shift=(0.0, 0.0, 0.0),
     swing_gains=(400.0, 40.0),
     posture_gains=(25.0, 10.0),
@@ -219,6 +199,8 @@ def MakeShapedAnymalLinearizationDiagram(
             references at x*, a ``posture`` task the target q*'s joints.
         priorities: Ψ of the levels (None: strict in level order, :func:`strict_priorities`).
         lift: the lifted foot's height above its standing position [m].
+        lift_point: the lifted foot's point that rises by ``lift``, p_FP in ``<leg>_FOOT`` [m]
+            (the sole centre by default; :func:`stance_configuration`).
         torso_shift: the base's offset from the standing pose p0 at x* (world) [m].
         swing_gains: (kp [1/s²], kd [1/s]) of the default swing-foot PD (eq. 2.13).
         posture_gains: (kp [1/s²], kd [1/s]) of the default leg posture PD.
@@ -235,7 +217,7 @@ def MakeShapedAnymalLinearizationDiagram(
         scenario.model, mu=scenario.mu, base_mass_scale=1.0 + scenario.controller.base_mass_error
     )
     q_star = stance_configuration(
-        model, stance_feet=stance_feet, lift=lift, torso_shift=torso_shift
+        model, stance_feet=stance_feet, lift=lift, torso_shift=torso_shift, lift_point=lift_point
     )
     x_star = np.r_[q_star, np.zeros(model.plant.num_velocities())]
     if levels is None:
@@ -271,9 +253,9 @@ def MakeShapedAnymalLinearizationDiagram(
         ("torso_orientation", "position"): X_WB.rotation().ToQuaternion().wxyz(),
     }
     for spec in (s for level in levels for s in level):
-        if spec.name == SWING_TASK:
-            p = ctrl_model.frame(spec.frame).CalcPoseInWorld(context).translation()
-            references[(SWING_TASK, "position")] = p
+        if spec.name == SWING_TASK:  # the task's point P = X_WF p_FP (spec.offset) at x*
+            X_WF = ctrl_model.frame(spec.frame).CalcPoseInWorld(context)
+            references[(SWING_TASK, "position")] = X_WF @ np.asarray(spec.offset, dtype=float)
     for (task, kind), value in list(references.items()):
         if task != "torso_orientation":
             references[(task, "velocity")] = references[(task, "acceleration")] = np.zeros(3)

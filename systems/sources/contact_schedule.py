@@ -71,10 +71,11 @@ residual λ_r steps, and the task's point P is not the contact point (below); th
 
 The swing task's point P lies ``swing_point_offset`` up the foot from the sole centre, not on the
 contact point: a position task on the contact point itself has J_F N_c = 0 while the foot is a
-contact, and the shaped PIDC's task inertia (J̄ W̃ J̄ᵀ)⁻¹ of such an all-zero level is decided
-full rank on its rounding-level values (≈ 1e-32) and inverted, giving τ_F ≈ 1e32 N·m
-(reported to the kernel's owner; shaped_pidc.py is not changed here). Off the contact point
-J̄_P has rank 2 (the foot turning about the contact) and a well-decided pinv.
+contact, so the shaped PIDC gives it no torque at all before t₁ (the kernel's rule (SP.4a) in
+:mod:`primo.systems.controllers.pidc.shaped_pidc`: a level whose J W_c Jᵀ is at rounding level
+against ‖J‖²_F tr W_c is a zero level). Off the contact point the projected Jacobian has rank 2
+(the foot turning about the contact), so the task already holds the foot's rotation while it is
+still a contact.
 
 The touchdown is the mirror image: the foot task is back on top before t_td (pressing the landed
 foot with the PD on the depth d), and at t_td the task leaves Ψ as the contact re-enters

@@ -50,6 +50,27 @@ rank-deficient task gets the pseudoinverse inertia of
 (e.g. a task row inside range(J_cᵀ), which the constraint fixes: that row gets no force, the
 others stay exact; PIDC's Cholesky of Λ_c⁻¹ instead accepts the rounding-level pivot).
 
+A level *every* row of which the contacts fix (a position task on an active contact point:
+J_i N_c = 0) needs a scale from outside Λ_{c,i}⁻¹ = J_i W_c J_iᵀ: computed, J̄_i = fl(J_i N_c)
+is O(u ‖J_i‖) (u the unit roundoff), so Λ_{c,i}⁻¹ is a well-conditioned matrix of eigenvalues
+O(u² ‖J_i‖² ‖W̃_c‖) ≈ 1e-32 that the relative rank test of ``task_inertia_pinv`` (λ_min vs
+λ_max of the same matrix) accepts and inverts (τ_i ≈ 1e32). A scale that does not vanish with
+the projection: W_c = N_c W_c N_c gives, for every unit y,
+
+    yᵀ J_i W_c J_iᵀ y ≤ ‖N_c J_iᵀ y‖² ‖W_c‖₂ ≤ ‖J_i‖_F² tr W_c =: s_i ,
+
+and the level is fixed by the contacts when the whole of its inverse inertia is below the
+relative rank tolerance RANK_RTOL (1e-9, the one of ``task_inertia_pinv``) of that bound:
+
+    tr(J_i W_c J_iᵀ) ≤ RANK_RTOL · ‖J_i‖_F² tr W_c   ⇒   Λ_{c,i} = 0 ,  τ_i = 0 .        (SP.4a)
+
+(tr ≥ λ_max: every direction of the level is then below RANK_RTOL s_i; decided on the float
+values.) A level that fails (SP.4a) has λ_max(Λ_{c,i}⁻¹) > RANK_RTOL s_i / m_i, so its rows in
+range(J_cᵀ) (λ = O(u² s_i)) fail the relative test and get no force through Alg. 2's ε, as
+above; such ticks are unchanged bit for bit. The level's rounding-level J̄_i stays in (SP.6),
+where Alg. 2's absolute ε drops it (its residual norms are O(u ‖J_i‖ ‖L̃‖)), so the other
+levels see the hierarchy without it.
+
 Shaped projectors. Alg. 1 (line 6) needs a symmetric *positive definite* W = L Lᵀ, and W_c is
 singular on the constrained space range(J_cᵀ). Complete it there with the identity,
 
@@ -140,10 +161,11 @@ import numpy as np
 
 from primo.systems.controllers.dynghc.fast_torque import DynGhcTorque
 from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
-from primo.systems.controllers.dynghc.task_inertia import task_inertia_pinv
+from primo.systems.controllers.dynghc.task_inertia import RANK_RTOL, task_inertia_pinv
 from primo.systems.controllers.pidc.contact import ContactError
 from primo.systems.controllers.pidc.contact_nullspace import ContactNullspace
 from primo.systems.controllers.pidc.pidc_projection import pidc_torque
+from primo.systems.core.scalar import values_of
 
 __all__ = [
     "ShapedPidcTick",
@@ -156,6 +178,20 @@ __all__ = [
 def _as_float(a) -> np.ndarray:
     """``a`` as a float array (the float tick's LAPACK paths)."""
     return np.asarray(a, dtype=float)
+
+
+def _fixed_by_contacts(J, J_bar, W_tilde, trace_W_c: float) -> bool:
+    """Whether the contacts fix every row of a level: (SP.4a), on the float values.
+
+    Args:
+        J: the level's Jacobian J_i (m_i × D).
+        J_bar: its projection J_i N_c (SP.6).
+        W_tilde: the completion W̃_c (SP.5); J̄_i W̃_c J̄_iᵀ = J_i W_c J_iᵀ (SP.7).
+        trace_W_c: tr W_c of (SP.1).
+    """
+    J, J_bar, W_tilde = values_of(J), values_of(J_bar), values_of(W_tilde)
+    inverse_inertia = float(np.sum((J_bar @ W_tilde) * J_bar))  # tr(J_i W_c J_iᵀ)
+    return inverse_inertia <= RANK_RTOL * float(np.sum(J * J)) * trace_W_c
 
 
 class TaskAcceleration(NamedTuple):
@@ -240,7 +276,8 @@ class ShapedPidcTorque:
             J_c: constraint Jacobian (m × D, any rank; m = 0: no contact).
             Jdot_c_v: J̇_c q̇ (m); q̇ is assumed on the constraint (J_c q̇ = 0).
             F_c_desired: the desired contact wrench F_c,des (m, rows of J_c, sign of eq. 2.9).
-            tasks: the K tasks (J_i, J̇_i q̇, ẍ_cmd,i) (:class:`TaskAcceleration` or tuples).
+            tasks: the K tasks (J_i, J̇_i q̇, ẍ_cmd,i) (:class:`TaskAcceleration` or tuples); a
+                level the contacts fix entirely gets τ_i = 0 ((SP.4a)).
             Psi: K × K priority matrix (eq. 4.25).
             actuated: S of eq. 5.15 as a boolean mask (D).
 
@@ -280,10 +317,14 @@ class ShapedPidcTorque:
             qdd_b = np.zeros(D)
         projected = []
         torques = np.empty((D, len(tasks)), dtype=object if generic else float)
+        trace_W_c = float(np.trace(values_of(W_c)))
         for i, task in enumerate(tasks):
             J = as_array(task.J)
             J_bar = J @ N_c  # (SP.6)
-            Lambda = task_inertia_pinv(J_bar, W_tilde, eps=self.eps)  # (SP.4) via (SP.7)
+            if _fixed_by_contacts(J, J_bar, W_tilde, trace_W_c):
+                Lambda = np.zeros((J.shape[0], J.shape[0]))  # (SP.4a)
+            else:
+                Lambda = task_inertia_pinv(J_bar, W_tilde, eps=self.eps)  # (SP.4) via (SP.7)
             rhs = as_array(task.xdd_cmd) - as_array(task.Jdot_v) - J @ qdd_b
             torques[:, i] = J.T @ (Lambda @ rhs)  # (SP.4)
             projected.append(J_bar)
