@@ -38,6 +38,34 @@ cases:
       overshoot: 0.0
       spring_damper_fit_error: 0.003520489099712957
       spring_damper_mass: 26.147100577082764
+  # anymal_foot_lift: added from a run of 563379c
+  anymal_foot_lift:
+    scenario: anymal_foot_lift
+    status: ok
+    metrics:
+      duration: 3.2
+      feet_slipped: 0.0
+      fell: 0.0
+      stance_contact_displacement_max: 0.006613201066266886
+      stance_normal_force_max: 123.28644160841837
+      stance_normal_force_min: 54.585217793815154
+      stance_slip_max: 6.556386333888929e-05
+      swing_foot_error_max: 0.0036655419353515007
+      swing_foot_error_rms: 0.0009278231879194466
+      swing_foot_left_ground: 1.0
+      swing_foot_min_height: 0.027829589985369604
+      swing_foot_peak_height: 0.07297808728782144
+      swing_foot_return_offset: 0.0003135549297278745
+      torque_jump_release: 1.249932341176484
+      torque_jump_touchdown: 1.0950873242699914
+      torque_rate_peak_release: 499.97293647055983
+      torque_rate_peak_swing: 3.559191779519542
+      torque_rate_peak_touchdown: 438.034929707967
+      torso_orientation_error_max: 0.0014572172468836993
+      torso_orientation_error_rms: 0.0004058088651286455
+      torso_position_error_max: 0.00039111649409305683
+      torso_position_error_rms: 0.00021784564705742802
+      touchdown_impact_force: 45.59462184019666
   coman_force:
     scenario: coman_force
     status: ok
