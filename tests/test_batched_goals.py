@@ -19,7 +19,7 @@ from primo.analysis.learning.registry import resolve_experiment
 from primo.analysis.learning.rollouts import Rollout, batch_blocks, evaluate_rollouts
 from primo.analysis.parallel import make_evaluator
 from primo.diagrams.soft_priority import batched_goals as bg
-from primo.diagrams.soft_priority.build import _resolved_parameters
+from primo.diagrams.soft_priority.build import resolved_parameters
 from primo.diagrams.soft_priority.goal_simulation import simulate_goal
 from primo.diagrams.soft_priority.schema import as_scenario
 from primo.systems.controllers.soft.batched_mixer import BatchedSoftPriorityController
@@ -51,7 +51,7 @@ def test_batched_kernel_equals_the_single_goal_kernel(planar3):
     """τ_g and Σ λ‖τ‖ of each goal equal FastObjectives' on that goal's state (exact)."""
     scenario = as_scenario(planar3.config)
     arm = models.load("planar3")
-    params = _resolved_parameters(scenario, arm)
+    params = resolved_parameters(scenario, arm)
     names = scenario.controller.objectives
     G = 7
     rng = np.random.default_rng(3)
@@ -190,7 +190,7 @@ def test_bad_batches_are_refused(planar3):
     """Bad λ, targets, scenario kind, an empty batch and bad initial q: primo's errors."""
     arm = models.load("planar3")
     scenario = as_scenario(planar3.config)
-    params = _resolved_parameters(scenario, arm)
+    params = resolved_parameters(scenario, arm)
     controller = BatchedSoftPriorityController(arm.plant, scenario.controller.objectives, params, 2)
     context = controller.CreateDefaultContext()
     lam = list(planar3.lam_init)

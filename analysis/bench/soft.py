@@ -16,7 +16,7 @@ import numpy as np
 from primo import models
 from primo.analysis.bench.timing import time_controller_ticks
 from primo.diagrams.registry import load_scenario
-from primo.diagrams.soft_priority.build import _resolved_parameters, check_scenario
+from primo.diagrams.soft_priority.build import check_scenario, resolved_parameters
 from primo.systems.controllers.soft.mixer import SoftPriorityController
 
 
@@ -26,7 +26,7 @@ def bench_soft_tick(scenario_name: str, *, fast: bool, repeats: int = 2000) -> d
     model = models.load(scenario.model)
     plant = model.plant
     config = scenario.controller
-    params = _resolved_parameters(scenario, model)
+    params = resolved_parameters(scenario, model)
     controller = SoftPriorityController(
         plant, config.objectives, config.priorities, params, fast=fast
     )

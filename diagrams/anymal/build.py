@@ -126,7 +126,8 @@ def foot_normals(model_name: str) -> np.ndarray:
     return np.array([by_leg[leg] for leg in LEGS])
 
 
-def _check(scenario: AnymalScenario) -> None:
+def check_scenario(scenario: AnymalScenario) -> None:
+    """Raises ConfigError (naming the key) for inconsistent ``anymal_circle``/``_ramp`` values."""
     c, r = scenario.controller, scenario.reference
     if not (np.isfinite(scenario.time_step) and scenario.time_step > 0):
         raise ConfigError("time_step must be > 0 (discrete SAP plant) [s]", key="time_step")
@@ -155,7 +156,7 @@ def _check(scenario: AnymalScenario) -> None:
         raise ConfigError("reference.radius must be > 0 [m]", key="reference.radius")
 
 
-def _add_torso_reference(builder, scenario: AnymalScenario, p0: np.ndarray) -> dict:
+def AddTorsoReference(builder, scenario: AnymalScenario, p0: np.ndarray) -> dict:
     """The torso position reference's ``position``/``velocity``/``acceleration`` ports.
 
     ``circle``: the closed-form circle blended from rest (:class:`BlendFromRest`), tabulated at
@@ -240,7 +241,7 @@ def MakeAnymalDiagram(
             "plant); use `primo simulate`",
             key="linearization",
         )
-    _check(scenario)
+    check_scenario(scenario)
     normals = foot_normals(scenario.model)
     builder = DiagramBuilder()
     sim = AddAnymalPlant(builder, scenario)
@@ -288,7 +289,7 @@ def MakeAnymalDiagram(
         torque_port = hold.get_output_port()
     Connect(builder, torque_port, plant.get_actuation_input_port())
 
-    ports = _add_torso_reference(builder, scenario, p0)
+    ports = AddTorsoReference(builder, scenario, p0)
     for name, port in ports.items():
         Connect(builder, port, controller.get_reference_input_port(f"{name}_desired"))
     orientation = builder.AddSystem(ConstantVectorSource(quaternion0))

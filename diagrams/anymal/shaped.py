@@ -29,8 +29,8 @@ from primo import models
 from primo.diagrams.anymal.build import (
     LEGS,
     AddAnymalPlant,
-    _add_torso_reference,
-    _check,
+    AddTorsoReference,
+    check_scenario,
     foot_normals,
 )
 from primo.diagrams.anymal.schema import AnymalScenario
@@ -191,7 +191,7 @@ def MakeShapedAnymalDiagram(
     if scenario is None:
         scenario = AnymalScenario()
         scenario.reference.kind = "hold"
-    _check(scenario)
+    check_scenario(scenario)
     normals = foot_normals(scenario.model)
     builder = DiagramBuilder()
     sim = AddAnymalPlant(builder, scenario)
@@ -215,7 +215,7 @@ def MakeShapedAnymalDiagram(
     quaternion0 = X_WB0.rotation().ToQuaternion().wxyz()
     names = {spec.name for level in controller.task_levels() for spec in level}
     if "torso_position" in names:
-        ports = _add_torso_reference(builder, scenario, p0)
+        ports = AddTorsoReference(builder, scenario, p0)
         for kind, port in ports.items():
             Connect(builder, port, controller.get_reference_input_port("torso_position", kind))
     if "torso_orientation" in names:

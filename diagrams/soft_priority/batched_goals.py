@@ -44,7 +44,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from primo import models
 from primo.diagrams.built import BuiltDiagram
-from primo.diagrams.soft_priority.build import _resolved_parameters, check_scenario
+from primo.diagrams.soft_priority.build import check_scenario, resolved_parameters
 from primo.diagrams.soft_priority.goal_simulation import blank_goal_values
 from primo.diagrams.soft_priority.goals import with_goal
 from primo.diagrams.soft_priority.schema import SoftPriorityScenario, as_scenario
@@ -137,7 +137,7 @@ def MakeBatchedReachingDiagram(scenario: SoftPriorityScenario, goals: int) -> Ba
         ) from None
     plant.Finalize()
     _check_layout(plant, G, n)
-    params = _resolved_parameters(scenario, ctrl_model)
+    params = resolved_parameters(scenario, ctrl_model)
     config = scenario.controller
     controller = builder.AddSystem(
         BatchedSoftPriorityController(arm, config.objectives, params, G)

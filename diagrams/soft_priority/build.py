@@ -142,7 +142,8 @@ def check_scenario(scenario: SoftPriorityScenario, plant) -> np.ndarray:
     return q0
 
 
-def _resolved_parameters(scenario, ctrl_model) -> ObjectiveParameters:
+def resolved_parameters(scenario, ctrl_model) -> ObjectiveParameters:
+    """The scenario's objective parameters with ``ee_frame`` resolved to the model's frame name."""
     params = dataclasses.replace(scenario.controller.parameters)
     params.ee_frame = ctrl_model.frame(params.ee_frame).name()
     return params
@@ -280,7 +281,7 @@ def MakeSoftPriorityDiagram(
     q0 = check_scenario(scenario, plant)
     nq, nv = plant.num_positions(), plant.num_velocities()
     config = scenario.controller
-    params = _resolved_parameters(scenario, ctrl_model)
+    params = resolved_parameters(scenario, ctrl_model)
     controller = builder.AddSystem(
         SoftPriorityController(ctrl_model.plant, config.objectives, config.priorities, params)
     )

@@ -60,9 +60,9 @@ from primo.systems.controllers.dynghc.task_inertia import (
 )
 from primo.systems.controllers.dynghc.task_spec import (
     TaskSpec,
-    _default_target,
-    _reference_size,
+    default_target,
     make_task,
+    reference_size,
 )
 from primo.systems.controllers.interface import TorqueControllerMixin
 from primo.systems.controllers.tasks import (
@@ -159,10 +159,10 @@ class _PrioritizedTaskControllerMixin:
         self.K = len(self._tasks)
         self.H = sum(self.task_dims)
         self._offsets = np.cumsum([0, *self.task_dims])
-        self._defaults = [_default_target(s, t) for s, t in zip(specs, self._tasks)]
+        self._defaults = [default_target(s, t) for s, t in zip(specs, self._tasks)]
         self._reference_ports = []
         for spec, task in zip(specs, self._tasks):
-            size = _reference_size(spec, task)
+            size = reference_size(spec, task)
             self._reference_ports.append(
                 (
                     self.DeclareVectorInputPort(f"{spec.name}.position_desired", size),

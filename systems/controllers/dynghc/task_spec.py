@@ -100,12 +100,17 @@ def make_task(plant, spec: TaskSpec) -> TaskTerm:
     return make[spec.kind]()  # TaskSpec checked the kind
 
 
-def _reference_size(spec: TaskSpec, task: TaskTerm) -> int:
+def reference_size(spec: TaskSpec, task: TaskTerm) -> int:
+    """The size of the task's ``position_desired`` port: 4 (a quaternion) or the task's dim."""
     return 4 if spec.kind == "orientation" else task.dim
 
 
-def _default_target(spec: TaskSpec, task: TaskTerm) -> np.ndarray:
-    size = _reference_size(spec, task)
+def default_target(spec: TaskSpec, task: TaskTerm) -> np.ndarray:
+    """The reference of an unconnected ``position_desired`` port: the spec's target or zeros.
+
+    An orientation without a target is the identity quaternion (w, x, y, z) = (1, 0, 0, 0).
+    """
+    size = reference_size(spec, task)
     if not spec.target:
         return np.eye(4)[0] if spec.kind == "orientation" else np.zeros(size)
     target = np.asarray(spec.target, dtype=float)

@@ -68,9 +68,9 @@ from primo.systems.controllers.dynghc.priority_projector import (
 from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
 from primo.systems.controllers.dynghc.task_spec import (
     TaskSpec,
-    _default_target,
-    _reference_size,
+    default_target,
     make_task,
+    reference_size,
 )
 from primo.systems.controllers.interface import TorqueControllerMixin
 from primo.systems.controllers.pidc.config import Contact
@@ -141,7 +141,7 @@ class _ShapedPidcMixin:
         ]
         self._specs = [spec for level in self._levels for spec in level]
         self._tasks = [make_task(self._plant, spec) for spec in self._specs]
-        self._defaults = [_default_target(s, t) for s, t in zip(self._specs, self._tasks)]
+        self._defaults = [default_target(s, t) for s, t in zip(self._specs, self._tasks)]
         self.K = len(self._levels)
         spans, start = [], 0
         for level in self._levels:
@@ -152,7 +152,7 @@ class _ShapedPidcMixin:
         self._impedance = [spec.law == "impedance" for spec in self._specs]
         self._reference_ports = [
             (
-                self.DeclareVectorInputPort(f"{s.name}.position_desired", _reference_size(s, t)),
+                self.DeclareVectorInputPort(f"{s.name}.position_desired", reference_size(s, t)),
                 self.DeclareVectorInputPort(f"{s.name}.velocity_desired", t.dim),
                 self.DeclareVectorInputPort(f"{s.name}.acceleration_desired", t.dim),
             )
