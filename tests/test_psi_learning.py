@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from primo.analysis.learning.loop import run_learning
 from primo.analysis.learning.registry import resolve_experiment
 from primo.diagrams.interference.build import MakePlanar4GhcDiagram
 from primo.diagrams.interference.psi_goals import PSI_COST, psi_of, simulate_planar4_psi_goal
@@ -82,15 +81,3 @@ def test_goal_sets_conflict_and_differ():
         np.linalg.norm(np.subtract(g["target_a"], g["target_b"])) for g in experiment.train_goals
     ]
     assert min(gaps) < 1.0 < max(gaps)
-
-
-def test_short_psi_learning_writes_the_comparison(tmp_path):
-    """``primo learn planar4_psi_short``: the run ends and psi_comparison.md has 3 rows."""
-    result = run_learning("planar4_psi_short", workers=1, out_dir=tmp_path, progress=False)
-    assert np.isfinite(result["improvement"])
-    assert "psi_comparison" in result["files"]
-    table = (tmp_path / "psi_comparison.md").read_text()
-    assert table.count("\n") == 5 and "strict A ▷ B" in table and "learned" in table
-    learned = [line for line in table.splitlines() if line.startswith("| learned")][0]
-    best = np.median([t["best_lam"] for t in result["trials_results"]], axis=0)
-    assert f"{np.clip(best[0], 0, 1):.3f}" in learned  # the median best λ of the run

@@ -21,7 +21,9 @@ EXPERIMENT_REGISTRY = Registry(
     "EXPERIMENTS",
     {
         "primo.analysis.learning.toy_goal": ("toy_reach",),
-        "primo.analysis.learning.psi_experiments": ("planar4_psi", "planar4_psi_short"),
+        "primo.analysis.learning.psi_experiments": (
+            "planar4_psi", "planar4_psi_short", "planar4_soft", "planar4_soft_short",
+        ),
         "primo.analysis.learning.experiments": (
             "planar3", "planar3_short",
             "coman_force", "coman_force_noreg", "coman_tracking", "coman_tracking_noreg",

@@ -44,7 +44,9 @@ from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
 from primo.systems.controllers.soft.goal_costs import DisplacementTerm, TrackingTerm
 from primo.systems.core.errors import ConfigError
 
-__all__ = ["PSI_COST", "PsiCost", "psi_of", "simulate_planar4_psi_goal"]
+__all__ = [
+    "PSI_COST", "PsiCost", "goal_scenario", "psi_cost_terms", "psi_of", "simulate_planar4_psi_goal",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -85,7 +87,7 @@ def psi_of(lam) -> np.ndarray:
     return np.array([[0.0, a_ab], [a_ba, 0.0]])
 
 
-def _goal_scenario(scenario: Planar4GhcScenario, goal: dict) -> Planar4GhcScenario:
+def goal_scenario(scenario: Planar4GhcScenario, goal: dict) -> Planar4GhcScenario:
     """One DynGHC run of ``scenario`` with the goal's targets and start posture."""
     unknown = set(goal) - {"target_a", "target_b", "initial_q"}
     if unknown:
@@ -121,7 +123,7 @@ def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=
         ConfigError: bad λ, goal keys or scenario values (before simulating).
     """
     psi = psi_of(lam)
-    scenario = _goal_scenario(config, goal)
+    scenario = goal_scenario(config, goal)
     built = MakePlanar4GhcDiagram(scenario, log_ports=_LOGGED)
     label = run_label("dynghc", 0.0)
     context = built.diagram.CreateDefaultContext()
@@ -137,6 +139,26 @@ def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=
     t, e_a = log_arrays(built, f"{label}.A.error", root)
     _, e_b = log_arrays(built, f"{label}.B.error", root)
     _, a_a = log_arrays(built, f"{label}.A.acceleration", root)
+    D = built.plant.num_velocities() // len(built.runs)
+    return psi_cost_terms(t, e_a, e_b, a_a, D, cost, error)
+
+
+def psi_cost_terms(t, e_a, e_b, acc_a, dofs: int, cost=PSI_COST, error: str = "") -> dict:
+    """The eq. Ψ.2 cost and its terms from one run's logged signals (plain floats).
+
+    Args:
+        t: the sample times [s].
+        e_a: task A's error x̃_A (2 × samples) [m].
+        e_b: task B's error x̃_B (2 × samples) [m].
+        acc_a: task A's acceleration ẍ_A (2 × samples) [m/s²].
+        dofs: D, the arm's number of joints (the jerk weight is β/D).
+        cost: the weights of eq. Ψ.2.
+        error: the simulation's error ("" when it ended normally).
+
+    Returns:
+        ``cost``, ``tracking_a``, ``tracking_b``, ``jerk``, ``final_error_a``,
+        ``final_error_b`` [m], ``failed``, ``reason`` (a failed run costs ``cost.cost_max``).
+    """
     if error or t.size < 2:
         return {
             "cost": cost.cost_max, "tracking_a": np.nan, "tracking_b": np.nan, "jerk": np.nan,
@@ -145,11 +167,10 @@ def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=
         }  # fmt: skip
     dt = float(np.median(np.diff(t)))
     norm_a, norm_b = np.linalg.norm(e_a, axis=0), np.linalg.norm(e_b, axis=0)
-    D = built.plant.num_velocities() // len(built.runs)
     terms = {
         "tracking_a": TrackingTerm(norm_a, dt, cost.w_a),
         "tracking_b": TrackingTerm(norm_b, dt, cost.w_b),
-        "jerk": DisplacementTerm(a_a, dt, cost.beta_jerk / D),
+        "jerk": DisplacementTerm(acc_a, dt, cost.beta_jerk / dofs),
     }
     return {
         "cost": float(sum(terms.values())),
