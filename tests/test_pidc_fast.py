@@ -659,3 +659,62 @@ def test_model_terms_provider_is_chosen_at_construction(hand):
     )
     assert ProjectedInverseDynamicsController(lwr, config)._provider.name == "drake_float"
     assert StackOfTasksContactController(lwr, config)._provider.name == "drake"
+
+
+def test_in_place_stage_kernels_overwrite_their_outputs_and_equal_numpy():
+    """point_rows_into / pose_motion_into on NaN-filled outputs: every output written, = numpy.
+
+    The fused tick hands them views of a reused scratch array: point_rows_into must zero p_WC
+    and F_c first (F_c stays 0 without centroid forces), pose_motion_into must write x̃,
+    ẍ_cmd, the feedback and τ₀ entirely. Against numpy: x̃ = [p_ref − p; log(R_ref Rᵀ)] (the
+    rotation vector by scipy), feedback = K x̃ + D ([v_ref; 0] − v[sel]), ẍ_cmd = [a_ref; 0]
+    + feedback (PD law), τ₀ = h + M a_post − δ q̇ (1e-12).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from primo.systems.controllers.pidc.kernels import point_rows_into, pose_motion_into
+
+    rng = np.random.default_rng(31)
+    b, nv, nq = 3, 12, 12
+    X = np.zeros((b, 3, 4))
+    X[:, :, :3] = np.eye(3)
+    X[:, :, 3] = rng.normal(size=(b, 3))
+    p_WC, F_c = np.full((b, 3), np.nan), np.full(3 * b, np.nan)
+    J_c, Jdot = rng.normal(size=(3 * b, nv)), rng.normal(size=3 * b)
+    args = (J_c, Jdot, X, np.zeros((b, 3)), np.arange(b), np.zeros(3), rng.normal(size=nv), 0)
+    assert point_rows_into(*args, False, False, np.ones(b), p_WC, F_c) == 0
+    np.testing.assert_array_equal(p_WC, X[:, :, 3])
+    np.testing.assert_array_equal(F_c, np.zeros(3 * b))
+    # The pose task: a rotated body, references, posture on the last 6 velocities.
+    R = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
+    R_ref = Rotation.from_rotvec([-0.05, 0.1, 0.02]).as_matrix()
+    pose = np.c_[R, rng.normal(size=3)]
+    p_ref, v_ref, a_ref = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+    q, v = rng.normal(size=nq), rng.normal(size=nv)
+    A = rng.normal(size=(nv, nv))
+    M, h = A @ A.T + nv * np.eye(nv), rng.normal(size=nv)
+    sel = np.array([3, 4, 5, 0, 1, 2])
+    gains = rng.uniform(1.0, 10.0, size=12)
+    params = np.array([0.5, 1.0, 20.0, 3.0])  # δ, nullspace bias, posture kp, kd
+    posture_q, vi, qi = rng.normal(size=nq), np.arange(6, 12), np.arange(6, 12)
+    outputs = [np.full(6, np.nan), np.full(6, np.nan), np.full(6, np.nan), np.full(nv, np.nan)]
+    finite = pose_motion_into(
+        p_ref, v_ref, a_ref, R_ref, pose, q, v, M, h, sel, gains, True, params, posture_q, vi,
+        qi, *outputs,
+    )  # fmt: skip
+    assert finite
+    error, a_cmd, feedback, tau_0 = outputs
+    error_expected = np.r_[p_ref - pose[:, 3], Rotation.from_matrix(R_ref @ R.T).as_rotvec()]
+    np.testing.assert_allclose(error, error_expected, atol=1e-12)
+    error_dot = np.r_[v_ref, np.zeros(3)] - v[sel]
+    feedback_expected = gains[:6] * error_expected + gains[6:] * error_dot
+    np.testing.assert_allclose(feedback, feedback_expected, atol=1e-12)
+    np.testing.assert_allclose(a_cmd, np.r_[a_ref, np.zeros(3)] + feedback_expected, atol=1e-12)
+    a_post = np.zeros(nv)
+    a_post[vi] = params[2] * (posture_q[qi] - q[qi]) - params[3] * v[vi]
+    np.testing.assert_allclose(tau_0, h + M @ a_post - params[0] * v, atol=1e-12)
+    outputs[1][:] = np.nan  # the impedance law: ẍ_cmd = [a_ref; 0], the feedback the wrench
+    args = (p_ref, v_ref, a_ref, R_ref, pose, q, v, M, h, sel, gains, False, params)
+    assert pose_motion_into(*args, posture_q, vi, qi, *outputs)
+    np.testing.assert_array_equal(outputs[1], np.r_[a_ref, np.zeros(3)])
+    np.testing.assert_allclose(outputs[2], feedback_expected, atol=1e-12)

@@ -239,3 +239,74 @@ def test_fused_inputs_are_packed_as_documented(hand):
         inputs["contact_force_desired"],
     )  # fmt: skip
     np.testing.assert_array_equal(packed, expected)
+
+
+@pytest.mark.parametrize("model_name", ["anymal", "hand"])
+def test_fused_tick_writes_its_scratch_before_reading_it(anymal, hand, model_name):
+    """A tick after a NaN-poisoned plan workspace/scratch equals the staged tick (all written).
+
+    The plan's workspace and scratch are shared by the ticks of one controller: each tick
+    must write every intermediate before it reads it (M and h are zeroed, the forest writes
+    its DoFs' entries only). Poisoning them with NaN (and, for M and h, with a finite value
+    that would change τ) between ticks must not change any result.
+    """
+    if model_name == "anymal":
+        fused, staged = _pair(anymal, anymal_feet_pidc_config())
+        inputs = _anymal_inputs(anymal, np.random.default_rng(25))
+    else:
+        fused, staged = _pair(hand, _hand_config(posture_kp=5.0, posture_kd=10.0))
+        q = hand.default_q.copy()
+        q[:28] += 0.05 * np.random.default_rng(26).normal(size=28)
+        inputs = dict(hand_pidc_inputs(hand), state=np.r_[q, 0.1 * np.ones(34)])
+    plan = fused._fused_plan
+    n_ints, n_floats = int(plan[0]), int(plan[1])
+    work_and_scratch = plan[2 + n_ints + n_floats :]
+    contexts = [c.CreateDefaultContext() for c in (fused, staged)]
+    for poison in (np.nan, 7.0):
+        work_and_scratch[:] = poison
+        _assert_equal_ticks(fused, staged, contexts, inputs)
+        inputs["state"] = inputs["state"] + 1e-3  # a new tick on the poisoned plan next
+
+
+def test_cached_fused_ticks_share_no_memory_and_keep_the_state(anymal):
+    """Two contexts' ticks interleaved: each cached result stays its own; x is not written."""
+    fused, staged = _pair(anymal, anymal_feet_pidc_config())
+    rng = np.random.default_rng(27)
+    contexts = [fused.CreateDefaultContext() for _ in range(2)]
+    inputs = [_anymal_inputs(anymal, rng) for _ in range(2)]
+    ticks = []
+    for context, values in zip(contexts, inputs):
+        _fix(fused, context, values)
+        ticks.append(fused._result.Eval(context))
+    first = {name: getattr(ticks[0], name).copy() for name in ("tau", "u", "lam", "J_c")}
+    _fix(fused, contexts[1], _anymal_inputs(anymal, rng))  # a third tick on the same plan
+    fused._result.Eval(contexts[1])
+    for name, value in first.items():
+        np.testing.assert_array_equal(getattr(fused._result.Eval(contexts[0]), name), value)
+    state = fused.get_state_input_port().Eval(contexts[0])
+    np.testing.assert_array_equal(state, inputs[0]["state"])  # the read-only view stays x
+    staged_context = staged.CreateDefaultContext()
+    _fix(staged, staged_context, inputs[0])
+    reference = staged._result.Eval(staged_context)
+    scale = max(1.0, np.abs(reference.tau).max())
+    np.testing.assert_allclose(first["tau"], reference.tau, rtol=0, atol=RTOL * scale)
+
+
+def test_fused_plan_holds_the_forest_tables_and_the_documented_header(anymal):
+    """The plan's copies of the forest's node tables equal them; the header gives the sizes."""
+    from primo.systems.controllers.pidc.fused_tick import scratch_size
+
+    fused = ProjectedInverseDynamicsController(anymal, anymal_feet_pidc_config())
+    forest = fused._provider._forest
+    plan = fused._fused_plan
+    n_ints, n_floats = int(plan[0]), int(plan[1])
+    ints = plan[2 : 2 + n_ints].view(np.int64)
+    floats = plan[2 : 2 + n_ints + n_floats][n_ints:]
+    n_nodes, width_i, width_f, width_work = ints[13:17]
+    assert (n_nodes, width_i) == forest.nodes_i.shape and width_f == forest.nodes_f.shape[1]
+    assert width_work == forest.work.shape[1]
+    assert (ints[0], ints[12]) == (fused.nq, 4)
+    np.testing.assert_array_equal(ints[n_ints - n_nodes * width_i :], forest.nodes_i.ravel())
+    np.testing.assert_array_equal(floats[n_floats - n_nodes * width_f :], forest.nodes_f.ravel())
+    rest = plan.size - (2 + n_ints + n_floats)
+    assert rest == n_nodes * width_work + scratch_size(fused.nv, 4)

@@ -17,10 +17,14 @@ wrench of eq. 5.17, τ₀ of eq. 5.16) and
 and 5.7, with the pose task's Jacobian as the selection it is) — so it equals the staged tick to
 rounding (tested, 1e-10 relative).
 
-The call takes its ~25 constant arguments packed in two arrays and the per-input ones in a
-third (:func:`fused_pidc_tick_packed`; numba's dispatch costs ≈ 70 ns per argument) and returns
-one packed array (:func:`fused_layout`; each returned array costs ≈ 0.4 µs to box), read as
-views by :class:`FusedTick`.
+The call takes its ~30 constant arguments, the forest's node tables and its own workspace and
+scratch packed in one array (the plan), the per-input ones in a second and the state as a
+read-only view of the port's value (:func:`fused_pidc_tick_packed`, 4 arguments: numba's
+dispatch costs ≈ 0.1–0.2 µs per array argument); it writes one packed array
+(:func:`fused_layout`) allocated by the caller (numba boxes a returned array in ≈ 0.4 µs) and
+returns a status, read as views by :class:`FusedTick`. The result's parts are written in place
+by the stage kernels (their ``*_into`` forms) and the intermediate arrays are views of the
+plan's scratch: one allocation per tick, the result.
 
 The inputs other than ``state`` (the references, the desired force magnitudes, the active mask
 and the object model) are read by :meth:`PidcFusedTick._calc_fused_inputs`, a cache entry that
@@ -44,7 +48,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import ValueProducer
 
 from primo.systems.controllers.pidc.contact import GRAVITY_W
-from primo.systems.controllers.pidc.kernels import point_rows_kernel, pose_motion_kernel
+from primo.systems.controllers.pidc.kernels import point_rows_into, pose_motion_into
 from primo.systems.controllers.pidc.object_dynamics import free_body_terms_kernel
 from primo.systems.controllers.pidc.projection_kernels import rotated_pidc_into
 from primo.systems.core.errors import PrimoError
@@ -65,19 +69,13 @@ def fused_layout(nv: int, nu: int, B: int) -> tuple:
     return tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:]))
 
 
-@njit
-def _pack(tau, u, lam, error, J_c, v, p_WC, p_WO):
-    """The packed result of :func:`fused_layout` (one allocation, one boxed array)."""
-    parts = (tau, u, lam, error, J_c.ravel(), v, p_WC.ravel(), p_WO)
-    size = 0
-    for part in parts:
-        size += part.size
-    out = np.empty(size)
-    start = 0
-    for part in parts:
-        out[start : start + part.size] = part
-        start += part.size
-    return out
+def scratch_size(nv: int, B: int) -> int:
+    """Size of the fused kernel's scratch array (:func:`fused_pidc_tick_kernel`).
+
+    [M (nv × nv); h (nv); τ₀ (nv); J̇_c v (3B); F_c (3B); X_WP (B × 3 × 4); X_WO (3 × 4);
+    X_pose (3 × 4); ẍ_cmd (6); the wrench (6)].
+    """
+    return nv * nv + 2 * nv + 18 * B + 36
 
 
 @njit
@@ -86,7 +84,8 @@ def fused_pidc_tick_kernel(
     nq, checked_q, object_q, pose_q, ov, use_object,
     x, mass, I_O, g_W,
     refs, R_ref, f, normals, offsets, grasp, centroid,
-    sel, pose_J, gains, pd, params, posture_q, vi, qi, passive, actuated_v,
+    sel, pose_J, gains, pd, params, posture_q, vi, qi, passive, actuated_v, index, scratch,
+    packed,
 ):  # fmt: skip
     """One PIDC tick of a forest pose task (the module docstring; float, numba).
 
@@ -125,99 +124,133 @@ def fused_pidc_tick_kernel(
         qi: its position indices.
         passive: passive coordinates (eq. 5.7).
         actuated_v: v index of each actuator.
+        index: 0, 1, …, B − 1 (every contact active; int64).
+        scratch: the intermediate arrays (:func:`scratch_size`; overwritten, read by no
+            caller: the tick's outputs are all in ``packed``).
+        packed: the result [τ; u = Bᵀτ; λ; x̃; J_c; v; p_WC; p_WO] (:func:`fused_layout`),
+            written (completely only when the status is ``FUSED_TICK_OK``).
 
     Returns:
-        (status, packed): status ``FUSED_TICK_OK`` or the step that failed (1 state,
-        2 quaternion, 3 contact rows/forces, 4 references, 5 projection, 6 non-finite τ);
-        packed = [τ; u = Bᵀτ; λ; x̃; J_c; v; p_WC; p_WO] (:func:`fused_layout`), empty unless OK.
+        status: ``FUSED_TICK_OK`` or the step that failed (1 state, 2 quaternion, 3 contact
+        rows/forces, 4 references, 5 projection, 6 non-finite τ).
     """
     nv = x.size - nq
     B = bodies.size
-    M = np.zeros((nv, nv))
-    h = np.zeros(nv)
-    J_c = np.empty((3 * B, nv))
-    Jdot_c_v = np.empty(3 * B)
-    X_WP = np.empty((B, 3, 4))
-    X_WO = np.zeros((3, 4))
-    X_pose = np.zeros((3, 4))
-    v = x[nq:].copy()
-    q = x[:nq]
     for value in x:  # (a loop: no temporary array)
         if not math.isfinite(value):
-            return 1, np.zeros(0)
+            return 1
+    # The packed result (fused_layout), its parts written in place by the stage kernels, and
+    # the intermediate arrays as views of the scratch array (no allocation).
+    nu = actuated_v.size
+    tau, u = packed[0:nv], packed[nv : nv + nu]
+    o = nv + nu
+    lam, error = packed[o : o + 3 * B], packed[o + 3 * B : o + 3 * B + 6]
+    o += 3 * B + 6
+    J_c = packed[o : o + 3 * B * nv].reshape(3 * B, nv)
+    o += 3 * B * nv
+    v, p_WC = packed[o : o + nv], packed[o + nv : o + nv + 3 * B].reshape(B, 3)
+    p_WO = packed[o + nv + 3 * B : o + nv + 3 * B + 3]
+    M = scratch[0 : nv * nv].reshape(nv, nv)
+    o = nv * nv
+    h, tau_0 = scratch[o : o + nv], scratch[o + nv : o + 2 * nv]
+    o += 2 * nv
+    Jdot_c_v, F_c = scratch[o : o + 3 * B], scratch[o + 3 * B : o + 6 * B]
+    o += 6 * B
+    X_WP = scratch[o : o + 12 * B].reshape(B, 3, 4)
+    o += 12 * B
+    X_WO, X_pose = scratch[o : o + 12].reshape(3, 4), scratch[o + 12 : o + 24].reshape(3, 4)
+    a_cmd, wrench = scratch[o + 24 : o + 30], scratch[o + 30 : o + 36]
+    M[:] = 0.0  # the forest writes its DoFs' entries only
+    h[:] = 0.0
+    X_WO[:] = 0.0
+    X_pose[:] = 0.0
+    for i in range(nv):
+        v[i] = x[nq + i]
+    q = x[:nq]
     forest_dynamics_kernel(
         nodes_i, nodes_f, gravity_W, work, q, v, bodies, p_BP, R_BF, M, h, J_c, Jdot_c_v, X_WP
     )
     for k in range(checked_q.size):
         if free_body_pose_kernel(q, checked_q[k], X_pose):
-            return 2, np.zeros(0)
+            return 2
     if object_q >= 0 and free_body_pose_kernel(q, object_q, X_WO):
-        return 2, np.zeros(0)
+        return 2
     if pose_q >= 0 and free_body_pose_kernel(q, pose_q, X_pose):
-        return 2, np.zeros(0)
+        return 2
     if use_object:
         free_body_terms_kernel(M, h, ov, mass, I_O, X_WO[:, :3], v[ov : ov + 3], g_W)
-    index = np.arange(B)
-    p_WO = X_WO[:, 3].copy()
-    status, p_WC, F_c = point_rows_kernel(
-        J_c, Jdot_c_v, X_WP, offsets, index, p_WO, v, ov if grasp else 0, grasp, centroid, f
-    )
+    for i in range(3):
+        p_WO[i] = X_WO[i, 3]
+    status = point_rows_into(
+        J_c, Jdot_c_v, X_WP, offsets, index, p_WO, v, ov if grasp else 0, grasp, centroid, f,
+        p_WC, F_c,
+    )  # fmt: skip
     if status:
-        return 3, np.zeros(0)
+        return 3
     if not centroid:  # push along −n with the given unit normals (sec. 5.5.2)
         for k in range(B):
             for i in range(3):
                 F_c[3 * k + i] = -(f[k] * normals[k, i])
     X = X_pose if pose_q >= 0 else X_WO
-    finite, a_cmd, wrench, error, tau_0 = pose_motion_kernel(
+    finite = pose_motion_into(
         refs[0:3], refs[3:6], refs[6:9], R_ref, X, q, v, M, h, sel, gains, pd, params,
-        posture_q, vi, qi,
+        posture_q, vi, qi, error, a_cmd, wrench, tau_0,
     )  # fmt: skip
     if not finite:
-        return 4, np.zeros(0)
-    tau = np.empty(nv)
-    lam = np.empty(3 * B)
+        return 4
     status = rotated_pidc_into(
-        M, h, J_c, Jdot_c_v, F_c, False, h, pose_J, sel, a_cmd, wrench, wrench.size > 0, tau_0,
+        M, h, J_c, Jdot_c_v, F_c, False, h, pose_J, sel, a_cmd, wrench, not pd, tau_0,
         passive, tau, lam,
     )  # fmt: skip  (J = pose_J is the selection sel: JQ = Q[sel])
     if status:
-        return 5, np.zeros(0)
-    u = tau[actuated_v]
-    for value in u:
-        if not math.isfinite(value):
-            return 6, np.zeros(0)
-    return FUSED_TICK_OK, _pack(tau, u, lam, error, J_c, v, p_WC, p_WO)
+        return 5
+    for k in range(nu):
+        u[k] = tau[actuated_v[k]]
+        if not math.isfinite(u[k]):
+            return 6
+    return FUSED_TICK_OK
 
 
-_HEADER = 13  # the int plan's header (pack_fused_plan)
+_HEADER = 17  # the int part's header (pack_fused_plan)
 
 
 def pack_fused_plan(
     nq, checked_q, object_q, pose_q, ov, use_object, grasp, centroid, pd, sel, vi, qi, passive,
     actuated_v, gains, params, posture_q, normals, offsets, pose_J, bodies, p_BP, R_BF, gravity_W,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """The constant arguments of :func:`fused_pidc_tick_kernel` as (ints, floats), two arrays.
+    nodes_i, nodes_f, work_width, nv,
+) -> np.ndarray:  # fmt: skip
+    """The constant arguments of :func:`fused_pidc_tick_kernel` as ONE float array (the plan).
 
-    A numba call costs ≈ 70 ns per argument (type dispatch and unboxing): the ~25 constant
-    arguments travel as two arrays. ints = [nq, object_q, pose_q, ov, use_object, grasp,
-    centroid, pd, #checked_q, #vi, #passive, #actuated_v, B; checked_q; sel (6); vi; qi;
-    passive; actuated_v; bodies (B)], floats = [gains (12); params (4); posture_q (nq);
-    normals (3B); offsets (3B); pose_J (6 nv); p_BP (3B); R_BF (9B); gravity_W (3)] (matrices
-    row-major; bodies, p_BP, R_BF, gravity_W: the forest's points and gravity).
+    A numba call costs ≈ 0.1–0.2 µs per array argument (type dispatch and unboxing): the ~30
+    constant arguments, the forest's node tables (copies: they are constant), a workspace of
+    its own and the kernel's scratch travel in one array, as the DynGHC fused kernel's.
+    plan = [#ints; #floats; ints (int64 bits); floats; work (#nodes × work_width); scratch
+    (:func:`scratch_size`)] with ints = [nq, object_q, pose_q, ov, use_object, grasp, centroid,
+    pd, #checked_q, #vi, #passive, #actuated_v, B, #nodes, nodes_i's width, nodes_f's width,
+    work_width; checked_q; sel (6); vi; qi; passive; actuated_v; bodies (B); 0..B − 1;
+    nodes_i], floats = [gains (12); params (4); posture_q (nq); normals (3B); offsets (3B);
+    pose_J (6 nv); p_BP (3B); R_BF (9B); gravity_W (3); nodes_f] (matrices row-major; bodies,
+    p_BP, R_BF, gravity_W, nodes_i, nodes_f: the forest's points, gravity and node tables).
     """
+    nodes_i = np.ascontiguousarray(nodes_i, dtype=np.int64)
+    nodes_f = np.ascontiguousarray(nodes_f, dtype=float)
     header = [nq, object_q, pose_q, ov, use_object, grasp, centroid, pd]
     header += [len(checked_q), len(vi), len(passive), len(actuated_v), len(bodies)]
+    header += [nodes_i.shape[0], nodes_i.shape[1], nodes_f.shape[1], work_width]
     ints = np.concatenate(
         [np.array(header), checked_q, sel, vi, qi, passive, actuated_v, bodies]
+        + [np.arange(len(bodies)), nodes_i.ravel()]
     ).astype(np.int64)
     floats = np.concatenate(
         [
             np.ravel(a)
             for a in (gains, params, posture_q, normals, offsets, pose_J, p_BP, R_BF, gravity_W)
         ]
+        + [nodes_f.ravel()]
     ).astype(float)
-    return ints, floats
+    work = np.zeros(nodes_i.shape[0] * work_width + scratch_size(nv, len(bodies)))
+    head = np.array([ints.size, floats.size], dtype=float)
+    return np.concatenate([head, ints.view(np.float64), floats, work])
 
 
 def pack_fused_inputs(mass, I_O, g_W, refs, R_ref, f) -> np.ndarray:
@@ -229,14 +262,21 @@ def pack_fused_inputs(mass, I_O, g_W, refs, R_ref, f) -> np.ndarray:
 
 
 @njit
-def fused_pidc_tick_packed(nodes_i, nodes_f, work, ints, floats, x, inputs):
-    """:func:`fused_pidc_tick_kernel` with packed arguments (7 instead of 34; numba).
+def fused_pidc_tick_packed(plan, x, inputs, packed):
+    """:func:`fused_pidc_tick_kernel` with packed arguments (4 instead of 37; numba).
 
-    ``ints``, ``floats``: :func:`pack_fused_plan`; ``inputs``: :func:`pack_fused_inputs`.
+    ``plan``: :func:`pack_fused_plan` (its workspace and scratch overwritten); ``inputs``:
+    :func:`pack_fused_inputs`; x read only (a view of the port may be passed); ``packed``: a
+    new array of :func:`fused_layout`'s size, the result (allocated by the caller: numba boxes
+    a returned array in ≈ 0.4 µs, an int for free). Returns the status.
     """
+    n_ints, n_floats = int(plan[0]), int(plan[1])
+    ints = plan[2 : 2 + n_ints].view(np.int64)
+    floats = plan[2 + n_ints : 2 + n_ints + n_floats]
     nq, B = ints[0], ints[12]
     nv = x.size - nq
     n_checked, n_post, n_passive, nu = ints[8], ints[9], ints[10], ints[11]
+    n_nodes, width_i, width_f, width_work = ints[13], ints[14], ints[15], ints[16]
     i = _HEADER
     checked_q = ints[i : i + n_checked]
     i += n_checked
@@ -247,7 +287,10 @@ def fused_pidc_tick_packed(nodes_i, nodes_f, work, ints, floats, x, inputs):
     i += 2 * n_post
     passive = ints[i : i + n_passive]
     actuated_v = ints[i + n_passive : i + n_passive + nu]
-    bodies = ints[i + n_passive + nu : i + n_passive + nu + B]
+    i += n_passive + nu
+    bodies, index = ints[i : i + B], ints[i + B : i + 2 * B]
+    i += 2 * B
+    nodes_i = ints[i : i + n_nodes * width_i].reshape(n_nodes, width_i)
     gains, params, posture_q = floats[0:12], floats[12:16], floats[16 : 16 + nq]
     j = 16 + nq
     normals = floats[j : j + 3 * B].reshape(B, 3)
@@ -257,6 +300,11 @@ def fused_pidc_tick_packed(nodes_i, nodes_f, work, ints, floats, x, inputs):
     p_BP = floats[j : j + 3 * B].reshape(B, 3)
     R_BF = floats[j + 3 * B : j + 12 * B].reshape(B, 3, 3)
     gravity_W = floats[j + 12 * B : j + 12 * B + 3]
+    j += 12 * B + 3
+    nodes_f = floats[j : j + n_nodes * width_f].reshape(n_nodes, width_f)
+    o = 2 + n_ints + n_floats
+    work = plan[o : o + n_nodes * width_work].reshape(n_nodes, width_work)
+    scratch = plan[o + n_nodes * width_work :]
     I_O = inputs[1:10].reshape(3, 3)
     R_ref = inputs[22:31].reshape(3, 3)
     return fused_pidc_tick_kernel(
@@ -264,7 +312,8 @@ def fused_pidc_tick_packed(nodes_i, nodes_f, work, ints, floats, x, inputs):
         nq, checked_q, ints[1], ints[2], ints[3], ints[4] != 0,
         x, inputs[0], I_O, inputs[10:13],
         inputs[13:22], R_ref, inputs[31 : 31 + B], normals, offsets, ints[5] != 0, ints[6] != 0,
-        sel, pose_J, gains, ints[7] != 0, params, posture_q, vi, qi, passive, actuated_v,
+        sel, pose_J, gains, ints[7] != 0, params, posture_q, vi, qi, passive, actuated_v, index,
+        scratch, packed,
     )  # fmt: skip
 
 
@@ -360,20 +409,26 @@ class PidcFusedTick:
         B = self.num_contacts
         normals = self._unit_normals if self._unit_normals is not None else np.zeros((B, 3))
         params, posture_q, vi, qi = self._secondary_args
-        ints, floats = pack_fused_plan(
+        plan = pack_fused_plan(
             self.nq, provider._unchecked_q, provider._object_q, pose_q,
             self._object_v if self._object_v is not None else 0, use_object,
             config.constraint == "rigid_grasp", config.force_direction == "centroid",
             config.law == "pd", self._pose_sel, vi, qi, self._passive, self._actuated_v,
             self._gains, params, posture_q, normals, provider._zero_offsets, self._pose_J,
-            points.bodies, points.p_BP, points.R_BF, forest.arrays[2],
+            points.bodies, points.p_BP, points.R_BF, forest.arrays[2], forest.nodes_i,
+            forest.nodes_f, forest.work.shape[1], self.nv,
         )  # fmt: skip
-        nodes_i, nodes_f, _, work = forest.arrays
-        self._fused_args = (nodes_i, nodes_f, work, ints, floats)
+        # One plan per controller: its workspace and scratch are overwritten by every tick, as
+        # the forest's ``work`` (the outputs are a new array per tick: cached ticks never share
+        # memory).
+        self._fused_args = (plan,)
+        self._fused_plan = plan
         # What every fused tick hands the diagnostics, as the staged tick does (all active).
         nu = int(np.asarray(self._actuated_v).size)
+        layout = fused_layout(self.nv, nu, B)
+        self._fused_size = layout[-1].stop  # the packed result's size
         self._fused_static = (
-            fused_layout(self.nv, nu, B), (3 * B, self.nv), self._point_slices[:B],
+            layout, (3 * B, self.nv), self._point_slices[:B],
             self._point_kinds[:B],
             None if config.force_direction == "centroid" else self._unit_normals,
             self._need_positions, self._object_v is not None,
@@ -434,10 +489,10 @@ class PidcFusedTick:
         inputs = self._fused_inputs.Eval(context)
         if not inputs.usable:
             return None
-        x = self._state.EvalBasicVector(context).value()
-        status, packed = fused_pidc_tick_packed(*self._fused_args, x, inputs.packed)
-        if status:
-            return None
+        x = self._state.EvalBasicVector(context).get_value()  # read only, not copied
+        packed = np.empty(self._fused_size)  # new per tick: cached ticks share no memory
+        if fused_pidc_tick_packed(self._fused_plan, x, inputs.packed, packed):
+            return None  # a status other than FUSED_TICK_OK
         return FusedTick(packed, self._fused_static, inputs.active)
 
 
@@ -451,4 +506,5 @@ __all__ = [
     "fused_pidc_tick_packed",
     "pack_fused_inputs",
     "pack_fused_plan",
+    "scratch_size",
 ]

@@ -6,7 +6,10 @@ same numbers to rounding, tested): :func:`point_rows_kernel` (rigid-grasp rows J
 G_aᵀJ_O, eq. 2.36 with eqs. 5.11–5.12, and the centroid forces of sec. 5.4.1),
 :func:`point_diagnostics_kernel` (friction-cone margins, constraint speeds),
 :func:`secondary_kernel` (τ₀ of eq. 5.16) and :func:`pose_motion_kernel` (the pose task of
-sec. 5.4.2 / eq. 5.17). Compiled once and cached on disk (:mod:`primo.systems.numerics.jit`).
+sec. 5.4.2 / eq. 5.17). :func:`point_rows_into`, :func:`secondary_into` and
+:func:`pose_motion_into` are the same stages writing into given arrays (the fused tick's
+scratch, :mod:`primo.systems.controllers.pidc.fused_tick`); the returning kernels call them
+(one copy of the math). Compiled once and cached on disk (:mod:`primo.systems.numerics.jit`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,22 @@ from primo.systems.numerics.jit import njit
 
 @njit
 def point_rows_kernel(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, centroid, f):
+    """:func:`point_rows_into` with new arrays: returns (status, p_WC (b × 3), F_c (3b)).
+
+    status 1: a contact coincides with the centroid, 2: a magnitude is negative or not finite
+    (the caller raises for the port).
+    """
+    b = index.size
+    p_WC = np.empty((b, 3))
+    F_c = np.empty(3 * b)
+    status = point_rows_into(
+        J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, centroid, f, p_WC, F_c
+    )
+    return status, p_WC, F_c
+
+
+@njit
+def point_rows_into(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, centroid, f, p_WC, F_c):
     """Point contacts: p_WC, the rigid-grasp rows (in place) and centroid forces (float).
 
     The active contacts are ``index`` (b) into the per-contact ``offsets`` p_FC (B × 3) and
@@ -33,19 +52,22 @@ def point_rows_kernel(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, cent
     :func:`primo.systems.controllers.pidc.contact_forces.centroid_contact_forces` with magnitudes f
     (sec. 5.4.1).
 
+    p_WC (b × 3) and F_c (3b) are written (zeros first: rows of X not given stay 0, F_c is 0
+    unless ``centroid``).
+
     Returns:
-        (status, p_WC (b × 3), F_c (3b)); status 1: a contact coincides with the centroid,
-        2: a magnitude is negative or not finite (the caller raises for the port).
+        status: 0; 1: a contact coincides with the centroid, 2: a magnitude is negative or
+        not finite (the caller raises for the port).
     """
     b = index.size
-    p_WC = np.zeros((b, 3))
-    F_c = np.zeros(3 * b)
+    p_WC[:] = 0.0
+    F_c[:] = 0.0
     for value in f:  # (a loop: no temporary array)
         if not math.isfinite(value):
-            return 2, p_WC, F_c
+            return 2
     for k in range(b):
         if f[index[k]] < 0.0:
-            return 2, p_WC, F_c
+            return 2
     for k in range(X.shape[0]):
         o = offsets[index[k]]
         for i in range(3):
@@ -82,9 +104,9 @@ def point_rows_kernel(J_c, Jdot_c_v, X, offsets, index, p_WO, v, ov, grasp, cent
             d = center - p_WC[k]
             length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
             if length < 1e-9:
-                return 1, p_WC, F_c
+                return 1
             F_c[3 * k : 3 * k + 3] = f[index[k]] * d / length
-    return 0, p_WC, F_c
+    return 0
 
 
 @njit
@@ -129,14 +151,23 @@ def point_diagnostics_kernel(lam, normals, mu, J_c, v, indices, forces, margin, 
 
 @njit
 def secondary_kernel(q, v, M, h, params, posture_q, vi, qi):
-    """τ₀ = h + M a_post − δ q̇ (float; ``params`` = [δ, nullspace_bias, posture kp, kd]).
+    """τ₀ of :func:`secondary_into` as a new array (nv)."""
+    tau_0 = np.empty(v.size)
+    secondary_into(q, v, M, h, params, posture_q, vi, qi, tau_0)
+    return tau_0
 
-    The posture PD a_post = kp (q_post − q) − kd q̇ acts on the velocity indices vi (position
-    indices qi), zero elsewhere.
+
+@njit
+def secondary_into(q, v, M, h, params, posture_q, vi, qi, tau_0):
+    """τ₀ = h + M a_post − δ q̇ into ``tau_0`` (float; ``params`` = [δ, bias, kp, kd]).
+
+    τ₀ of eq. 5.16 (``params`` = [δ, nullspace_bias, posture kp, posture kd]). The posture PD
+    a_post = kp (q_post − q) − kd q̇ acts on the velocity indices vi (position indices qi),
+    zero elsewhere.
     """
     delta, bias = params[0], params[1] != 0.0
     n = v.size
-    tau_0 = np.zeros(n)
+    tau_0[:] = 0.0
     for i in range(n):
         if delta:
             tau_0[i] = h[i] - delta * v[i] if bias else -delta * v[i]
@@ -147,20 +178,39 @@ def secondary_kernel(q, v, M, h, params, posture_q, vi, qi):
         a = params[2] * (posture_q[qi[k]] - q[qi[k]]) - params[3] * v[j]
         for i in range(n):
             tau_0[i] += M[i, j] * a
-    return tau_0
 
 
 @njit
 def pose_motion_kernel(
     p_ref, v_ref, a_ref, R_ref, X, q, v, M, h, sel, gains, pd, params, posture_q, vi, qi
 ):
-    """(finite, ẍ_cmd, wrench, x̃, τ₀) of a free body's pose task (sec. 5.4.2, eq. 5.17; float).
+    """(finite, ẍ_cmd, wrench, x̃, τ₀) of :func:`pose_motion_into` as new arrays (float).
 
-    x̃ = [p_ref − p; log(R_ref Rᵀ)] (X = [R | p]), x̃̇ = [v_ref; 0] − [v; ω] (the selection
-    ``sel`` of q̇), the feedback K x̃ + D x̃̇ (``gains`` = [K; D], 12) enters ẍ_cmd (``pd``) or
-    is the impedance wrench (else empty); τ₀ of :func:`secondary_kernel` (params, posture_q,
-    vi, qi). ``finite`` is False when a reference is not finite (the caller then raises for
-    the port).
+    ``wrench`` is empty for the PD law (its feedback is in ẍ_cmd).
+    """
+    error, a_cmd, feedback, tau_0 = np.empty(6), np.empty(6), np.empty(6), np.empty(v.size)
+    finite = pose_motion_into(
+        p_ref, v_ref, a_ref, R_ref, X, q, v, M, h, sel, gains, pd, params, posture_q, vi, qi,
+        error, a_cmd, feedback, tau_0,
+    )  # fmt: skip
+    if pd:
+        return finite, a_cmd, np.zeros(0), error, tau_0
+    return finite, a_cmd, feedback, error, tau_0
+
+
+@njit
+def pose_motion_into(
+    p_ref, v_ref, a_ref, R_ref, X, q, v, M, h, sel, gains, pd, params, posture_q, vi, qi,
+    error, a_cmd, feedback, tau_0,
+):  # fmt: skip
+    """x̃, ẍ_cmd, the feedback and τ₀ of a free body's pose task into the last four (float).
+
+    The pose task of sec. 5.4.2, eq. 5.17: x̃ = [p_ref − p; log(R_ref Rᵀ)] (X = [R | p]),
+    x̃̇ = [v_ref; 0] − [v; ω] (the selection ``sel`` of q̇), the feedback K x̃ + D x̃̇
+    (``gains`` = [K; D], 12) is added to ẍ_cmd = [a_ref; 0] (``pd``) or is the impedance
+    wrench (else; ``feedback`` is written either way); τ₀ of :func:`secondary_into` (params,
+    posture_q, vi, qi). Returns False when a reference is not finite (the caller then raises
+    for the port).
     """
     finite = True  # (loops: no temporary arrays)
     for value in p_ref:
@@ -174,10 +224,8 @@ def pose_motion_kernel(
         for j in range(3):
             for k in range(3):
                 R_err[i, j] += R_ref[i, k] * X[j, k]
-    error = np.empty(6)
     error[3:] = rotation_vector_kernel(R_err)
-    a_cmd = np.zeros(6)
-    feedback = np.empty(6)
+    a_cmd[:] = 0.0
     for i in range(6):
         error_dot = -v[sel[i]]
         if i < 3:
@@ -185,7 +233,8 @@ def pose_motion_kernel(
             error_dot += v_ref[i]
             a_cmd[i] = a_ref[i]
         feedback[i] = gains[i] * error[i] + gains[6 + i] * error_dot
-    tau_0 = secondary_kernel(q, v, M, h, params, posture_q, vi, qi)
+    secondary_into(q, v, M, h, params, posture_q, vi, qi, tau_0)
     if pd:
-        return finite, a_cmd + feedback, np.zeros(0), error, tau_0
-    return finite, a_cmd, feedback, error, tau_0
+        for i in range(6):
+            a_cmd[i] = a_cmd[i] + feedback[i]
+    return finite
