@@ -26,7 +26,9 @@ cases:
 - {id: lwr_wiping, scenario: lwr_wiping, duration: 1.0}
 - {id: lwr11_extended_sot, scenario: lwr11_extended_sot, duration: 1.0}
 - {id: coman_switching, scenario: coman_switching, duration: 0.5}
-- {id: hand_regrasp, scenario: hand_regrasp, duration: 3.0, overrides: [logger.rerun=false]}
+- {id: hand_regrasp, scenario: hand_regrasp, duration: 1.0,
+   overrides: [regrasp.fade_start=0.15, regrasp.release=0.35, regrasp.away_duration=0.15,
+               regrasp.touch=0.7, regrasp.fade_in=0.2, logger.rerun=false]}
 - {id: hand_gravity_assist, scenario: hand_gravity_assist, duration: 1.0}
 - {id: coman_force, scenario: coman_force, duration: 0.5}
 - {id: hand_box_circle, scenario: hand_box_circle, duration: 1.0}
