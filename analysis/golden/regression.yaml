@@ -151,56 +151,56 @@ cases:
       yaw_error_max: 3.817515661808102e-06
       z_drop_after_mass_change: -0.00015953758115649919
       z_error_before_mass_change: 0.00015912726212324868
-  # hand_regrasp: added from a run of dc54a21
+  # hand_regrasp: the 1 s schedule, from a run of 7e09755
   hand_regrasp:
     scenario: hand_regrasp
     status: ok
     metrics:
-      duration: 3.0
-      faded_arm0_normal_force_max: 36.39947432183033
-      faded_arm1_normal_force_max: 83.16900745917252
-      faded_arm1_three_finger_normal_force_mean: 69.35318885898386
+      duration: 1.0
+      faded_arm0_normal_force_max: 36.362905215500746
+      faded_arm1_normal_force_max: 83.18953269591233
+      faded_arm1_three_finger_normal_force_mean: 69.38124761532698
       faded_arm2_normal_force_max: 86.45730969657178
-      faded_arm2_three_finger_normal_force_mean: 50.011927447015
-      faded_arm3_normal_force_max: 83.18399675458424
-      faded_arm3_three_finger_normal_force_mean: 69.35012527028917
-      faded_finger_away_max: 0.025205480225875803
-      faded_holder_friction_ratio_max: 0.4201281034872433
-      faded_holder_normal_force_min: 50.00319937328943
-      faded_holder_slip_max: 0.0005089863151109917
-      faded_object_orientation_error_max: 0.001349565482206591
-      faded_object_orientation_error_rms: 0.0008103181372654924
-      faded_object_position_error_max: 0.00029726021481149957
-      faded_object_position_error_rms: 0.00017018038446819591
-      faded_release_normal_force: 10.02706780889333
-      faded_torque_rate_release_max: 1136.5190096110287
-      faded_torque_rate_touch_max: 1133.0861486287447
-      faded_touch_normal_velocity: 0.008384237016115799
-      faded_touch_time: 1.975
-      hard_arm0_normal_force_max: 68.63098431204133
-      hard_arm1_normal_force_max: 83.27282784838383
-      hard_arm1_three_finger_normal_force_mean: 69.35168194578355
-      hard_arm2_normal_force_max: 97.68395238557622
-      hard_arm2_three_finger_normal_force_mean: 50.010579703692585
-      hard_arm3_normal_force_max: 83.35248598086324
-      hard_arm3_three_finger_normal_force_mean: 69.34835262096666
-      hard_finger_away_max: 0.025117056870720605
-      hard_holder_friction_ratio_max: 0.4202546736955361
-      hard_holder_normal_force_min: 49.99888056179191
-      hard_holder_slip_max: 0.0005021742807819208
-      hard_object_orientation_error_max: 0.0011789299345109144
-      hard_object_orientation_error_rms: 0.0007032563529617327
-      hard_object_position_error_max: 0.0003059157301679989
-      hard_object_position_error_rms: 0.00019633192647890038
-      hard_release_normal_force: 36.333488327518204
-      hard_torque_rate_release_max: 2407.1044595178146
-      hard_torque_rate_touch_max: 2404.998396808979
-      hard_touch_normal_velocity: 0.011292967466526593
-      hard_touch_time: 1.97
+      faded_arm2_three_finger_normal_force_mean: 50.07737847795206
+      faded_arm3_normal_force_max: 83.2031942252294
+      faded_arm3_three_finger_normal_force_mean: 69.3778023794446
+      faded_finger_away_max: 0.0254237212528851
+      faded_holder_friction_ratio_max: 0.4192798317548191
+      faded_holder_normal_force_min: 50.010202286309614
+      faded_holder_slip_max: 0.0005022808273686548
+      faded_object_orientation_error_max: 0.0005372675143072328
+      faded_object_orientation_error_rms: 0.00027292081733175887
+      faded_object_position_error_max: 0.00020901953977415586
+      faded_object_position_error_rms: 0.0001702228847818095
+      faded_release_normal_force: 10.159158435852286
+      faded_torque_rate_release_max: 1133.2800773540473
+      faded_torque_rate_touch_max: 1305.8129520293558
+      faded_touch_normal_velocity: 0.048225401351626083
+      faded_touch_time: 0.6900000000000001
+      hard_arm0_normal_force_max: 59.35035803301911
+      hard_arm1_normal_force_max: 83.21022722109582
+      hard_arm1_three_finger_normal_force_mean: 69.36164623533168
+      hard_arm2_normal_force_max: 94.89562954113889
+      hard_arm2_three_finger_normal_force_mean: 50.22092748958285
+      hard_arm3_normal_force_max: 83.18399675458424
+      hard_arm3_three_finger_normal_force_mean: 69.37889903099871
+      hard_finger_away_max: 0.025271297300615392
+      hard_holder_friction_ratio_max: 0.41922302848459864
+      hard_holder_normal_force_min: 50.00769043514193
+      hard_holder_slip_max: 0.0005015914371697461
+      hard_object_orientation_error_max: 0.0009466823792150935
+      hard_object_orientation_error_rms: 0.0005168306193763358
+      hard_object_position_error_max: 0.00025005414659031117
+      hard_object_position_error_rms: 0.00020654325922348963
+      hard_release_normal_force: 36.32701471080547
+      hard_torque_rate_release_max: 2407.5746957768424
+      hard_torque_rate_touch_max: 2546.2467659730814
+      hard_touch_normal_velocity: 0.07544826377972211
+      hard_touch_time: 0.685
       pair_tilt: 0.25268025514207865
       release_squeeze: 23.676246404932407
-      torque_rate_release_ratio: 0.47215192723239496
-      torque_rate_touch_ratio: 0.4711380058016487
+      torque_rate_release_ratio: 0.47071439957478717
+      torque_rate_touch_ratio: 0.5128383350269361
   hand_gravity_assist:
     scenario: hand_gravity_assist
     status: ok
