@@ -24,6 +24,7 @@ EXPERIMENT_REGISTRY = Registry(
         "primo.analysis.learning.psi_experiments": (
             "planar4_psi", "planar4_psi_short", "planar4_soft", "planar4_soft_short",
         ),
+        "primo.analysis.learning.swap_experiments": ("lwr_swap", "lwr_swap_short"),
         "primo.analysis.learning.experiments": (
             "planar3", "planar3_short",
             "coman_force", "coman_force_noreg", "coman_tracking", "coman_tracking_noreg",
