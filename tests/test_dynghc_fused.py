@@ -201,3 +201,53 @@ def test_task_stage_by_triangular_solves_equals_the_inverse_inertia_route(rng):
         for tau, expected in ((torques[:, 0], tau_ee), (torques[:, 1], J_aug[post].T @ F)):
             np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
         assert np.all(status == 0)
+
+
+def test_fused_tick_writes_its_scratch_before_reading_it(rng):
+    """Ticks after a NaN- (then 7.0-) poisoned forest scratch and u are bit-equal to clean ticks.
+
+    The packed array's forest workspace and u are shared by every tick of a controller: a
+    tick must write each entry before it reads it. The poisoned controller's kernel must
+    still return FUSED_OK (no fallback to the staged tick) and its torque must equal an
+    unpoisoned twin's bit for bit and the staged tick's (1e-12 relative).
+    """
+    model = models.load("lwr")
+    Psi = np.array([[0, 0], [1, 0]], float)
+    poisoned, clean = (DynGhcController(model.plant, EE_POSTURE, Psi) for _ in range(2))
+    shared = poisoned._forest.workspace().size + poisoned._u.size  # the packed array's end
+    scratch = poisoned._fused_packed[poisoned._fused_packed.size - shared :]
+    assert np.shares_memory(scratch, poisoned._u)
+    for poison in (np.nan, 7.0, np.nan):
+        x = _state(rng, model)
+        contexts = [_context(c, x) for c in (poisoned, clean)]
+        scratch[:] = poison
+        assert _fused_status(poisoned, contexts[0]) == FUSED_OK
+        scratch[:] = poison
+        torques = [
+            c.get_torque_output_port().Eval(ctx).copy()
+            for c, ctx in zip((poisoned, clean), contexts)
+        ]
+        np.testing.assert_array_equal(torques[0], torques[1])
+        np.testing.assert_array_equal(poisoned._u, torques[0])  # this tick ran the kernel
+        staged = _staged_torque(poisoned, contexts[0])
+        np.testing.assert_allclose(torques[0], staged, rtol=0, atol=1e-12 * np.abs(staged).max())
+
+
+def test_cached_fused_ticks_share_no_memory_and_keep_the_state(rng):
+    """Two contexts' cached torques are their own arrays: a later tick changes neither, nor x."""
+    model = models.load("lwr")
+    controller = DynGhcController(model.plant, EE_POSTURE, np.array([[0, 0], [1, 0]], float))
+    xs = [_state(rng, model) for _ in range(2)]
+    contexts = [_context(controller, x) for x in xs]
+    torque = controller.get_torque_output_port()
+    first = [torque.Eval(context).copy() for context in contexts]
+    controller.get_state_input_port().FixValue(contexts[1], _state(rng, model))  # a third tick
+    third = torque.Eval(contexts[1])
+    assert not np.array_equal(third, first[1])
+    tau0 = torque.Eval(contexts[0])
+    np.testing.assert_array_equal(tau0, first[0])
+    for tau in (tau0, third):
+        assert not np.shares_memory(tau, controller._fused_packed)
+    np.testing.assert_array_equal(controller.get_state_input_port().Eval(contexts[0]), xs[0])
+    staged = _staged_torque(controller, contexts[0])
+    np.testing.assert_allclose(tau0, staged, rtol=0, atol=1e-12 * np.abs(staged).max())

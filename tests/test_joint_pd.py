@@ -244,3 +244,93 @@ def test_references_changing_every_tick_are_read_directly_and_stay_exact(chain_p
         np.testing.assert_allclose(controller.get_torque_output_port().Eval(context), expected,
                                    atol=1e-10)  # fmt: skip
     assert controller._direct_reads == 0
+
+
+def _plan_scratch(controller):
+    """The plan's part after the constant tables: the forest's scratch, the tick's scratch, u."""
+    plan = controller._plan
+    n_ints = int(plan[0])
+    n_nodes, width, node_floats, nv = plan[1 : 1 + n_ints].view(np.int64)[:4]
+    return plan[1 + n_ints + n_nodes * node_floats + 3 + 2 * nv :]
+
+
+@pytest.mark.parametrize("model", ["chain", "lwr"])
+def test_forest_tick_writes_its_scratch_before_reading_it(chain_plant, model):
+    """Ticks after a NaN- (then 7.0-) poisoned plan scratch are bit-equal to clean ticks.
+
+    The plan's scratch (the forest's workspace, q, v, M, h, a_cmd, u) is shared by every tick
+    of a controller: a tick must write each entry before it reads it. The poisoned
+    controller's kernel must still return JOINT_PD_OK (no fallback to Drake's terms), its
+    torque must equal an unpoisoned twin's bit for bit and eq. 2.12 on Drake's M, h (1e-10
+    relative); seeded.
+    """
+    from primo import models
+    from primo.systems.controllers.joint_pd_kernel import JOINT_PD_OK, joint_pd_forest_kernel
+
+    plant = chain_plant if model == "chain" else models.load("lwr").plant
+    nq = plant.num_positions()
+    rng = np.random.default_rng(31)
+    kp, kd = rng.uniform(50.0, 400.0, nq), rng.uniform(5.0, 40.0, nq)
+    poisoned, clean = (InverseDynamicsPdController(plant, kp=kp, kd=kd) for _ in range(2))
+    scratch = _plan_scratch(poisoned)
+    assert scratch.size == poisoned._forest.workspace().size + 4 * nq + nq * nq + nq
+    contexts = [c.CreateDefaultContext() for c in (poisoned, clean)]
+    for poison in (np.nan, 7.0, np.nan):
+        x, q_des, v_des, a_des = (rng.normal(scale=0.5, size=n) for n in (2 * nq, nq, nq, nq))
+        scratch[:] = poison
+        status = joint_pd_forest_kernel(poisoned._plan, x, q_des, v_des, a_des)
+        assert status == JOINT_PD_OK
+        scratch[:] = poison
+        torques = []
+        for controller, context in zip((poisoned, clean), contexts):
+            _fix(controller, context, x, q_des, v_des, a_des)
+            torques.append(controller.get_torque_output_port().Eval(context).copy())
+        np.testing.assert_array_equal(torques[0], torques[1])
+        np.testing.assert_array_equal(poisoned._u, torques[0])  # this tick ran the kernel
+        expected = _drake_eq_2_12(plant, x, q_des, v_des, a_des, kp, kd)
+        scale = np.abs(expected).max()
+        np.testing.assert_allclose(torques[0], expected, rtol=0, atol=1e-10 * scale)
+
+
+def test_cached_forest_ticks_share_no_memory_and_keep_the_state(rng):
+    """Two contexts' cached torques are their own arrays: a later tick changes neither, nor x."""
+    from primo import models
+
+    plant = models.load("lwr").plant
+    controller = InverseDynamicsPdController(plant, kp=150.0, kd=25.0)
+    contexts = [controller.CreateDefaultContext() for _ in range(2)]
+    values = [rng.normal(scale=0.5, size=(4, 7)) for _ in contexts]
+    xs = [np.r_[q, v] for q, v, _, _ in values]
+    torques = []
+    for context, x, (_, q_des, v_des, a_des) in zip(contexts, xs, values):
+        _fix(controller, context, x, q_des, v_des, a_des)
+        torques.append(controller.get_torque_output_port().Eval(context))
+    first = [tau.copy() for tau in torques]
+    _fix(controller, contexts[1], rng.normal(size=14), *rng.normal(size=(3, 7)))  # a third tick
+    third = controller.get_torque_output_port().Eval(contexts[1])
+    assert not np.array_equal(third, first[1])
+    tau0 = controller.get_torque_output_port().Eval(contexts[0])
+    np.testing.assert_array_equal(tau0, first[0])
+    assert not np.shares_memory(tau0, controller._plan)
+    assert not np.shares_memory(third, controller._plan)
+    np.testing.assert_array_equal(controller.get_state_input_port().Eval(contexts[0]), xs[0])
+    expected = _drake_eq_2_12(plant, xs[0], *values[0][1:], 150.0, 25.0)
+    np.testing.assert_allclose(tau0, expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+
+
+def test_forest_plan_holds_the_forest_tables_and_the_documented_header(chain_plant):
+    """The plan's copies of the forest's node tables, gravity and gains equal them (layout doc)."""
+    controller = InverseDynamicsPdController(chain_plant, kp=[10.0, 20.0, 30.0], kd=4.0)
+    forest, plan = controller._forest, controller._plan
+    n_ints = int(plan[0])
+    ints = plan[1 : 1 + n_ints].view(np.int64)
+    n_nodes, width = forest.nodes_i.shape
+    assert list(ints[:6]) == [n_nodes, width, forest.nodes_f.shape[1], 3, 3, forest.work.shape[1]]
+    np.testing.assert_array_equal(ints[6 : 6 + n_nodes * width], forest.nodes_i.ravel())
+    np.testing.assert_array_equal(ints[6 + n_nodes * width :], controller._actuated_v)
+    floats = plan[1 + n_ints :]
+    f = forest.nodes_f.size
+    np.testing.assert_array_equal(floats[:f], forest.nodes_f.ravel())
+    np.testing.assert_array_equal(floats[f : f + 3], forest.gravity_W)
+    np.testing.assert_array_equal(floats[f + 3 : f + 9], [10.0, 20.0, 30.0, 4.0, 4.0, 4.0])
+    assert controller._u.size == 3 and np.shares_memory(controller._u, plan[-3:])

@@ -9,7 +9,11 @@ from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo.systems.controllers.interface import TorqueControllerMixin
-from primo.systems.controllers.joint_pd_kernel import JOINT_PD_OK, joint_pd_forest_kernel
+from primo.systems.controllers.joint_pd_kernel import (
+    JOINT_PD_OK,
+    joint_pd_forest_kernel,
+    pack_joint_pd_plan,
+)
 from primo.systems.core.errors import ConfigError, ModelError
 from primo.systems.dynamics.forest_topology import UnsupportedForestError
 from primo.systems.dynamics.kinematic_forest import KinematicForest
@@ -137,11 +141,9 @@ def InverseDynamicsPdController_(T):
             port). Once the references stop changing, the next refill makes the entry current
             again and the ticks read it.
             """
-            forest = self._forest
-            self._kernel_head = (forest.nodes_i, forest.nodes_f, forest.gravity_W, forest.work)
-            self._gains = np.ascontiguousarray(np.vstack([self._kp, self._kd]))
-            self._actuated_v64 = np.ascontiguousarray(self._actuated_v, dtype=np.int64)
-            self._u = np.empty(self.nu)
+            gains = np.vstack([self._kp, self._kd])
+            self._plan = pack_joint_pd_plan(self._forest, gains, self._actuated_v)
+            self._u = self._plan[self._plan.size - self.nu :]  # the view the kernel writes u into
             self._direct_reads = 0  # stale ticks left that read the ports directly (speed only)
             tickets = {
                 self.input_port_ticket(port.get_index())
@@ -170,9 +172,7 @@ def InverseDynamicsPdController_(T):
             view = np.zeros(self.nv)
             view.setflags(write=False)
             for references in ((np.zeros(self.nv),) * 3, (view,) * 3):
-                joint_pd_forest_kernel(
-                    *self._kernel_head, x, *references, self._gains, self._actuated_v64, self._u
-                )
+                joint_pd_forest_kernel(self._plan, x, *references)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._plant_float, other._kp, other._kd, converter=converter)
@@ -204,18 +204,14 @@ def InverseDynamicsPdController_(T):
                 else:  # the entry (refilled when stale, then the next stale ticks read directly)
                     self._direct_reads = _DIRECT_READS if stale else 0
                     references = cache.Eval(context)
-                u = self._u
                 status = joint_pd_forest_kernel(
-                    *self._kernel_head,
+                    self._plan,  # the tables, the scratch and u
                     # a read-only view of the port's value (no copy), read by the kernel only
                     self._state.EvalBasicVector(context).get_value(),
                     *references,
-                    self._gains,
-                    self._actuated_v64,
-                    u,
                 )
                 if status == JOINT_PD_OK:
-                    output.SetFromVector(u)
+                    output.SetFromVector(self._u)  # a copy
                     return
             # The generic tick: Drake's terms; on a failed kernel tick it raises primo's error
             # for the non-finite state, reference or torque.
