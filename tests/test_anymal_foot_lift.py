@@ -363,3 +363,21 @@ def test_primo_linearize_foot_lift_is_the_mid_swing_instant(tmp_path):
     with pytest.raises(ConfigError) as error:
         MakeAnymalFootLiftLinearizationDiagram(scenario, instant="touchdown")
     assert error.value.key == "instant"
+
+
+def test_cli_linearizes_at_the_instant_the_scenario_names(tmp_path):
+    """``--set linearize_instant=release`` gives the builder's 4-feet t₁− loop; a bad name fails."""
+    overrides = ["logger.rerun=false", "linearize_instant=release"]
+    report = RunLinearize("anymal_foot_lift", overrides=overrides, out=tmp_path, quiet=True)
+    scenario = load_scenario("anymal_foot_lift", ["logger.rerun=false"])
+    built = MakeAnymalFootLiftLinearizationDiagram(scenario, instant="release")
+    assert built.stance_feet == LINEARIZATION_CASES["release"][0]
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context)
+    A = AnalyzeStability(built.diagram, context).A
+    assert report.stable and report.A.shape == A.shape == (12, 12)
+    np.testing.assert_allclose(report.A, A, rtol=0.0, atol=1e-12 * np.abs(A).max())
+    bad = load_scenario("anymal_foot_lift", ["logger.rerun=false", "linearize_instant=apex"])
+    with pytest.raises(ConfigError) as error:
+        get_scenario("anymal_foot_lift").build(bad, linearization=True)
+    assert error.value.key == "linearize_instant" and error.value.value == "apex"

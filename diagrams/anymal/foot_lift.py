@@ -46,8 +46,8 @@ s(t*) Δ_T of (CS.1)–(CS.2) from this scenario's own :func:`plan_stance`, and 
 point P h b(u) − d S(u) straight above its standing position (CS.3). ``mid_swing`` (the CLI's
 instant): u = ½, three stance feet, the torso on top (α_{0,1} = 1, eq. 4.35 done);
 ``release``: t₁−, four feet with the weight shifted, the lifting foot at λ_r of its force and
-the swing task removed (α_{0,0} = 1). The scenario schema has no key for the instant, so the
-CLI linearizes at mid-swing; ``release`` is the Python argument ``instant``.
+the swing task removed (α_{0,0} = 1). ``primo linearize anymal_foot_lift`` takes the instant from
+the scenario key ``linearize_instant`` (default ``mid_swing``; ``--set linearize_instant=release``).
 """
 
 from __future__ import annotations
@@ -294,14 +294,21 @@ def MakeAnymalFootLiftDiagram(
     Args:
         scenario: the typed scenario (``schedule.mode``: ``faded`` or ``hard``).
         rerun_path: where to write the ``.rrd`` recording (``None``: no rerun logger).
-        linearization: the stance-chart loop at mid-swing instead
+        linearization: the stance-chart loop at ``scenario.linearize_instant`` instead
             (:func:`MakeAnymalFootLiftLinearizationDiagram`).
 
     Raises:
         ConfigError: inconsistent scenario values (named by key).
     """
     if linearization:
-        return MakeAnymalFootLiftLinearizationDiagram(scenario)
+        if scenario.linearize_instant not in LINEARIZATION_INSTANTS:
+            raise ConfigError(
+                f"linearize_instant must be one of {LINEARIZATION_INSTANTS}, got "
+                f"{scenario.linearize_instant!r}",
+                key="linearize_instant",
+                value=scenario.linearize_instant,
+            )
+        return MakeAnymalFootLiftLinearizationDiagram(scenario, instant=scenario.linearize_instant)
     _check(scenario)
     normals = foot_normals(scenario.model)
     builder = DiagramBuilder()

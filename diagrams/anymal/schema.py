@@ -154,6 +154,8 @@ class AnymalFootLiftScenario:
     # [m], > 0 (a task on the contact point itself is a zero level while the foot is a contact:
     # no torque, (SP.4a) of shaped_pidc.py).
     swing_point_offset: float = 0.05
+    # `primo linearize`: the frozen instant, "mid_swing" (3 stance feet) or "release" (t₁−).
+    linearize_instant: str = "mid_swing"
     metrics: FootLiftMetricsConfig = field(default_factory=FootLiftMetricsConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0  # unused (deterministic scenario), kept for batch runs
