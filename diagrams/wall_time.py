@@ -15,6 +15,7 @@ import threading
 import time
 from contextlib import contextmanager
 
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from primo.systems.core.errors import PrimoError, WallTimeExceeded
@@ -86,3 +87,15 @@ def AdvanceOrReport(simulator, t: float, *, initialize: bool) -> str:
         CheckWallTimeLimit(simulator.get_context().get_time())
         return f"{type(exc).__name__}: {exc}"
     return ""
+
+
+def SimulateOrReport(diagram, context, t: float):
+    """A new Simulator of ``diagram`` from ``context``, advanced to ``t`` under the time limit.
+
+    :func:`AttachWallTimeLimit` then :func:`AdvanceOrReport` (with ``Initialize()``), the goal
+    simulations' run. Returns ``(simulator, error)``: ``error`` is "" or the message of the
+    :data:`SIMULATION_FAILURES` error that ended the run.
+    """
+    simulator = Simulator(diagram, context)
+    AttachWallTimeLimit(simulator, diagram)
+    return simulator, AdvanceOrReport(simulator, t, initialize=True)

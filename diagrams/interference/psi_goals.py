@@ -34,13 +34,12 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
 from primo.diagrams.interference.build import MakePlanar4GhcDiagram
 from primo.diagrams.interference.schema import Planar4GhcScenario
 from primo.diagrams.interference.tasks import run_label
 from primo.diagrams.signals import log_arrays
-from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
+from primo.diagrams.wall_time import SimulateOrReport
 from primo.systems.controllers.soft.goal_costs import DisplacementTerm, TrackingTerm
 from primo.systems.core.errors import ConfigError
 
@@ -132,9 +131,7 @@ def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=
         psi.reshape(-1)
     )
     built.set_initial_state(context)
-    simulator = Simulator(built.diagram, context)
-    AttachWallTimeLimit(simulator, built.diagram)
-    error = AdvanceOrReport(simulator, scenario.duration, initialize=True)
+    simulator, error = SimulateOrReport(built.diagram, context, scenario.duration)
     root = simulator.get_context()
     t, e_a = log_arrays(built, f"{label}.A.error", root)
     _, e_b = log_arrays(built, f"{label}.B.error", root)

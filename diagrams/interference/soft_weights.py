@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem_
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -52,7 +51,7 @@ from primo.diagrams.interference.psi_goals import PSI_COST, goal_scenario, psi_c
 from primo.diagrams.interference.schema import Planar4GhcScenario
 from primo.diagrams.interference.tasks import checked_vector, planar4_tasks
 from primo.diagrams.signals import log_arrays
-from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
+from primo.diagrams.wall_time import SimulateOrReport
 from primo.systems.controllers.dynghc.controller import DynGhcController
 from primo.systems.controllers.interface import TorqueControllerMixin
 from primo.systems.controllers.soft.mixer import check_priorities, soft_priority_mix
@@ -273,9 +272,7 @@ def simulate_planar4_soft_goal(
     built = MakePlanar4SoftWeightsDiagram(scenario, lam)
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
-    simulator = Simulator(built.diagram, context)
-    AttachWallTimeLimit(simulator, built.diagram)
-    error = AdvanceOrReport(simulator, scenario.duration, initialize=True)
+    simulator, error = SimulateOrReport(built.diagram, context, scenario.duration)
     root = simulator.get_context()
     t, e_a = log_arrays(built, "soft.A.error", root)
     _, e_b = log_arrays(built, "soft.B.error", root)

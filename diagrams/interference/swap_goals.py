@@ -34,13 +34,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
 from primo.diagrams.interference.build import MakeLwrPrioritySwapDiagram
 from primo.diagrams.interference.psi_goals import PsiCost, psi_cost_terms
 from primo.diagrams.interference.schema import LwrPrioritySwapScenario
 from primo.diagrams.signals import log_arrays
-from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
+from primo.diagrams.wall_time import SimulateOrReport
 from primo.systems.core.errors import ConfigError
 
 __all__ = [
@@ -168,9 +167,7 @@ def simulate_lwr_swap_goal(setup: SwapSetup, lam, goal: dict) -> dict:
     label = built.runs[0][2]
     context = built.diagram.CreateDefaultContext()
     built.set_initial_state(context)
-    simulator = Simulator(built.diagram, context)
-    AttachWallTimeLimit(simulator, built.diagram)
-    error = AdvanceOrReport(simulator, scenario.duration, initialize=True)
+    simulator, error = SimulateOrReport(built.diagram, context, scenario.duration)
     root = simulator.get_context()
     signals = {port: log_arrays(built, f"{label}.{port}", root) for port in _LOGGED}
     t = signals["A.error"][0]

@@ -32,13 +32,11 @@ from primo.systems.controllers.dynghc.fused_tick import (
 )
 from primo.systems.controllers.dynghc.prioritized import _PrioritizedTaskControllerMixin
 from primo.systems.controllers.dynghc.priority_projector import (
-    PriorityMatrixError,
-    priority_matrix_check,
+    priority_port_check,
 )
 from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
 from primo.systems.controllers.dynghc.task_spec import TaskSpec
 from primo.systems.controllers.interface import TorqueControllerMixin
-from primo.systems.core.errors import PortSizeError
 from primo.systems.core.scalar import values_of
 
 __all__ = ["DynGhcController", "DynGhcController_"]
@@ -225,19 +223,7 @@ def DynGhcController_(T):
             return np.array(self._default_priorities, copy=True)
 
         def _check_priorities(self, values, port: str):
-            K = self.K
-            Psi = np.asarray(values)
-            if Psi.size != K * K:
-                raise PortSizeError(self.get_name(), port, K * K, Psi.size)
-            Psi = Psi.reshape(K, K)
-            try:
-                priority_matrix_check(Psi, K)
-            except PriorityMatrixError as error:
-                raise PriorityMatrixError(
-                    f"system {self.get_name()!r}, port {port!r}: {error}",
-                    index=error.index,
-                    value=error.value,
-                ) from None
+            Psi = priority_port_check(self.get_name(), port, values, self.K)
             return Psi if Psi.dtype == object else Psi.astype(float)
 
         def _psi(self, context):

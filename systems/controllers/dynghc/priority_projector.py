@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS, modified_qr
-from primo.systems.core.errors import PrimoError
+from primo.systems.core.errors import PortSizeError, PrimoError
 from primo.systems.core.scalar import values_of
 from primo.systems.numerics import linalg
 
@@ -81,6 +81,29 @@ def priority_matrix_check(Psi, K: int) -> np.ndarray:
             value=float(values[i, j]),
         )
     return Psi
+
+
+def priority_port_check(system: str, port: str, values, K: int) -> np.ndarray:
+    """The K × K priority matrix of a ``priorities`` port value (K² entries, row-major), checked.
+
+    :func:`priority_matrix_check` with the system and port named in its error; the scalar type
+    of ``values`` is kept (float or AutoDiffXd).
+
+    Raises:
+        PortSizeError: not K² entries.
+        PriorityMatrixError: a NaN/inf or an entry outside [0, 1] (names system, port, entry).
+    """
+    Psi = np.asarray(values)
+    if Psi.size != K * K:
+        raise PortSizeError(system, port, K * K, Psi.size)
+    try:
+        return priority_matrix_check(Psi.reshape(K, K), K)
+    except PriorityMatrixError as error:
+        raise PriorityMatrixError(
+            f"system {system!r}, port {port!r}: {error}",
+            index=error.index,
+            value=error.value,
+        ) from None
 
 
 def priority_diagonal(alpha_row, task_dims: Sequence[int]) -> np.ndarray:

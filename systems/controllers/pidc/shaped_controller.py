@@ -62,8 +62,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo.systems.controllers.dynghc.priority_projector import (
-    PriorityMatrixError,
-    priority_matrix_check,
+    priority_port_check,
 )
 from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
 from primo.systems.controllers.dynghc.task_spec import (
@@ -84,7 +83,7 @@ from primo.systems.controllers.pidc.shaped_pidc import (
     ShapedPidcTorque,
     TaskAcceleration,
 )
-from primo.systems.core.errors import ConfigError, PortSizeError, UnknownNameError
+from primo.systems.core.errors import ConfigError, UnknownNameError
 from primo.systems.core.scalar import values_of
 
 __all__ = ["ShapedPidcController", "ShapedPidcController_", "task_levels"]
@@ -260,18 +259,9 @@ class _ShapedPidcMixin:
 
     # -- the tick -----------------------------------------------------------------------------
     def _check_priorities(self, values, port: str) -> np.ndarray:
-        K = self.K
-        Psi = np.asarray(values, dtype=float)
-        if Psi.size != K * K:
-            raise PortSizeError(self.get_name(), port, K * K, Psi.size)
-        try:
-            return priority_matrix_check(Psi.reshape(K, K), K)
-        except PriorityMatrixError as error:
-            raise PriorityMatrixError(
-                f"system {self.get_name()!r}, port {port!r}: {error}",
-                index=error.index,
-                value=error.value,
-            ) from None
+        return priority_port_check(
+            self.get_name(), port, np.asarray(values, dtype=float), self.K
+        )
 
     def _psi(self, context) -> np.ndarray:
         if not self._priorities.HasValue(context):
