@@ -22,7 +22,6 @@ from primo.analysis.learning.registry import resolve_experiment
 from primo.diagrams.interference.psi_goals import simulate_planar4_psi_goal
 from primo.diagrams.interference.soft_weights import (
     MakePlanar4SoftWeightsDiagram,
-    SoftTaskWeights,
     simulate_planar4_soft_goal,
     soft_task_acceleration,
     soft_weights_of,
@@ -31,6 +30,7 @@ from primo.diagrams.interference.tasks import planar4_tasks
 from primo.diagrams.registry import load_scenario
 from primo.systems.controllers.dynghc.controller import DynGhcController
 from primo.systems.controllers.soft.mixer import NegativePriorityError
+from primo.systems.controllers.soft.task_weights import SoftTaskWeights
 from primo.systems.core.errors import ConfigError
 
 RTOL = 1e-12  # one tick: the same task torques, h from Drake vs the controller's own h

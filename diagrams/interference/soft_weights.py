@@ -16,8 +16,8 @@ Alg. 1 is 0, so N'_i = I (eq. 4.28) and the output is [τ_A; τ_B] unprojected
 
     task_torques|_{Ψ=0} = [N'_A τ_A; N'_B τ_B] = [τ_A; τ_B] .                           (S.2)
 
-:class:`SoftTaskWeights` mixes them with the ch. 3 kernel
-(:func:`~primo.systems.controllers.soft.mixer.soft_priority_mix`, eq. 2.30 with GC := h at
+:class:`~primo.systems.controllers.soft.task_weights.SoftTaskWeights` mixes them with the ch. 3
+kernel (:func:`~primo.systems.controllers.soft.mixer.soft_priority_mix`, eq. 2.30 with GC := h at
 weight one) and h from its own model (:class:`~primo.systems.dynamics.model_terms.ModelTerms`,
 Drake's terms). Only the projection differs from the Ψ runs: λ = (1, 1) is DynGHC at Ψ = 0,
 λ_B = 0 the A-only controller (both tested). ch. 3's own objectives
@@ -40,10 +40,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from primo import models
 from primo.diagrams.built import BuiltDiagram
@@ -53,14 +51,13 @@ from primo.diagrams.interference.tasks import checked_vector, planar4_tasks
 from primo.diagrams.signals import log_arrays
 from primo.diagrams.wall_time import SimulateOrReport
 from primo.systems.controllers.dynghc.controller import DynGhcController
-from primo.systems.controllers.interface import TorqueControllerMixin
-from primo.systems.controllers.soft.mixer import check_priorities, soft_priority_mix
+from primo.systems.controllers.soft.task_weights import SoftTaskWeights
 from primo.systems.core.errors import ConfigError
 from primo.systems.core.ports import Connect
 
 __all__ = [
-    "MakePlanar4SoftWeightsDiagram", "Planar4SoftBuilt", "SoftTaskWeights", "SoftTaskWeights_",
-    "simulate_planar4_soft_goal", "soft_task_acceleration", "soft_weights_of",
+    "MakePlanar4SoftWeightsDiagram", "Planar4SoftBuilt", "simulate_planar4_soft_goal",
+    "soft_task_acceleration", "soft_weights_of",
 ]  # fmt: skip
 
 _LOGGED = ("A.error", "B.error", "A.acceleration", "coupling")  # what eq. Ψ.2 with S.3 needs
@@ -82,79 +79,6 @@ def soft_weights_of(lam) -> np.ndarray:
     return values
 
 
-@TemplateSystem.define("SoftTaskWeights_")
-def SoftTaskWeights_(T):
-    """Template over the scalar type; use :data:`SoftTaskWeights` for float."""
-
-    class Impl(LeafSystem_[T], TorqueControllerMixin):
-        """Eq. S.1: τ = h + Σ_i λ_i τ_i from K given task torques (eq. 2.30, GC := h).
-
-        .. pydrake_system::
-
-            name: SoftTaskWeights
-            input_ports:
-            - state
-            - task_torques
-            - priorities
-            output_ports:
-            - torque
-
-        - ``task_torques`` (K·nv): [τ_1; …; τ_K] [N·m] (a DynGhcController's output at Ψ = 0,
-          eq. S.2).
-        - ``priorities`` (K): λ ≥ 0; unconnected: the default λ.
-
-        Args:
-            plant: the controller's own finalized model plant (float), nq = nv = nu.
-            num_tasks: K.
-            priorities: the default λ (K entries ≥ 0; None: all ones).
-
-        Raises:
-            ModelError: the plant is not fully actuated.
-            PortSizeError, NegativePriorityError: a default λ of the wrong size or < 0.
-        """
-
-        def _construct(self, plant: MultibodyPlant, num_tasks: int = 1, priorities=None,
-                       converter=None):  # fmt: skip
-            LeafSystem_[T].__init__(self, converter)
-            self.set_name("soft_task_weights")
-            self._init_controller(T, plant)
-            self.K = int(num_tasks)
-            default = np.ones(self.K) if priorities is None else priorities
-            self._default_priorities = check_priorities(
-                default, self.K, system=self.get_name(), port="priorities (default)"
-            )
-            self._task_torques = self.DeclareVectorInputPort("task_torques", self.K * self.nv)
-            self._priorities = self.DeclareVectorInputPort("priorities", self.K)
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(
-                self, other._plant_float, other.K, other._default_priorities, converter=converter
-            )
-            self.set_name(other.get_name())
-
-        def get_task_torques_input_port(self):
-            """Input ``task_torques`` (K·nv)."""
-            return self._task_torques
-
-        def get_priorities_input_port(self):
-            """Input ``priorities`` (K)."""
-            return self._priorities
-
-        def CalcGeneralizedForces(self, context, terms):
-            """Eq. S.1 on the own model: soft_priority_mix(λ, [h, τ_1, …, τ_K])."""
-            lam = self._default_priorities
-            if self._priorities.HasValue(context):
-                lam = check_priorities(
-                    self._eval(self._priorities, context), self.K, system=self.get_name()
-                )
-            torques = self._eval(self._task_torques, context).reshape(self.K, self.nv)
-            return soft_priority_mix(lam, [terms.h(), *torques])[0]
-
-    return Impl
-
-
-SoftTaskWeights = SoftTaskWeights_[None]
-"""The float SoftTaskWeights."""
 
 
 @dataclass(kw_only=True)
