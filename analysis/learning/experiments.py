@@ -54,6 +54,7 @@ from primo.analysis.learning.experiment import Experiment, GoalResult
 from primo.analysis.learning.outputs import _write_table
 from primo.analysis.learning.registry import resolve_experiment
 from primo.diagrams.registry import load_scenario
+from primo.diagrams.soft_priority.batched_costs import simulate_cost_batch
 from primo.diagrams.soft_priority.batched_goals import simulate_reaching_batch
 from primo.diagrams.soft_priority.build import MakeSoftPriorityDiagram
 from primo.diagrams.soft_priority.goal_simulation import simulate_goal
@@ -77,7 +78,11 @@ SIMULATE = {
 # every step (max 0.016). README "Learning throughput" has the table.
 LEARNING_STEP = 0.00025
 
-SIMULATE_BATCH = {"reaching": "primo.analysis.learning.experiments:simulate_reaching_goals"}
+SIMULATE_BATCH = {
+    "reaching": "primo.analysis.learning.experiments:simulate_reaching_goals",
+    "force": "primo.analysis.learning.experiments:simulate_cost_goals",
+    "tracking": "primo.analysis.learning.experiments:simulate_cost_goals",
+}
 SCENARIO = {"reaching": "planar3_reaching", "force": "coman_force", "tracking": "coman_tracking"}
 SECTION = {"reaching": "3.2", "force": "3.3", "tracking": "3.4"}
 # run by run_learning after its generic outputs
@@ -116,7 +121,21 @@ def simulate_cost_goal(config: dict, lam, goal: dict) -> GoalResult:
     middle), the criteria (``ee_term`` and ``q_term``, or ``tracking_term`` and ``jerk_term``)
     and ``reg_term`` (the integrated (1/D) Σ λ_i ‖τ_i‖ before γ).
     """
-    result = simulate_goal(config, lam, goal)
+    return _cost_result(simulate_goal(config, lam, goal))
+
+
+def simulate_cost_goals(config: dict, lams, goals) -> list[list[GoalResult]]:
+    """:func:`simulate_cost_goal` for every (λ, goal) pair at once (G plants, one controller).
+
+    :func:`primo.diagrams.soft_priority.batched_costs.simulate_cost_batch`; the results equal
+    the single-goal ones (tests/test_batched_costs.py).
+    """
+    return [
+        [_cost_result(result) for result in row] for row in simulate_cost_batch(config, lams, goals)
+    ]
+
+
+def _cost_result(result: dict) -> GoalResult:
     terms = ("ee_term", "q_term") if "ee_term" in result else ("tracking_term", "jerk_term")
     cost = float(result["cost"])
     components = {"cost": cost}
@@ -207,6 +226,7 @@ def make_coman_experiment(
     episodes: int = 100,
     trials: int = 20,
     test_seeds=(1, 2, 3, 4),
+    batched: bool = True,
     overrides=(),
     **settings,
 ) -> Experiment:
@@ -219,6 +239,8 @@ def make_coman_experiment(
         episodes: CMA-ES episodes per trial (thesis 100).
         trials: independent trials (thesis 20).
         test_seeds: force: the DMP seeds of the generalization test (training: seed 0).
+        batched: simulate an episode's roll-outs in one diagram (``simulate_batch``; the same
+            results).
         overrides: scenario overrides (e.g. ``duration=1.0``).
         **settings: other :class:`Experiment` fields.
     """
@@ -237,6 +259,7 @@ def make_coman_experiment(
         train_goals=train,
         test_goals=test,
         simulate_goal=SIMULATE[kind],
+        simulate_batch=SIMULATE_BATCH[kind] if batched else None,
         worst_score=-cost_max,
         config=_config(scenario),
         worst_components={"cost": cost_max},

@@ -45,9 +45,9 @@ from pydrake.systems.primitives import LogVectorOutput
 from primo import models
 from primo.diagrams.built import BuiltDiagram
 from primo.diagrams.soft_priority.build import check_scenario, resolved_parameters
-from primo.diagrams.soft_priority.goal_simulation import blank_goal_values
-from primo.diagrams.soft_priority.goals import with_goal
-from primo.diagrams.soft_priority.schema import SoftPriorityScenario, as_scenario
+from primo.diagrams.soft_priority.goal_simulation import blank_goal_values, cached_diagram
+from primo.diagrams.soft_priority.goals import pair_scenarios
+from primo.diagrams.soft_priority.schema import SoftPriorityScenario
 from primo.diagrams.soft_priority.scores import reaching_components
 from primo.diagrams.wall_time import AdvanceOrReport, AttachWallTimeLimit
 from primo.models.registry import get_add_function
@@ -204,13 +204,9 @@ _BATCH_DIAGRAMS_SIZE = 12
 def _cached_batch_diagram(scenario: SoftPriorityScenario, G: int) -> BatchedReachingBuilt:
     keyed = blank_goal_values(scenario)
     key = (json.dumps(dataclasses.asdict(keyed), sort_keys=True), G)
-    built = _BATCH_DIAGRAMS.pop(key, None)
-    if built is None:
-        built = MakeBatchedReachingDiagram(keyed, G)
-        while len(_BATCH_DIAGRAMS) >= _BATCH_DIAGRAMS_SIZE:
-            _BATCH_DIAGRAMS.pop(next(iter(_BATCH_DIAGRAMS)))
-    _BATCH_DIAGRAMS[key] = built  # most recently used last
-    return built
+    return cached_diagram(
+        _BATCH_DIAGRAMS, _BATCH_DIAGRAMS_SIZE, key, lambda: MakeBatchedReachingDiagram(keyed, G)
+    )
 
 
 def simulate_reaching_batch(config, lams, goals) -> list[list[dict]]:
@@ -241,14 +237,8 @@ def simulate_reaching_batch(config, lams, goals) -> list[list[dict]]:
             anything is simulated).
     """
     start = time.perf_counter()
-    base = config if isinstance(config, SoftPriorityScenario) else as_scenario(config)
-    _check_batchable(base)
-    lams = [np.asarray(lam, dtype=float).reshape(-1) for lam in lams]
-    pairs = [(r, goal) for r in range(len(lams)) for goal in goals]
-    if not pairs:
-        raise ConfigError("an empty batch (no priorities or no goals)", key="goals", value=[])
-    G = len(pairs)
-    scenarios = [with_goal(base, lams[r], goal) for r, goal in pairs]
+    base, scenarios = pair_scenarios(config, lams, goals, _check_batchable)
+    G = len(scenarios)
     first = _cached_batch_diagram(base, G)
     arm = first.ctrl_model.plant
     n = first.n

@@ -149,7 +149,7 @@ def resolved_parameters(scenario, ctrl_model) -> ObjectiveParameters:
     return params
 
 
-def _ee_position(ctrl_model, params: ObjectiveParameters, q: np.ndarray) -> np.ndarray:
+def ee_position(ctrl_model, params: ObjectiveParameters, q: np.ndarray) -> np.ndarray:
     """x_ee(q) of the EE task (the selected axes) on the controller model [m]."""
     plant = ctrl_model.plant
     context = plant.CreateDefaultContext()
@@ -158,7 +158,12 @@ def _ee_position(ctrl_model, params: ObjectiveParameters, q: np.ndarray) -> np.n
     return ModelTerms(plant, context).position(task.frame, task.p_FoP_F)[task.rows]
 
 
-def _trajectory_waypoints(scenario, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def trajectory_waypoints(scenario, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tracked path's waypoints (x0, then x0 + each offset) [m] and segment durations [s].
+
+    Raises:
+        ConfigError: offsets of the wrong shape, or durations that are not one per segment > 0.
+    """
     trajectory = scenario.trajectory
     offsets = np.asarray(trajectory.offsets, dtype=float)
     if offsets.ndim != 2 or offsets.shape[1] != x0.size or offsets.shape[0] < 1:
@@ -178,7 +183,7 @@ def _trajectory_waypoints(scenario, x0: np.ndarray) -> tuple[np.ndarray, np.ndar
     return waypoints, durations
 
 
-def _add_min_jerk_path(builder, waypoints: np.ndarray, durations: np.ndarray, t0: float):
+def AddMinJerkPath(builder, waypoints: np.ndarray, durations: np.ndarray, t0: float):
     """Position/velocity/acceleration ports of min-jerk segments through ``waypoints``.
 
     Each segment k is a MinimumJerkSource from w_k to w_{k+1} starting at t0 + Σ_{j<k} T_j; it
@@ -297,7 +302,7 @@ def MakeSoftPriorityDiagram(
     # End-effector references.
     ee_ports = {}
     m = len(params.ee_axes)
-    x_start = _ee_position(ctrl_model, params, q0)
+    x_start = ee_position(ctrl_model, params, q0)
     facts["ee_start"] = x_start
     if has_ee:
         if kind == "reaching" or linearization:
@@ -316,8 +321,8 @@ def MakeSoftPriorityDiagram(
             facts["ee_target"] = target
             facts["ee_target_source"] = ee_ports["position"].get_system()
         elif kind in ("tracking", "switching"):
-            waypoints, durations = _trajectory_waypoints(scenario, x_start)
-            ee_ports = _add_min_jerk_path(
+            waypoints, durations = trajectory_waypoints(scenario, x_start)
+            ee_ports = AddMinJerkPath(
                 builder, waypoints, durations, scenario.trajectory.start_time
             )
             facts["waypoints"] = waypoints

@@ -138,6 +138,21 @@ def blank_goal_values(scenario: SoftPriorityScenario) -> SoftPriorityScenario:
     )
 
 
+def cached_diagram(cache: dict, size: int, key, build):
+    """``cache[key]``, built by ``build()`` when missing; an LRU of at most ``size`` entries.
+
+    The per-process diagram caches of the goal simulations (this module's and the batched
+    ones'): the most recently used entry is kept last, the oldest is dropped when full.
+    """
+    built = cache.pop(key, None)
+    if built is None:
+        built = build()
+        while len(cache) >= size:
+            cache.pop(next(iter(cache)))
+    cache[key] = built  # most recently used last
+    return built
+
+
 def _cached_goal_diagram(scenario: SoftPriorityScenario) -> SoftPriorityBuilt:
     """The goal diagram of ``scenario``, built once per process (small LRU cache).
 
@@ -149,19 +164,17 @@ def _cached_goal_diagram(scenario: SoftPriorityScenario) -> SoftPriorityBuilt:
     if scenario.kind == "switching":  # λ_A is baked into the policy selector
         keyed.controller.priorities = list(scenario.controller.priorities)
     key = json.dumps(dataclasses.asdict(keyed), sort_keys=True)
-    built = _GOAL_DIAGRAMS.pop(key, None)
-    if built is None:
+
+    def build() -> SoftPriorityBuilt:
         build_scenario = dataclasses.replace(
             keyed, initial_q=list(scenario.initial_q), reaching=scenario.reaching
         )
         build_scenario.controller = dataclasses.replace(
             keyed.controller, priorities=list(scenario.controller.priorities)
         )
-        built = MakeSoftPriorityDiagram(build_scenario, log_signals=GOAL_SIGNALS[scenario.kind])
-        while len(_GOAL_DIAGRAMS) >= _GOAL_DIAGRAMS_SIZE:
-            _GOAL_DIAGRAMS.pop(next(iter(_GOAL_DIAGRAMS)))
-    _GOAL_DIAGRAMS[key] = built  # most recently used last
-    return built
+        return MakeSoftPriorityDiagram(build_scenario, log_signals=GOAL_SIGNALS[scenario.kind])
+
+    return cached_diagram(_GOAL_DIAGRAMS, _GOAL_DIAGRAMS_SIZE, key, build)
 
 
 def simulate_planar3_goal(config, lam, goal: dict) -> dict:

@@ -95,3 +95,25 @@ def with_goal(scenario: SoftPriorityScenario, lam=None, goal: dict | None = None
         else:
             raise ConfigError(f"unknown goal key {key!r} (target, initial_q, seed)", key=key)
     return scenario
+
+
+def pair_scenarios(config, lams, goals, check) -> tuple[SoftPriorityScenario, list]:
+    """The base scenario and one scenario per (λ, goal) pair, λ-major (a batch of goals).
+
+    Args:
+        config: the scenario (:class:`SoftPriorityScenario` or its plain dict).
+        lams: R priority vectors.
+        goals: T goals (:func:`with_goal`).
+        check: called with the base scenario before anything else (raises for an unsupported
+            one).
+
+    Raises:
+        ConfigError: no pairs (no priorities or no goals), an unknown goal key.
+    """
+    base = config if isinstance(config, SoftPriorityScenario) else as_scenario(config)
+    check(base)
+    lams = [np.asarray(lam, dtype=float).reshape(-1) for lam in lams]
+    pairs = [(r, goal) for r in range(len(lams)) for goal in goals]
+    if not pairs:
+        raise ConfigError("an empty batch (no priorities or no goals)", key="goals", value=[])
+    return base, [with_goal(base, lams[r], goal) for r, goal in pairs]

@@ -74,9 +74,6 @@ def goal_components(
     also gives ``failed``, ``reason`` and ``t_end``.
     """
     t, x = log_arrays(built, "state", root_context)
-    nq = built.nq
-    D = built.plant.num_velocities()
-    q, v = x[:nq], x[nq:]
     monitor = built.stop_rules
     # The stop rules' verdict on the final state (what stopped the run); an error ended it
     # mid-step instead, where there is no verdict.
@@ -92,15 +89,47 @@ def goal_components(
         return reaching_components(
             built, scenario, np.asarray(built.ee_target), t, x, u, failed, reason, at_rest
         )
+    if t.size < 2:
+        return cost_components(built, scenario, t, x, None, failed, reason)
+    _, reg = log_arrays(built, "regularization", root_context)
+    if kind == "force":
+        return cost_components(built, scenario, t, x, reg[0], failed, reason)
+    _, a = log_arrays(built, "acceleration", root_context)
+    _, x_des = log_arrays(built, "ee_position_desired", root_context)
+    return cost_components(built, scenario, t, x, reg[0], failed, reason, a, x_des)
+
+
+def cost_components(
+    built, scenario: SoftPriorityScenario, t, x, reg, failed: bool, reason: str, a=None, x_des=None
+) -> dict:
+    """Eq. 3.5 (force) or 3.6 (tracking/switching) components of one run from its samples.
+
+    Args:
+        built: what the EE series needs (``ctrl_model``, ``ee_parameters``, ``nq``; a
+            :class:`SoftPriorityBuilt` or a batch's equivalent).
+        scenario: the goal's scenario (its kind and score weights).
+        t: the sample times [s].
+        x: the states (nq + nv × samples).
+        reg: Σ_i λ_i ‖τ_i‖ per sample [N·m] (``None`` with fewer than two samples).
+        failed: the stop rules' (or an error's) verdict.
+        reason: why the run stopped ("" when it went on to the end).
+        a: tracking: the generalized accelerations (nv × samples) [rad/s²].
+        x_des: tracking: the EE position reference per sample (m × samples) [m].
+
+    Returns:
+        ``failed``, ``reason``, ``t_end``, ``cost`` and the terms (:func:`goal_components`).
+    """
+    nq = built.nq
+    D = x.shape[0] - nq
+    q, v = x[:nq], x[nq:]
     result = _verdict(t, x, failed, reason)
     score = scenario.score
     if t.size < 2:
         result["cost"] = score.cost_max
         return result
     dt = float(np.median(np.diff(t)))
-    _, reg = log_arrays(built, "regularization", root_context)
-    reg_term = RegularizationTerm(reg[0], dt, D)
-    if kind == "force":
+    reg_term = RegularizationTerm(reg, dt, D)
+    if scenario.kind == "force":
         x_ee = full_ee_series(built, q)
         ee_term = DisplacementTerm(x_ee, dt, score.alpha_ee)
         q_term = DisplacementTerm(q, dt, score.beta_q / D)
@@ -110,8 +139,6 @@ def goal_components(
             result["cost"] = score.cost_max
         return result
     # tracking / switching
-    _, a = log_arrays(built, "acceleration", root_context)
-    _, x_des = log_arrays(built, "ee_position_desired", root_context)
     x_ee, _, xdd = ee_series(built, q, v, a)
     n = min(x_ee.shape[1], x_des.shape[1])
     error_norm = np.linalg.norm(x_des[:, :n] - x_ee[:, :n], axis=0)

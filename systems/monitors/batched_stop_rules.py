@@ -15,6 +15,14 @@ running, and records a verdict (its stop time t_k, a code and the offending join
 ``active`` output (1 running, 0 stopped, from the discrete state only: no feedthrough) lets the
 controller stop driving a stopped goal. The state the last step ends at is judged by
 :meth:`BatchedStopRules.outcomes` after the run, as :meth:`StopRules.outcome` does.
+
+A discrete plant (``time_step`` h > 0) has already taken its step when the per-step update
+reads its state: at a step's start t_k the ``state`` input is x_{k+1}, the sample logged (and
+judged by the single-goal rules' publish) at t_k + h. ``sample_lag`` = h labels the verdict
+with that sample's time, so the stop time and the reason are the single-goal rules' (measured:
+with the lag 0 a discrete COMAN goal stopped one step, 1 ms, early). With a lag, a stopped
+goal stays ``active`` up to its stop time (to half a step), so the torque and regularization
+logged at its stop sample are the single-goal run's.
 """
 
 from __future__ import annotations
@@ -114,12 +122,17 @@ class BatchedStopRules(LeafSystem):
         v_limits: (lower, upper) joint velocity limits of one goal's arm (n each) [rad/s].
         check_limits: stop (failed) at a limit violation.
         rest: stop (at rest) under this condition (``None``: never).
+        sample_lag: the time between a step's start and the sample its ``state`` input holds
+            [s] (module docstring): 0 for a continuous plant, the time step of a discrete one.
 
     Raises:
-        ConfigError: fewer than one goal, limits of different sizes, or more than 52 joints.
+        ConfigError: fewer than one goal, limits of different sizes, more than 52 joints, or a
+            negative or non-finite ``sample_lag``.
     """
 
-    def __init__(self, goals: int, q_limits, v_limits, *, check_limits: bool, rest):
+    def __init__(
+        self, goals: int, q_limits, v_limits, *, check_limits: bool, rest, sample_lag: float = 0.0
+    ):
         super().__init__()
         self.set_name("batched_stop_rules")
         G = int(goals)
@@ -135,6 +148,13 @@ class BatchedStopRules(LeafSystem):
             )
         if n > 52:  # the joint masks are stored exactly in a float
             raise ConfigError(f"at most 52 joints per goal, got {n}", key="limits", value=n)
+        if not (math.isfinite(sample_lag) and sample_lag >= 0):
+            raise ConfigError(
+                f"sample_lag must be finite and ≥ 0 [s], got {sample_lag!r}",
+                key="sample_lag",
+                value=sample_lag,
+            )
+        self._sample_lag = float(sample_lag)
         self.goals, self.n = G, n
         infinite = np.full(n, np.inf)
         self._q_limits = (q_lower, q_upper) if check_limits else (-infinite, infinite)
@@ -149,7 +169,10 @@ class BatchedStopRules(LeafSystem):
         self.DeclarePerStepDiscreteUpdateEvent(self._update)
         self.DeclarePerStepPublishEvent(self._check)
         self._active = self.DeclareVectorOutputPort(
-            "active", BasicVector(G), self._calc_active, prerequisites_of_calc={self.xd_ticket()}
+            "active",
+            BasicVector(G),
+            self._calc_active,
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
         )
 
     def get_state_input_port(self):
@@ -174,7 +197,8 @@ class BatchedStopRules(LeafSystem):
 
     def _update(self, context, discrete_state):
         record = context.get_discrete_state(self._record).get_value()
-        new = self._judge(context.get_time(), self._state.Eval(context), record)
+        t = context.get_time() + self._sample_lag  # the time of the judged sample
+        new = self._judge(t, self._state.Eval(context), record)
         # Most steps change nothing: no write, so nothing that depends on the record (the
         # ``active`` output, the controller's tick) is invalidated.
         if np.array_equal(new, record):
@@ -192,7 +216,10 @@ class BatchedStopRules(LeafSystem):
     def _calc_active(self, context, output) -> None:
         record = context.get_discrete_state(self._record).get_value()
         G = self.goals
-        output.SetFromVector((record[2 * G : 3 * G] == RUNNING).astype(float))
+        active = record[2 * G : 3 * G] == RUNNING
+        if self._sample_lag > 0:  # a goal runs up to its stop sample (logged at the stop time)
+            active |= context.get_time() < record[G : 2 * G] + 0.5 * self._sample_lag
+        output.SetFromVector(active.astype(float))
 
     # -- the record (moving goals between batches) ------------------------------------------
     def get_record(self, context) -> np.ndarray:

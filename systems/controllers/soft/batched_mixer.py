@@ -1,4 +1,4 @@
-"""The soft-priority controller of G reaching goals simulated side by side (thesis eq. 2.30).
+"""The soft-priority controller of G goals simulated side by side (thesis eq. 2.30).
 
 :class:`BatchedSoftPriorityController` is the ch. 3 reaching controller
 (:data:`~primo.systems.controllers.soft.mixer.SoftPriorityController` with a constant reaching
@@ -9,8 +9,10 @@ per-step Python and framework cost is paid once for G goals. Every goal has its 
 λ_g and target; they are numeric parameters, set per context (:meth:`set_goals`), so one built
 diagram serves any batch of goals of its size.
 
-Differences from the single-goal controller, all by design: the references are parameters,
-not ports (a reaching target is constant); the EE velocity reference is zero; a goal whose
+Differences from the single-goal controller, all by design: a reaching target is a per-goal
+parameter with a zero EE velocity reference, or (``reference_ports=True``, a tracked path
+shared by every goal: thesis sec. 3.4) the EE position and velocity references are two input
+ports read by all G goals; a goal whose
 ``active`` input is 0 (its stop rules fired) gets τ = 0; the state is not checked for NaN here
 (one goal's non-finite state must not end the others' runs: the stop rules stop that goal).
 """
@@ -41,23 +43,28 @@ class BatchedSoftPriorityController(LeafSystem):
         input_ports:
         - state
         - active
+        - ee_position_desired (reference_ports only)
+        - ee_velocity_desired (reference_ports only)
         output_ports:
         - torque
         - regularization
 
     ``state``: the plant state, all q then all v (2 G n); ``active``: G flags (the stop
-    rules'); ``torque``: G n actuations, goal-major [N·m]; ``regularization``: Σ_i λ_gi ‖τ_gi‖
-    per goal [N·m].
+    rules'); ``ee_position_desired``, ``ee_velocity_desired``: the m-vectors x_des [m], ẋ_des
+    [m/s] every goal tracks; ``torque``: G n actuations, goal-major [N·m]; ``regularization``:
+    Σ_i λ_gi ‖τ_gi‖ per goal [N·m].
 
     Args:
         plant: one arm's float plant (the controller's model).
         objectives: the K learned objectives, in λ order.
         parameters: the objective parameters (impedance EE terms).
         goals: G.
+        reference_ports: the EE references come from the two input ports (shared by all
+            goals) instead of the per-goal targets (:meth:`set_goals`).
 
     Raises:
         ModelError: the arm or the parameters are outside the compiled kernel.
-        ConfigError: G < 1.
+        ConfigError: G < 1, or ``reference_ports`` without EE objectives.
     """
 
     def __init__(
@@ -66,6 +73,8 @@ class BatchedSoftPriorityController(LeafSystem):
         objectives: Sequence[str],
         parameters: ObjectiveParameters,
         goals: int,
+        *,
+        reference_ports: bool = False,
     ):
         super().__init__()
         self.set_name("batched_soft_priority")
@@ -77,6 +86,19 @@ class BatchedSoftPriorityController(LeafSystem):
         self._target = self.DeclareNumericParameter(BasicVector(np.zeros(max(G * m, 1))))
         self._state = self.DeclareVectorInputPort("state", 2 * G * n)
         self._active = self.DeclareVectorInputPort("active", G)
+        self._references = None
+        if reference_ports:
+            if m == 0:
+                raise ConfigError(
+                    f"system {self.get_name()!r}: reference_ports needs an EE objective "
+                    f"(EEP/EED), objectives {list(objectives)}",
+                    key="controller.objectives",
+                    value=list(objectives),
+                )
+            self._references = (
+                self.DeclareVectorInputPort("ee_position_desired", m),
+                self.DeclareVectorInputPort("ee_velocity_desired", m),
+            )
         self._tick = self.DeclareCacheEntry(
             description="batched soft priority tick",
             value_producer=self._tick_producer(),
@@ -103,6 +125,12 @@ class BatchedSoftPriorityController(LeafSystem):
     def get_active_input_port(self):
         """Input ``active`` (G)."""
         return self._active
+
+    def get_ee_reference_input_ports(self) -> dict:
+        """``{"position": …, "velocity": …}`` input ports (``reference_ports`` only, else {})."""
+        if self._references is None:
+            return {}
+        return dict(zip(("position", "velocity"), self._references, strict=True))
 
     def get_torque_output_port(self):
         """Output ``torque`` (G n) [N·m]."""
@@ -149,7 +177,15 @@ class BatchedSoftPriorityController(LeafSystem):
         target = context.get_numeric_parameter(self._target).get_value()[: G * m].reshape(G, m)
         x = self._state.Eval(context)
         active = self._active.Eval(context)
-        value.set_value(self._kernel.evaluate(x, lam, target, active))
+        if self._references is None:
+            value.set_value(self._kernel.evaluate(x, lam, target, active))
+            return
+        position, velocity = (port.Eval(context) for port in self._references)
+        value.set_value(
+            self._kernel.evaluate(
+                x, lam, np.tile(position, (G, 1)), active, np.tile(velocity, (G, 1))
+            )
+        )
 
     def _calc_torque(self, context, output) -> None:
         output.SetFromVector(self._tick.Eval(context)[0].reshape(-1))

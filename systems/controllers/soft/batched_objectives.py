@@ -28,7 +28,9 @@ from primo.systems.numerics.jit import jit
 
 
 @jit
-def batched_objectives_tick(codes, lam, x, active, model, ee_x_des, gains, tau, regularization):
+def batched_objectives_tick(
+    codes, lam, x, active, model, ee_x_des, ee_v_des, gains, tau, regularization
+):
     """τ_g = g_g + Σ_i λ_gi τ_gi (eq. 2.30, GC weight 1) for every active goal g; 0 otherwise.
 
     Args:
@@ -37,17 +39,16 @@ def batched_objectives_tick(codes, lam, x, active, model, ee_x_des, gains, tau, 
         x: the stacked plant state (module docstring layout), size 2 G n.
         active: G flags (nonzero: compute the goal; zero: τ_g = 0, regularization 0).
         model: :meth:`FastObjectives.model_arguments` (one arm).
-        ee_x_des: G × m EE targets (m = 0 without EE objectives).
+        ee_x_des: G × m EE position references [m] (m = 0 without EE objectives).
+        ee_v_des: G × m EE velocity references [m/s] (zero for a reaching target).
         gains: :meth:`FastObjectives.gain_arguments`.
         tau: G × n output torques [N·m].
         regularization: G output values Σ_i λ_gi ‖τ_gi‖ [N·m].
     """
     G, n = tau.shape
     K = codes.size
-    m = ee_x_des.shape[1]
     weighted = np.empty((K + 1, n))
     x_g = np.empty(2 * n)
-    v_des = np.zeros(m)
     (nodes_i, nodes_f, gravity_W, work, ee_bodies, ee_p_BP, ee_R_BF,
      M, g_scratch, J, Jdot_v, X_WP, H, A_G, p_WC, q_limits, v_limits, ee_rows) = model  # fmt: skip
     ee_kp, ee_kd, ee_saturation, me_gain, jm_gain = gains
@@ -64,7 +65,7 @@ def batched_objectives_tick(codes, lam, x, active, model, ee_x_des, gains, tau, 
             codes, lam[g], x_g,
             nodes_i, nodes_f, gravity_W, work, ee_bodies, ee_p_BP, ee_R_BF,
             M, g_scratch, J, Jdot_v, X_WP, H, A_G, p_WC, q_limits, v_limits, ee_rows,
-            ee_x_des[g], v_des, ee_kp, ee_kd, ee_saturation, me_gain, jm_gain, weighted,
+            ee_x_des[g], ee_v_des[g], ee_kp, ee_kd, ee_saturation, me_gain, jm_gain, weighted,
         )  # fmt: skip
         # The rows in order, as numpy's weighted.sum(axis=0) of the single-goal controller.
         for j in range(n):
@@ -98,18 +99,27 @@ class BatchedObjectives:
         self.m = len(self.fast._ee_rows) if self.fast.has_ee else 0
         self._model = self.fast.model_arguments()
         self._gains = self.fast.gain_arguments()
+        self._zero_v_des = np.zeros((self.goals, self.m))
 
     def evaluate(
-        self, x: np.ndarray, lam: np.ndarray, ee_x_des: np.ndarray, active: np.ndarray
+        self,
+        x: np.ndarray,
+        lam: np.ndarray,
+        ee_x_des: np.ndarray,
+        active: np.ndarray,
+        ee_v_des: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(τ (G × n) [N·m], regularization (G) [N·m]) at the stacked state ``x``.
 
         Args:
             x: the plant state, size 2 G n (module docstring layout).
             lam: G × K priorities.
-            ee_x_des: G × m EE targets [m] (zero EE velocity: a reaching target).
+            ee_x_des: G × m EE position references [m].
             active: G flags; an inactive goal gets τ = 0.
+            ee_v_des: G × m EE velocity references [m/s] (``None``: zero, a reaching target).
         """
+        if ee_v_des is None:
+            ee_v_des = self._zero_v_des
         tau = np.empty((self.goals, self.n))
         regularization = np.empty(self.goals)
         batched_objectives_tick(
@@ -119,6 +129,7 @@ class BatchedObjectives:
             active,
             self._model,
             ee_x_des,
+            ee_v_des,
             self._gains,
             tau,
             regularization,
