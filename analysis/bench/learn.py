@@ -1,5 +1,9 @@
 """Benchmark of the learning infrastructure: goal simulations per second on 1 and 2 workers.
 
+The full benchmark also times one episode of each COMAN experiment (sec. 3.3 force
+compensation, 9 roll-outs of 5 s; sec. 3.4 tracking, 10 roll-outs of 7 s; the discrete SAP
+plant at 1 ms), batched (:mod:`primo.diagrams.soft_priority.batched_costs`) and one by one.
+
 Each goal simulation is one real planar3 reaching goal of the ``planar3`` experiment (thesis
 sec. 3.2: the soft-priority closed loop, up to 4 s simulated with a fixed-step semi-explicit
 Euler integrator, 0.25 ms (``LEARNING_STEP``) or the former 2 ms, stopped at rest or at a limit
@@ -112,7 +116,9 @@ def run_bench_learn(workers=(1, 2), rollouts: int | None = None, experiment=None
     loop runs it — one episode (10 λ × 32 goals), batched, at the learning step
     (:data:`~primo.analysis.learning.experiments.LEARNING_STEP`) on each worker count — and,
     for comparison on 1 worker, the same goals one simulation at a time at the learning step
-    (1 λ) and at the former 2 ms step (2 λ), and batched at 2 ms (10 λ).
+    (1 λ) and at the former 2 ms step (2 λ), and batched at 2 ms (10 λ); then one episode of
+    COMAN force compensation (9 λ, batched on each worker count) and tracking (10 λ, batched
+    on 1 worker), and 3 λ of each one by one on 1 worker.
     """
     results = {}
 
@@ -145,6 +151,19 @@ def run_bench_learn(workers=(1, 2), rollouts: int | None = None, experiment=None
         result = bench_goal_simulations(1, rollouts=count, experiment=case)
         result["integrator_step_s"] = float(case.config["integrator_step"])
         report(key, result)
+    # Lazy: as above.
+    from primo.analysis.learning.experiments import make_coman_experiment
+
+    for kind, count, worker_counts in (("force", 9, workers), ("tracking", 10, (1,))):
+        coman = make_coman_experiment(kind)  # one episode: `count` roll-outs on its goal
+        for n in worker_counts:
+            report(f"coman_{kind}_batched_workers={n}", bench_goal_simulations(
+                n, rollouts=count, experiment=coman
+            ))  # fmt: skip
+        one_by_one = dataclasses.replace(coman, simulate_batch=None)
+        report(f"coman_{kind}_one_by_one", bench_goal_simulations(
+            1, rollouts=3, experiment=one_by_one
+        ))  # fmt: skip
     return results
 
 

@@ -34,7 +34,7 @@ def ee_series(
     terms = ModelTerms(plant, context)
     xs, xds, xdds = [], [], []
     for k in range(q.shape[1]):
-        plant.SetPositionsAndVelocities(context, np.r_[q[:, k], v[:, k]])
+        plant.SetPositionsAndVelocities(context, np.concatenate((q[:, k], v[:, k])))
         J = terms.jacobian_translational(task.frame, task.p_FoP_F)[task.rows]
         xs.append(terms.position(task.frame, task.p_FoP_F)[task.rows])
         xds.append(J @ v[:, k])
