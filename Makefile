@@ -26,7 +26,7 @@ LOCK_EXTRA := pip\nsetuptools>=77  \# the build backend: primo installs with --n
 NUMERICS_TESTS := tests/test_contact.py tests/test_contact_qp.py tests/test_projectors.py \
 	tests/test_dynghc.py tests/test_pidc.py tests/test_pidc_fast.py tests/test_linalg.py \
 	tests/test_kinematic_forest.py tests/test_linearization.py tests/test_objectives.py \
-	tests/test_pidc_fused.py tests/test_dynghc_fused.py tests/test_joint_pd.py tests/test_batched_goals.py \
+	tests/test_pidc_fused.py tests/test_dynghc_fused.py tests/test_joint_pd.py tests/test_batched_goals.py tests/test_batched_costs.py \
 	tests/test_shaped_pidc.py tests/test_shaped_pidc_controller.py tests/test_shaped_linearization.py \
 	tests/test_anymal_foot_lift.py tests/test_hand_regrasp.py
 
