@@ -51,7 +51,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from primo import models
-from primo.diagrams.anymal.schema import AnymalScenario, PushConfig
+from primo.diagrams.anymal.schema import AnymalFootLiftScenario, AnymalScenario, PushConfig
 from primo.diagrams.built import BuiltDiagram
 from primo.models.anymal import contact_surfaces
 from primo.systems.controllers.pidc.config import Contact, PidcConfig
@@ -126,11 +126,20 @@ def foot_normals(model_name: str) -> np.ndarray:
     return np.array([by_leg[leg] for leg in LEGS])
 
 
+def check_time_step(scenario: AnymalScenario | AnymalFootLiftScenario) -> None:
+    """Raises ConfigError (key ``time_step``) unless the SAP plant's step is finite and > 0 [s].
+
+    Shared by every ANYmal scenario (``anymal_circle``/``_ramp``, ``anymal_foot_lift``): the
+    scenario only needs a ``time_step`` field.
+    """
+    if not (np.isfinite(scenario.time_step) and scenario.time_step > 0):
+        raise ConfigError("time_step must be > 0 (discrete SAP plant) [s]", key="time_step")
+
+
 def check_scenario(scenario: AnymalScenario) -> None:
     """Raises ConfigError (naming the key) for inconsistent ``anymal_circle``/``_ramp`` values."""
     c, r = scenario.controller, scenario.reference
-    if not (np.isfinite(scenario.time_step) and scenario.time_step > 0):
-        raise ConfigError("time_step must be > 0 (discrete SAP plant) [s]", key="time_step")
+    check_time_step(scenario)
     if not (np.isfinite(c.contact_force) and c.contact_force >= 0):
         raise ConfigError(
             f"controller.contact_force must be ≥ 0 [N], got {c.contact_force}",

@@ -59,7 +59,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from primo import models
-from primo.diagrams.anymal.build import LEGS, AddAnymalPlant, foot_normals
+from primo.diagrams.anymal.build import LEGS, AddAnymalPlant, check_time_step, foot_normals
 from primo.diagrams.anymal.schema import (
     AnymalControllerConfig,
     AnymalFootLiftScenario,
@@ -205,8 +205,7 @@ def _check(scenario: AnymalFootLiftScenario) -> None:
             key="model",
             value=scenario.model,
         )
-    if not (np.isfinite(scenario.time_step) and scenario.time_step > 0):
-        raise ConfigError("time_step must be > 0 (discrete SAP plant) [s]", key="time_step")
+    check_time_step(scenario)
 
 
 def _levels(scenario: AnymalFootLiftScenario, ctrl_model) -> list:
