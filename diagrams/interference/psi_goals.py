@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from primo.diagrams.interference.build import MakePlanar4GhcDiagram
-from primo.diagrams.interference.schema import Planar4GhcScenario
+from primo.diagrams.interference.schema import LwrPrioritySwapScenario, Planar4GhcScenario
 from primo.diagrams.interference.tasks import run_label
 from primo.diagrams.signals import log_arrays
 from primo.diagrams.wall_time import SimulateOrReport
@@ -44,7 +44,8 @@ from primo.systems.controllers.soft.goal_costs import DisplacementTerm, Tracking
 from primo.systems.core.errors import ConfigError
 
 __all__ = [
-    "PSI_COST", "PsiCost", "goal_scenario", "psi_cost_terms", "psi_of", "simulate_planar4_psi_goal",
+    "PSI_COST", "PsiCost", "dynghc_goal_scenario", "goal_scenario", "psi_cost_terms", "psi_of",
+    "simulate_planar4_psi_goal",
 ]  # fmt: skip
 
 
@@ -86,23 +87,46 @@ def psi_of(lam) -> np.ndarray:
     return np.array([[0.0, a_ab], [a_ba, 0.0]])
 
 
-def goal_scenario(scenario: Planar4GhcScenario, goal: dict) -> Planar4GhcScenario:
-    """One DynGHC run of ``scenario`` with the goal's targets and start posture."""
-    unknown = set(goal) - {"target_a", "target_b", "initial_q"}
+def dynghc_goal_scenario(
+    scenario: Planar4GhcScenario | LwrPrioritySwapScenario,
+    goal: dict,
+    goal_keys: tuple[str, ...],
+    **fields,
+) -> Planar4GhcScenario | LwrPrioritySwapScenario:
+    """``scenario`` with the goal's ``goal_keys`` replaced, one DynGHC weighting, no Rerun.
+
+    The shape every goal simulation of this package shares (Ψ goals here, swap goals in
+    :mod:`primo.diagrams.interference.swap_goals`): a key the goal omits keeps the scenario's
+    value; ``fields`` are the caller's further dataclass fields (its free parameters).
+
+    Args:
+        scenario: a scenario dataclass with ``weightings``, ``logger`` and the ``goal_keys``.
+        goal: the goal's values, by key (a subset of ``goal_keys``).
+        goal_keys: the keys a goal may set.
+        **fields: further fields to replace.
+
+    Raises:
+        ConfigError: a goal key not in ``goal_keys`` (key: the first unknown one).
+    """
+    unknown = set(goal) - set(goal_keys)
     if unknown:
         raise ConfigError(
-            f"unknown goal keys {sorted(unknown)} (target_a, target_b, initial_q)",
+            f"unknown goal keys {sorted(unknown)} ({', '.join(goal_keys)})",
             key=sorted(unknown)[0],
         )
+    replaced = {key: list(goal.get(key, getattr(scenario, key))) for key in goal_keys}
     return dataclasses.replace(
         scenario,
-        target_a=list(goal.get("target_a", scenario.target_a)),
-        target_b=list(goal.get("target_b", scenario.target_b)),
-        initial_q=list(goal.get("initial_q", scenario.initial_q)),
-        alphas=[0.0],
+        **replaced,
+        **fields,
         weightings=["dynghc"],
         logger=dataclasses.replace(scenario.logger, rerun=False),
     )
+
+
+def goal_scenario(scenario: Planar4GhcScenario, goal: dict) -> Planar4GhcScenario:
+    """One DynGHC run of ``scenario`` with the goal's targets and start posture."""
+    return dynghc_goal_scenario(scenario, goal, ("target_a", "target_b", "initial_q"), alphas=[0.0])
 
 
 def simulate_planar4_psi_goal(config: Planar4GhcScenario, lam, goal: dict, cost=PSI_COST) -> dict:

@@ -29,14 +29,13 @@ scores ``cost_max``. The goal score is s = −c.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from primo.diagrams.interference.build import MakeLwrPrioritySwapDiagram
-from primo.diagrams.interference.psi_goals import PsiCost, psi_cost_terms
+from primo.diagrams.interference.psi_goals import PsiCost, dynghc_goal_scenario, psi_cost_terms
 from primo.diagrams.interference.schema import LwrPrioritySwapScenario
 from primo.diagrams.signals import log_arrays
 from primo.diagrams.wall_time import SimulateOrReport
@@ -130,20 +129,12 @@ def swap_goal_scenario(
     scenario: LwrPrioritySwapScenario, goal: dict, t1: float, T: float
 ) -> LwrPrioritySwapScenario:
     """One DynGHC swap run of ``scenario`` with the goal's targets, swapping on [t₁, t₁ + T]."""
-    unknown = set(goal) - {"ee_target", "elbow_target"}
-    if unknown:
-        raise ConfigError(
-            f"unknown goal keys {sorted(unknown)} (ee_target, elbow_target)",
-            key=sorted(unknown)[0],
-        )
-    return dataclasses.replace(
+    return dynghc_goal_scenario(
         scenario,
-        ee_target=list(goal.get("ee_target", scenario.ee_target)),
-        elbow_target=list(goal.get("elbow_target", scenario.elbow_target)),
-        weightings=["dynghc"],
+        goal,
+        ("ee_target", "elbow_target"),
         transition_start=float(t1),
         transition_durations=[float(T)],
-        logger=dataclasses.replace(scenario.logger, rerun=False),
     )
 
 
