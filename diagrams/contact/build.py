@@ -264,6 +264,95 @@ def _add_hand_references(builder, scenario, p0):
     return reference
 
 
+def AddHandReferences(
+    builder: DiagramBuilder,
+    scenario: HandScenario,
+    p0: np.ndarray,
+    controller: ProjectedInverseDynamicsController,
+):
+    """Adds the object's pose reference of a hand loop and connects it to the PIDC ``controller``.
+
+    The tabulated ``object_reference`` (lift, then circle) drives the controller's
+    ``{position, velocity, acceleration}_desired``; a constant ``orientation_reference``, the
+    identity quaternion (w, x, y, z), its ``orientation_desired``. Shared by
+    :func:`MakeHandDiagram` and :func:`primo.diagrams.contact.regrasp.MakeHandRegraspDiagram`.
+
+    Args:
+        builder: the loop's DiagramBuilder.
+        scenario: the hand scenario (its motion, controller period, time step, duration).
+        p0: the object's initial position, world [m] (3).
+        controller: the :class:`ProjectedInverseDynamicsController` in ``builder``.
+
+    Returns:
+        the reference system (outputs ``position``, ``velocity``, ``acceleration``).
+    """
+    reference = _add_hand_references(builder, scenario, p0)
+    for name in ("position", "velocity", "acceleration"):
+        Connect(builder, reference.GetOutputPort(name), controller.GetInputPort(f"{name}_desired"))
+    orientation = builder.AddSystem(ConstantVectorSource([1.0, 0.0, 0.0, 0.0]))
+    orientation.set_name("orientation_reference")
+    Connect(builder, orientation.get_output_port(), controller.GetInputPort("orientation_desired"))
+    return reference
+
+
+def AddHandLoggers(
+    builder: DiagramBuilder,
+    scenario: HandScenario,
+    sim,
+    torque_port,
+    reference,
+    signals: dict,
+    rerun_path: str | None,
+    rerun_signals: dict,
+) -> dict:
+    """Adds the loggers of a hand loop (and its rerun logger) and returns them by name.
+
+    Every hand loop logs the plant's ``state``, the applied ``torque`` and the object's
+    ``reference`` position, then the loop's own ``signals``, each every
+    ``logger.signal_period``; with a ``rerun_path`` and ``logger.rerun`` a rerun logger
+    (``loggers["rerun"]``) gets the torque and the loop's ``rerun_signals``. Shared by
+    :func:`MakeHandDiagram` and :func:`primo.diagrams.contact.regrasp.MakeHandRegraspDiagram`.
+
+    Args:
+        builder: the loop's DiagramBuilder.
+        scenario: the hand scenario (its ``logger``).
+        sim: the simulated RobotModel (``.plant``, ``.scene_graph``).
+        torque_port: the torque applied to the plant (logged here, so the loggers do not
+            evaluate the controller again).
+        reference: the system of :func:`AddHandReferences`.
+        signals: logger name → output port, logged in this order after the three above.
+        rerun_path: where to write the ``.rrd`` recording (``None``: no rerun logger).
+        rerun_signals: rerun series name → (its size or labels, output port), in this order.
+
+    Returns:
+        the loggers by name (``"rerun"``: the rerun logger, if added).
+    """
+    period = scenario.logger.signal_period
+    loggers = {
+        "state": LogVectorOutput(sim.plant.get_state_output_port(), builder, period),
+        "torque": LogVectorOutput(torque_port, builder, period),
+        "reference": LogVectorOutput(reference.GetOutputPort("position"), builder, period),
+    }
+    for name, port in signals.items():
+        loggers[name] = LogVectorOutput(port, builder, period)
+    if rerun_path is not None and scenario.logger.rerun:
+        from primo.systems.recording.rerun_logger import AddRerunLogger  # lazy: the rerun SDK
+
+        rerun = AddRerunLogger(
+            builder,
+            sim.plant,
+            sim.scene_graph,
+            path=rerun_path,
+            extra_ports={name: size for name, (size, _) in rerun_signals.items()},
+            **scenario.logger.rerun_options(),
+        )
+        Connect(builder, torque_port, rerun.GetInputPort("torque"))
+        for name, (_, port) in rerun_signals.items():
+            Connect(builder, port, rerun.GetInputPort(name))
+        loggers["rerun"] = rerun
+    return loggers
+
+
 def AddHandPlant(builder, scenario: HandScenario):
     """Adds the simulated hand (SAP plant, object, contact settings) to ``builder``.
 
@@ -349,12 +438,7 @@ def MakeHandDiagram(
 
     object_body = plant.GetBodyByName("object")
     p0 = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), object_body).translation()
-    reference = _add_hand_references(builder, scenario, p0)
-    for name in ("position", "velocity", "acceleration"):
-        Connect(builder, reference.GetOutputPort(name), controller.GetInputPort(f"{name}_desired"))
-    orientation = builder.AddSystem(ConstantVectorSource([1.0, 0.0, 0.0, 0.0]))
-    orientation.set_name("orientation_reference")
-    Connect(builder, orientation.get_output_port(), controller.GetInputPort("orientation_desired"))
+    reference = AddHandReferences(builder, scenario, p0, controller)
 
     m = scenario.motion
     squeeze = PiecewisePolynomial.FirstOrderHold(
@@ -404,50 +488,24 @@ def MakeHandDiagram(
             plant.get_applied_spatial_force_input_port(),
         )
 
-    period = scenario.logger.signal_period
-    loggers = {
-        "state": LogVectorOutput(plant.get_state_output_port(), builder, period),
-        "torque": LogVectorOutput(torque_port, builder, period),
-        "reference": LogVectorOutput(reference.GetOutputPort("position"), builder, period),
-        "object_estimated": LogVectorOutput(
-            estimator.GetOutputPort("object_pose_estimated"), builder, period
-        ),
-        "object_true": LogVectorOutput(
-            estimator.GetOutputPort("object_pose_true"), builder, period
-        ),
-        "object_model": LogVectorOutput(model_source.get_output_port(), builder, period),
+    signals = {
+        "object_estimated": estimator.GetOutputPort("object_pose_estimated"),
+        "object_true": estimator.GetOutputPort("object_pose_true"),
+        "object_model": model_source.get_output_port(),
     }
     for name in ("contact_force", "friction_margin", "friction_violation", "slip", "task_error"):
-        loggers[name] = LogVectorOutput(controller.GetOutputPort(name), builder, period)
-    if rerun_path is not None and scenario.logger.rerun:
-        from primo.systems.recording.rerun_logger import AddRerunLogger  # lazy: the rerun SDK
-
-        rerun = AddRerunLogger(
-            builder,
-            plant,
-            sim.scene_graph,
-            path=rerun_path,
-            extra_ports={
-                "object_position_desired": ["x", "y", "z"],
-                "object_pose_estimated": 7,
-                "object_pose_true": 7,
-                "friction_margin": 4,
-                "friction_violation": 1,
-                "slip": 1,
-            },
-            **scenario.logger.rerun_options(),
-        )
-        Connect(builder, torque_port, rerun.GetInputPort("torque"))
-        Connect(
-            builder,
-            reference.GetOutputPort("position"),
-            rerun.GetInputPort("object_position_desired"),
-        )
-        for name in ("object_pose_estimated", "object_pose_true"):
-            Connect(builder, estimator.GetOutputPort(name), rerun.GetInputPort(name))
-        for name in ("friction_margin", "friction_violation", "slip"):
-            Connect(builder, controller.GetOutputPort(name), rerun.GetInputPort(name))
-        loggers["rerun"] = rerun
+        signals[name] = controller.GetOutputPort(name)
+    rerun_signals = {
+        "object_position_desired": (["x", "y", "z"], reference.GetOutputPort("position")),
+        "object_pose_estimated": (7, estimator.GetOutputPort("object_pose_estimated")),
+        "object_pose_true": (7, estimator.GetOutputPort("object_pose_true")),
+        "friction_margin": (4, controller.GetOutputPort("friction_margin")),
+        "friction_violation": (1, controller.GetOutputPort("friction_violation")),
+        "slip": (1, controller.GetOutputPort("slip")),
+    }
+    loggers = AddHandLoggers(
+        builder, scenario, sim, torque_port, reference, signals, rerun_path, rerun_signals
+    )
     diagram = builder.Build()
     diagram.set_name(f"hand_{scenario.obj}")
     return HandBuilt(

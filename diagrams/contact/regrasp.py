@@ -69,11 +69,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import Adder, ConstantVectorSource
 
 from primo import models
 from primo.diagrams.built import BuiltDiagram
-from primo.diagrams.contact.build import AddHandPlant, _add_hand_references
+from primo.diagrams.contact.build import AddHandLoggers, AddHandPlant, AddHandReferences
 from primo.diagrams.contact.control import (
     FINGERTIP_POINT,
     FINGERTIPS,
@@ -434,56 +434,29 @@ def MakeHandRegraspDiagram(
     torque_port = adder.get_output_port()
     Connect(builder, torque_port, plant.get_actuation_input_port())
 
-    reference = _add_hand_references(builder, scenario, p0)
-    for name in ("position", "velocity", "acceleration"):
-        Connect(builder, reference.GetOutputPort(name), controller.GetInputPort(f"{name}_desired"))
-    for name, value in (
-        ("orientation_desired", constants["orientation_desired"]),
-        ("object_model", model_vector),
-    ):
-        source = builder.AddSystem(ConstantVectorSource(value))
-        source.set_name(name.replace("_desired", "_reference"))
-        Connect(builder, source.get_output_port(), controller.GetInputPort(name))
+    reference = AddHandReferences(builder, scenario, p0, controller)
+    model_source = builder.AddSystem(ConstantVectorSource(model_vector))
+    model_source.set_name("object_model")
+    Connect(builder, model_source.get_output_port(), controller.GetInputPort("object_model"))
 
-    period = scenario.logger.signal_period
-    loggers = {
-        "state": LogVectorOutput(plant.get_state_output_port(), builder, period),
-        "torque": LogVectorOutput(torque_port, builder, period),
-        "reference": LogVectorOutput(reference.GetOutputPort("position"), builder, period),
-        "object_true": LogVectorOutput(
-            estimator.GetOutputPort("object_pose_true"), builder, period
-        ),
-        "finger_desired": LogVectorOutput(
-            finger_motion.GetOutputPort("position_desired"), builder, period
-        ),
+    signals = {
+        "object_true": estimator.GetOutputPort("object_pose_true"),
+        "finger_desired": finger_motion.GetOutputPort("position_desired"),
     }
     for name in ("contact_force_desired", "contact_active"):
-        loggers[name] = LogVectorOutput(schedule.GetOutputPort(name), builder, period)
+        signals[name] = schedule.GetOutputPort(name)
     for name in FINGERS:  # τ_contact of each arm: its fingertip's contact wrench (metrics)
-        port = plant.get_generalized_contact_forces_output_port(
+        signals[f"{name}.contact_torque"] = plant.get_generalized_contact_forces_output_port(
             plant.GetModelInstanceByName(name)
         )
-        loggers[f"{name}.contact_torque"] = LogVectorOutput(port, builder, period)
-    if rerun_path is not None and scenario.logger.rerun:
-        from primo.systems.recording.rerun_logger import AddRerunLogger  # lazy: the rerun SDK
-
-        rerun = AddRerunLogger(
-            builder,
-            plant,
-            sim.scene_graph,
-            path=rerun_path,
-            extra_ports={"contact_force_desired": 4, "contact_active": 4, "object_pose_true": 7},
-            **scenario.logger.rerun_options(),
-        )
-        Connect(builder, torque_port, rerun.GetInputPort("torque"))
-        for name in ("contact_force_desired", "contact_active"):
-            Connect(builder, schedule.GetOutputPort(name), rerun.GetInputPort(name))
-        Connect(
-            builder,
-            estimator.GetOutputPort("object_pose_true"),
-            rerun.GetInputPort("object_pose_true"),
-        )
-        loggers["rerun"] = rerun
+    rerun_signals = {
+        "contact_force_desired": (4, schedule.GetOutputPort("contact_force_desired")),
+        "contact_active": (4, schedule.GetOutputPort("contact_active")),
+        "object_pose_true": (7, estimator.GetOutputPort("object_pose_true")),
+    }
+    loggers = AddHandLoggers(
+        builder, scenario, sim, torque_port, reference, signals, rerun_path, rerun_signals
+    )
     diagram = builder.Build()
     diagram.set_name(f"hand_regrasp_{mode}")
     return HandRegraspBuilt(
