@@ -13,12 +13,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
 from primo.systems.numerics import compiled
 from primo.systems.numerics.jit import jit
 
 # Task kinds and laws of the compiled forest tick.
 _POSITION, _POSTURE, _FULL_POSTURE = 0, 1, 2
 _PD, _IMPEDANCE = 0, 1
+# tr G ≤ this: a task Alg. 2 may keep no row of ((TI.1) of
+# primo.systems.controllers.dynghc.task_inertia at the controllers' ε = DEFAULT_EPS); its Λ is
+# left to task_inertia_pinv (the certificate below is relative and would invert it).
+_DEGENERATE_TRACE = DEFAULT_EPS * DEFAULT_EPS
 
 
 @jit
@@ -63,7 +68,9 @@ def _forest_task_torques(
     caller computes that column by the exact
     :func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv`. Returns False when
     M is not positive definite (nothing written but the stacks). ``references``: rows x_des,
-    ẋ_des, ẍ_des (3 × H). C and Yt are what the single-group kernel reuses
+    ẋ_des, ẍ_des (3 × H). A task with tr G_i ≤ ε² (DEFAULT_EPS², (TI.1) of
+    :mod:`primo.systems.controllers.dynghc.task_inertia`: Λ_i = 0) gets ``status[i]`` = 1 too,
+    so the exact route decides it. C and Yt are what the single-group kernel reuses
     (:func:`primo.systems.controllers.dynghc.single_group_kernel._single_group_factored`).
     """
     nv = M.shape[0]
@@ -126,6 +133,9 @@ def _forest_task_torques(
                     G[a, b] = t
                     G[b, a] = t
                 trace_G += G[a, a]
+            if trace_G <= _DEGENERATE_TRACE:  # (TI.1): Λ_i = 0 by the exact route
+                status[i] = 1
+                continue
             L = scratch[2 * H + m * m : 2 * H + 2 * m * m].reshape((m, m))
             L[:, :] = 0.0
             if not compiled.cholesky_lower_into(G, L, 0.0):

@@ -4,6 +4,31 @@
 W = M⁻¹, App. B) and the full-rank certificate of the float tick
 (:func:`_well_conditioned_inverse`), shared by the (Dyn)GHC and extended-SoT controllers, their
 compiled forest tick and the shaped PIDC.
+
+**A task Alg. 2 keeps no row of.** The full-rank test of :func:`task_inertia_pinv` is relative
+(λ_min vs λ_max of the same G = J W Jᵀ), so it is blind to the size of G: a Jacobian that is
+non-zero only at rounding level (J ≈ 1e-17, a point on a joint axis computed through an
+inexact rotation) gives a well-conditioned G ≈ 1e-34 W that the test accepts, and Λ = G⁻¹ ≈
+1e34. The scale that does not vanish with J is Alg. 2's own absolute ε (the
+threshold on the residual norm of a column of X = Lᵀ Jᵀ, W = L Lᵀ, below which the projectors
+and J^{W,+} drop a row). Every residual norm |R_kk| of X's QR is at most ‖X‖_F, and
+‖X‖_F² = tr(J W Jᵀ), so
+
+    tr(J W Jᵀ) ≤ ε²   ⇒   rank_ε(X) = 0 ,  J^{W,+} = 0 ,  Λ = 0  (no task force)      (TI.1)
+
+with the relative threshold 1 of the scale ε² (decided on the float values). Λ = 0 is the value
+the pseudo-inverse route of App. B, (J^{W,+})ᵀ W⁻¹ J^{W,+}, gives for such a task, and Alg. 1
+with the same ε drops its rows from every projector, so the task is absent from the tick. A
+task with tr(J W Jᵀ) > ε² takes the unchanged route, bit for bit (ε² = 1e-12 by default; a
+point 1 cm from the one joint that moves it, of inertia 1 kg·m², has tr = 1e-4). The compiled
+forest tick sends such a task to this function
+(:func:`primo.systems.controllers.dynghc.forest_task_kernel._forest_task_torques`).
+
+(TI.1) is applied where the caller passes the inertia M with W = M⁻¹ (the GHC, DynGHC and
+extended-SoT ticks: J is a task's own Jacobian). The shaped PIDC passes its projected J̄ = J N_c
+with the completion W̃_c and no M; it decides the same question first with the scale of the
+unprojected J ((SP.4a) of :mod:`primo.systems.controllers.pidc.shaped_pidc`), and its calls
+keep this function's route before (TI.1).
 """
 
 from __future__ import annotations
@@ -68,13 +93,20 @@ def task_inertia_pinv(
     error component gets no force. Full rank (λ_min > RANK_RTOL λ_max, decided on the values):
     the plain inverse. Float: a Cholesky solve certifies most full-rank tasks without the
     eigenvalues (:func:`_well_conditioned_inverse`, the same decision and the same inverse).
+    With M given: a task with tr(J M⁻¹ Jᵀ) ≤ ε² (Alg. 2 keeps none of its rows) gets Λ = 0
+    whatever its conditioning (module docstring, (TI.1)).
     """
     G = J @ M_inv @ J.T
+    floor = M is not None  # (TI.1) for a task's own J (module docstring)
     if G.dtype != object:
+        if floor and G.trace() <= eps * eps:  # (TI.1); NaN is not ≤, and fails below as before
+            return np.zeros(G.shape)
         inverse = _well_conditioned_inverse(G)
         if inverse is not None:
             return inverse
     values = values_of(G)
+    if floor and values is not None and np.trace(values) <= eps * eps:  # (TI.1), AutoDiffXd
+        return np.zeros(G.shape)
     eigenvalues = np.linalg.eigvalsh(values) if values is not None else np.ones(1)
     if eigenvalues[0] > RANK_RTOL * max(eigenvalues[-1], 0.0):
         return _inv_spd(G, "the task-space inverse inertia J M⁻¹ Jᵀ")
