@@ -38,6 +38,15 @@ def _check_finite(name: str, A: np.ndarray) -> None:
         )
 
 
+def _same_entries(M: np.ndarray, kept: np.ndarray) -> bool:
+    """Whether M still holds the entries of ``kept`` (its copy): floats equal, objects the same."""
+    if M.shape != kept.shape or M.dtype != kept.dtype:
+        return False
+    if M.dtype != object:
+        return bool(np.array_equal(M, kept))
+    return all(a is b for a, b in zip(M.flat, kept.flat))
+
+
 class ContactNullspace:
     """The orthogonal contact nullspace of J_c from a pivoted QR of J_cᵀ (eqs. 2.42–2.47).
 
@@ -62,18 +71,26 @@ class ContactNullspace:
         self.basis = range_basis(J_c.T, rtol=rtol)
         self.Q1 = self.basis.Q  # D × r, orthonormal basis of range(J_cᵀ)
         self.rank = self.basis.rank
+        self._N = None  # N_c, formed once (:meth:`matrix` hands out copies)
+        self._kept = None  # (M, a copy of its entries, W_c) of the last weighted_inverse
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """N_c x = x − Q₁(Q₁ᵀx) without forming N_c."""
         return x - self.Q1 @ (self.Q1.T @ x)
 
+    def _projector(self) -> np.ndarray:
+        """N_c = I − Q₁Q₁ᵀ, formed on the first call and kept (read by this class only)."""
+        if self._N is None:
+            self._N = np.eye(self.D) - self.Q1 @ self.Q1.T
+        return self._N
+
     def matrix(self) -> np.ndarray:
-        """N_c = I − Q₁Q₁ᵀ (D × D, symmetric, idempotent)."""
-        return np.eye(self.D) - self.Q1 @ self.Q1.T
+        """N_c = I − Q₁Q₁ᵀ (D × D, symmetric, idempotent; a new array on every call)."""
+        return self._projector().copy()
 
     def constrained_inertia(self, M: np.ndarray) -> np.ndarray:
         """M_c = N_c M + I − N_c (eq. 2.46), invertible when no motion direction is mass-less."""
-        N = self.matrix()
+        N = self._projector()
         return N @ M + np.eye(self.D) - N
 
     def solve_constrained_inertia(self, M: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -93,11 +110,20 @@ class ContactNullspace:
         N_c M N_c + I − N_c is SPD when M is positive on the motion space (true for a grasped
         mass-less object, thesis footnote 4).
 
+        The result is kept: a second call with the same M (the same array object with the same
+        entries: float values, or the same AutoDiffXd objects) returns the same read-only array
+        without recomputing it (a tick's (SC.1), (SP.1) and (SP.2) share one W_c; the same
+        arithmetic, so the same bits as a recomputation).
+
         Raises:
             ContactError: M is singular on the motion space (e.g. a mass-less free object).
         """
-        N = self.matrix()
-        K = N @ M @ N + (np.eye(self.D) - N)
+        kept = self._kept
+        if kept is not None and M is kept[0] and _same_entries(M, kept[1]):
+            return kept[2]
+        N = self._projector()
+        complement = np.eye(self.D) - N  # I − N_c, once for K and W_c (the same bits as twice)
+        K = N @ M @ N + complement
         K = 0.5 * (K + K.T)
         try:
             K_inv = linalg.inv_spd(K)
@@ -106,7 +132,11 @@ class ContactNullspace:
                 "the inertia is singular on the contact-consistent motion space "
                 f"(mass-less object not held?): {error}"
             ) from None
-        return K_inv - (np.eye(self.D) - N)
+        W = K_inv - complement
+        if isinstance(M, np.ndarray):
+            W.flags.writeable = False  # shared by the callers of this nullspace: never modified
+            self._kept = (M, M.copy(), W)
+        return W
 
     def constraint_pinv_transpose(self) -> np.ndarray:
         """X = (J_cᵀ)⁺ (m × D), from the pivoted QR (full-rank factorization)."""
@@ -115,7 +145,7 @@ class ContactNullspace:
     def derivative(self, J_c_dot: np.ndarray) -> np.ndarray:
         """Ṅ_c = −[N_c J̇_cᵀ X + Xᵀ J̇_c N_c], X = (J_cᵀ)⁺ (constant rank; used in eq. 2.43)."""
         X = self.constraint_pinv_transpose()
-        N = self.matrix()
+        N = self._projector()
         T1 = N @ (J_c_dot.T @ X)
         return -(T1 + T1.T)
 

@@ -35,6 +35,11 @@ assembled:
 - **Contact switching.** ``contact_active`` (> 0.5: active) removes a foot's three rows from
   J_c (and F_c,des) for the tick: N_c then changes discontinuously (sec. 5.3.2); fading a contact
   into a task through the priority schedule is issue 16 item 2, not done here.
+- **One nullspace per tick.** The tick builds one
+  :class:`~primo.systems.controllers.pidc.contact_nullspace.ContactNullspace` of J_c and hands
+  it to the kernel (``nullspace=``): one QR of J_cᵀ, and one W_c (SP.1), which the nullspace
+  keeps for the tick's M, serves (SC.1), (SP.1) and q̈_b of (SP.2) (the same bits as computing
+  it three times).
 
 Scalar types: a ``TemplateSystem`` of float and AutoDiffXd (``Linearize`` of the closed loop,
 :mod:`primo.diagrams.anymal.shaped_linearization`). The float system takes the float provider
@@ -149,6 +154,7 @@ class _ShapedPidcMixin:
         self._spans = spans
         self.task_dims = tuple(sum(self._tasks[k].dim for k in span) for span in spans)
         self._impedance = [spec.law == "impedance" for spec in self._specs]
+        self._impedance_levels = [any(self._impedance[k] for k in span) for span in spans]
         self._reference_ports = [
             (
                 self.DeclareVectorInputPort(f"{s.name}.position_desired", reference_size(s, t)),
@@ -191,8 +197,8 @@ class _ShapedPidcMixin:
                 f"drake (generic stages): scalar {T.__name__} (the kernel's LAPACK paths are "
                 "float-only); the point-contact rows from ModelTerms",
             )
-        # −n̂_k per contact: F_k = f_k (−n̂_k) of the generic tick (pushing_contact_forces with
-        # unit magnitudes, so the direction convention stays that function's)
+        # −n̂_k per contact: F_k = f_k (−n̂_k) of the tick (pushing_contact_forces with unit
+        # magnitudes, so the direction convention stays that function's)
         self._unit_push = pushing_contact_forces(self._normals, np.ones(B))
         self._actuated = actuated_mask(plant)
         self._eps = float(eps)
@@ -294,14 +300,15 @@ class _ShapedPidcMixin:
                 f"≥ 0 [N], got {_values(f).tolist()}"
             )
         index = np.flatnonzero(active)
+        # F_k = f_k (−n̂_k): the bits of pushing_contact_forces (−f_k n̂_k; a sign flip is exact)
+        # without its per-tick checks (f is finite by the port, ≥ 0 checked above)
+        F_des = (f[index][:, None] * self._unit_push[index]).reshape(-1)
         if self._T is float:
             J_c, Jdot_c_v, _, _ = self._provider.point_rows(tick_terms, index, bool(active.all()))
-            F_des = pushing_contact_forces(self._normals[index], f[index]).reshape(-1)
             return J_c, Jdot_c_v, F_des
         terms, points = tick_terms.terms, [self._points[k] for k in index]
         J_c = np.concatenate([terms.jacobian_translational(F, o) for F, o in points])
         Jdot_c_v = np.concatenate([terms.jdot_v_translational(F, o) for F, o in points])
-        F_des = (f[index][:, None] * self._unit_push[index]).reshape(-1)
         return J_c, Jdot_c_v, F_des
 
     def _references(self, context, k: int):
@@ -312,28 +319,35 @@ class _ShapedPidcMixin:
         xdd = self._eval(acceleration, context) if acceleration.HasValue(context) else np.zeros(m)
         return x_des, xd, xdd
 
-    def _level_commands(self, context, M, J_c):
-        """The K :class:`TaskAcceleration` of the levels (eq. 2.13, or eq. 5.17 by (SC.1))."""
+    def _level_commands(self, context, M, nullspace: ContactNullspace):
+        """The K :class:`TaskAcceleration` of the levels (eq. 2.13, or eq. 5.17 by (SC.1)).
+
+        ``nullspace`` is the tick's N_c of J_c; the W_c of (SC.1) it keeps is the kernel's (SP.1).
+        """
         states = [
             task.Evaluate(self._terms, *self._references(context, k))
             for k, task in enumerate(self._tasks)
         ]
         W_c = None
         levels = []
-        for span in self._spans:
-            J = np.vstack([states[k].J for k in span])
-            Jdot_v = np.concatenate([states[k].Jdot_v for k in span])
+        for span, impedance_level in zip(self._spans, self._impedance_levels):
+            if len(span) == 1:  # one spec: its arrays (stacking one array copies the same values)
+                J, Jdot_v = states[span[0]].J, states[span[0]].Jdot_v
+            else:
+                J = np.vstack([states[k].J for k in span])
+                Jdot_v = np.concatenate([states[k].Jdot_v for k in span])
             commands, wrench = [], []
             for k in span:
                 s = states[k]
                 feedback = s.kp * s.error + s.kd * s.error_dot
                 impedance = self._impedance[k]
                 commands.append(s.a_des if impedance else s.a_des + feedback)
-                wrench.append(feedback if impedance else np.zeros(s.dim))
-            xdd_cmd = np.concatenate(commands)
-            if any(self._impedance[k] for k in span):
+                if impedance_level:
+                    wrench.append(feedback if impedance else np.zeros(s.dim))
+            xdd_cmd = commands[0] if len(span) == 1 else np.concatenate(commands)
+            if impedance_level:
                 if W_c is None:
-                    W_c = ContactNullspace(J_c).weighted_inverse(M)  # (SP.1)
+                    W_c = nullspace.weighted_inverse(M)  # (SP.1), kept for the kernel
                     W_c = 0.5 * (W_c + W_c.T)
                 xdd_cmd = xdd_cmd + J @ (W_c @ (J.T @ np.concatenate(wrench)))  # (SC.1)
             levels.append(TaskAcceleration(J, Jdot_v, xdd_cmd))
@@ -345,10 +359,13 @@ class _ShapedPidcMixin:
         tick_terms = self._provider.evaluate(x, False)  # sets the plant context to x
         M, h = tick_terms.M, tick_terms.h
         J_c, Jdot_c_v, F_des = self._contact_terms(context, tick_terms)
-        levels = self._level_commands(context, M, J_c)
+        # one QR of J_cᵀ and one W_c per tick, shared by (SC.1) and the kernel's (SP.1), (SP.2)
+        nullspace = ContactNullspace(J_c)
+        levels = self._level_commands(context, M, nullspace)
         return self._kernel.evaluate(
-            M, h, J_c, Jdot_c_v, F_des, levels, self._psi(context), self._actuated
-        )
+            M, h, J_c, Jdot_c_v, F_des, levels, self._psi(context), self._actuated,
+            nullspace=nullspace,
+        )  # fmt: skip
 
     def CalcGeneralizedForces(self, context, terms):
         """τ (nv) of (SP.13) at ``context`` (``terms`` is set by :meth:`Evaluate` itself)."""

@@ -189,9 +189,26 @@ def _fixed_by_contacts(J, J_bar, W_tilde, trace_W_c: float) -> bool:
         W_tilde: the completion W̃_c (SP.5); J̄_i W̃_c J̄_iᵀ = J_i W_c J_iᵀ (SP.7).
         trace_W_c: tr W_c of (SP.1).
     """
-    J, J_bar, W_tilde = values_of(J), values_of(J_bar), values_of(W_tilde)
-    inverse_inertia = float(np.sum((J_bar @ W_tilde) * J_bar))  # tr(J_i W_c J_iᵀ)
-    return inverse_inertia <= RANK_RTOL * float(np.sum(J * J)) * trace_W_c
+    if J.dtype == object or J_bar.dtype == object or W_tilde.dtype == object:
+        J, J_bar, W_tilde = values_of(J), values_of(J_bar), values_of(W_tilde)
+    inverse_inertia = float(((J_bar @ W_tilde) * J_bar).sum())  # tr(J_i W_c J_iᵀ)
+    return inverse_inertia <= RANK_RTOL * float((J * J).sum()) * trace_W_c
+
+
+def _check_nullspace(nullspace: ContactNullspace, J_c: np.ndarray) -> None:
+    """Raises ContactError unless ``nullspace`` was built from J_c's values (the float values)."""
+    if not isinstance(nullspace, ContactNullspace):
+        raise ContactError(
+            "ShapedPidcTorque: nullspace must be a ContactNullspace, got "
+            f"{type(nullspace).__name__}"
+        )
+    built = nullspace.J_c
+    same = built.shape == J_c.shape and bool(np.array_equal(values_of(built), values_of(J_c)))
+    if not same:
+        raise ContactError(
+            f"ShapedPidcTorque: the nullspace passed was built from another J_c (shape "
+            f"{built.shape}, this tick's {J_c.shape}, or different entries)"
+        )
 
 
 class TaskAcceleration(NamedTuple):
@@ -253,9 +270,13 @@ class ShapedPidcTorque:
         self.eps = float(eps)
         self._shaped = DynGhcTorque(self.task_dims, self.D, eps=self.eps)
 
-    def __call__(self, M, h, J_c, Jdot_c_v, F_c_desired, tasks, Psi, actuated) -> np.ndarray:
+    def __call__(
+        self, M, h, J_c, Jdot_c_v, F_c_desired, tasks, Psi, actuated, *, nullspace=None
+    ) -> np.ndarray:
         """τ (D) [N·m] of (SP.13); the arguments are those of :meth:`evaluate`."""
-        return self.evaluate(M, h, J_c, Jdot_c_v, F_c_desired, tasks, Psi, actuated).tau
+        return self.evaluate(
+            M, h, J_c, Jdot_c_v, F_c_desired, tasks, Psi, actuated, nullspace=nullspace
+        ).tau
 
     def evaluate(
         self,
@@ -267,6 +288,8 @@ class ShapedPidcTorque:
         tasks: Sequence[TaskAcceleration],
         Psi: np.ndarray,
         actuated: np.ndarray,
+        *,
+        nullspace: ContactNullspace | None = None,
     ) -> ShapedPidcTick:
         """The full tick of (SP.1)–(SP.13).
 
@@ -280,9 +303,14 @@ class ShapedPidcTorque:
                 level the contacts fix entirely gets τ_i = 0 ((SP.4a)).
             Psi: K × K priority matrix (eq. 4.25).
             actuated: S of eq. 5.15 as a boolean mask (D).
+            nullspace: the tick's :class:`ContactNullspace` of this J_c (None: built here). A
+                caller that already used it (e.g. for W_c = ``nullspace.weighted_inverse(M)``
+                of the same M, (SC.1)) passes it so that the QR of J_cᵀ and W_c (SP.1), which
+                the nullspace keeps, are computed once per tick; the torques are the same bits.
 
         Raises:
-            ContactError: bad J_c, or M singular on the motion space.
+            ContactError: bad J_c, M singular on the motion space, or a ``nullspace`` of
+                another J_c (different shape or values).
             PriorityMatrixError: bad Ψ. ValueError: sizes that do not match the task dims.
         """
         tasks = [TaskAcceleration(*task) for task in tasks]
@@ -305,7 +333,10 @@ class ShapedPidcTorque:
                 f"ShapedPidcTorque: task dims {self.task_dims}, got "
                 f"{[np.shape(task.J) for task in tasks]}"
             )
-        nullspace = ContactNullspace(J_c)
+        if nullspace is None:
+            nullspace = ContactNullspace(J_c)
+        else:
+            _check_nullspace(nullspace, J_c)
         N_c = nullspace.matrix()
         W_c = nullspace.weighted_inverse(M)  # (SP.1), raises ContactError if singular
         W_c = 0.5 * (W_c + W_c.T)
@@ -317,7 +348,7 @@ class ShapedPidcTorque:
             qdd_b = np.zeros(D)
         projected = []
         torques = np.empty((D, len(tasks)), dtype=object if generic else float)
-        trace_W_c = float(np.trace(values_of(W_c)))
+        trace_W_c = float((W_c if W_c.dtype != object else values_of(W_c)).trace())
         for i, task in enumerate(tasks):
             J = as_array(task.J)
             J_bar = J @ N_c  # (SP.6)
