@@ -64,6 +64,18 @@ def test_batched_force_goals_equal_single_goal_simulations():
     assert batch[3][1]["t_end"] < 0.6  # the failed goal's samples end at its stop
 
 
+def test_batched_goals_stopping_between_logging_samples_equal_single_goal_simulations():
+    """0.5 ms SAP steps, 2 ms logging: a goal stops between two logged samples (0.453 s)."""
+    config = _config("coman_force", 0.6)
+    config["time_step"] = 0.0005
+    config["logger"]["signal_period"] = 0.002
+    lams = _lams("coman_force", 9, 2.6)[:6]  # λ 3 and 5 on seed 3 exceed a velocity limit
+    batch = bc.simulate_cost_batch(config, lams, [{"seed": 3}])
+    assert _assert_equal_to_single(config, lams, [{"seed": 3}], batch) == {"failed", "ran"}
+    stops = [row[0]["reason"] for row in batch if row[0]["failed"]]
+    assert any("t = 0.4530 s" in reason for reason in stops), stops  # not a 2 ms sample
+
+
 def test_batched_tracking_goals_equal_single_goal_simulations():
     """4 λ on the tracked path, 1 s (the path starts at 0.5 s): every component equal."""
     config = _config("coman_tracking", 1.0)

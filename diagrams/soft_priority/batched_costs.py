@@ -101,7 +101,7 @@ class BatchedCostBuilt(BuiltDiagram):
         ctrl_model: one arm's model (:func:`primo.models.load`), for the EE series.
         ee_parameters: the resolved objective parameters.
         nq: one arm's nq (for :func:`cost_components`).
-        scenario_period: the logging period [s].
+        resolution: the finer of the plant's step and the logging period [s].
     """
 
     plants: list
@@ -111,7 +111,7 @@ class BatchedCostBuilt(BuiltDiagram):
     ctrl_model: object
     ee_parameters: object
     nq: int
-    scenario_period: float
+    resolution: float
 
 
 def _check_batchable(scenario: SoftPriorityScenario) -> None:
@@ -219,7 +219,7 @@ def MakeBatchedCostDiagram(scenario: SoftPriorityScenario, seeds) -> BatchedCost
         ctrl_model=ctrl_model,
         ee_parameters=params,
         nq=nq,
-        scenario_period=period,
+        resolution=min(period, scenario.time_step),
     )
 
 
@@ -338,9 +338,9 @@ def _results(built: BatchedCostBuilt, scenarios, context) -> list[dict]:
     if tracking:
         a = np.asarray(logs["acceleration"].data())
         x_des = np.asarray(logs["ee_position_desired"].data())
-    # A stop time is a step's start plus the time step (BatchedStopRules' sample_lag): compare
-    # with the log's times to half a logging period.
-    half = 0.5 * built.scenario_period
+    # A stop time is a step's start plus the time step (BatchedStopRules' sample_lag), a plant
+    # step boundary: compare with the log's times to half the finer of the step and the period.
+    half = 0.5 * built.resolution
     results = []
     for g, scenario in enumerate(scenarios):
         t_stop, outcome = outcomes[g]
