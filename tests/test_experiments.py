@@ -4,6 +4,7 @@ The short versions run real CMA-ES jobs in-process (a few episodes, one trial, f
 shorter runs); the full runs are marked slow.
 """
 
+import copy
 import json
 
 import numpy as np
@@ -169,3 +170,24 @@ def test_full_coman_runs_write_their_outputs(name, tmp_path):
     """The full COMAN experiments (100 episodes, 20 trials) run and write their reports."""
     run_learning(name, workers=2, out_dir=tmp_path, progress=False)
     assert (tmp_path / "torque_shares.md").exists()
+
+
+def test_coman_force_learning_step_runs_the_thesis_priorities():
+    """Table 3.2's λ (with R., λ_JM 281.2) fail at 1 ms (λ_JM k_JM h > 2) and converge at 0.5 ms.
+
+    The independent computation is the same goal at half the learning step (0.25 ms): the
+    learning step's cost must agree with it to 1e-3 (measured over 5 s: 1.2315 at both).
+    """
+    force = resolve_experiment("coman_force")
+    assert force.config["time_step"] == ex.COMAN_FORCE_LEARNING_STEP
+    assert resolve_experiment("coman_force_short").config["time_step"] == 0.001
+    thesis = [0.0, 281.2, 0.0, 0.7, 136.8, 0.8]
+    results = {}
+    for h in (0.001, ex.COMAN_FORCE_LEARNING_STEP, ex.COMAN_FORCE_LEARNING_STEP / 2):
+        config = copy.deepcopy(force.config)
+        config["time_step"], config["duration"] = h, 0.3
+        results[h] = spgs.simulate_goal(config, thesis, force.train_goals[0])
+    assert results[0.001]["failed"] and "velocity limit" in results[0.001]["reason"]
+    step, half = results[ex.COMAN_FORCE_LEARNING_STEP], results[ex.COMAN_FORCE_LEARNING_STEP / 2]
+    assert not step["failed"] and not half["failed"]
+    assert step["cost"] == pytest.approx(half["cost"], rel=1e-3)

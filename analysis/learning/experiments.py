@@ -78,6 +78,16 @@ SIMULATE = {
 # every step (max 0.016). README "Learning throughput" has the table.
 LEARNING_STEP = 0.00025
 
+# The COMAN force goal simulation's SAP step [s]. The scenario YAML's 1 ms step (the golden
+# coman_force run) cuts off the stiff joint-momentum damping the thesis learns: τ_JM = −λ k_JM
+# M q̇ with k_JM = 10 /s is a damping held over the step, stable only for λ_JM k_JM h ≤ 2 (λ_JM
+# ≤ 200 at 1 ms; the full 20-trial run at 1 ms stopped at 195–200 in every trial). At 1 ms the
+# thesis's Table 3.2 λ (with and without R., λ_JM 281 / 368) fail within 0.03 s; at 0.5 ms they
+# run and cost 1.2315 / 1.1902 on the training goal, equal to 4 digits at 0.25 ms (λ_init
+# 13.3870 vs 13.3869). Tracking (λ_JM ≤ 0.7 in Table 3.3) is converged at 1 ms (the thesis's
+# λ: 0.3820 vs 0.3821 at 0.25 ms) and keeps the scenario's step.
+COMAN_FORCE_LEARNING_STEP = 0.0005
+
 SIMULATE_BATCH = {
     "reaching": "primo.analysis.learning.experiments:simulate_reaching_goals",
     "force": "primo.analysis.learning.experiments:simulate_cost_goals",
@@ -227,6 +237,7 @@ def make_coman_experiment(
     trials: int = 20,
     test_seeds=(1, 2, 3, 4),
     batched: bool = True,
+    time_step: float | None = None,
     overrides=(),
     **settings,
 ) -> Experiment:
@@ -241,11 +252,16 @@ def make_coman_experiment(
         test_seeds: force: the DMP seeds of the generalization test (training: seed 0).
         batched: simulate an episode's roll-outs in one diagram (``simulate_batch``; the same
             results).
+        time_step: the goal simulation's SAP step [s] (default: force
+            :data:`COMAN_FORCE_LEARNING_STEP`, tracking the scenario's 1 ms).
         overrides: scenario overrides (e.g. ``duration=1.0``).
         **settings: other :class:`Experiment` fields.
     """
     gamma = 1.0 if regularization else 0.0
-    scenario = _scenario(kind, [*overrides, f"score.gamma_regularization={gamma}"])
+    if time_step is None and kind == "force":
+        time_step = COMAN_FORCE_LEARNING_STEP
+    step = [] if time_step is None else [f"time_step={float(time_step)!r}"]
+    scenario = _scenario(kind, [*step, *overrides, f"score.gamma_regularization={gamma}"])
     if kind == "force":
         train = ({"seed": int(scenario.disturbance.seed)},)
         test = tuple({"seed": int(seed)} for seed in test_seeds)
@@ -312,7 +328,9 @@ def coman_tracking_noreg() -> Experiment:
     return make_coman_experiment("tracking", regularization=False)
 
 
-_SHORT = dict(episodes=2, trials=1, popsize=4, overrides=("duration=0.5",))
+# The short runs keep the scenario's 1 ms step (the suite's time): near λ_init it is converged
+# (the force training goal: 13.3862 vs 13.3869 at 0.25 ms).
+_SHORT = dict(episodes=2, trials=1, popsize=4, time_step=0.001, overrides=("duration=0.5",))
 
 
 def coman_force_short() -> Experiment:
