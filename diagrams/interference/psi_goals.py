@@ -70,19 +70,28 @@ PSI_COST = PsiCost()
 _LOGGED = ("A.error", "B.error", "A.acceleration")  # what eq. Ψ.2 needs
 
 
+def learned_pair(lam, what: str) -> np.ndarray:
+    """λ as two finite numbers (the Ψ and swap learners' parameters), or ConfigError ``lambda``.
+
+    ``what`` names the pair in the message (e.g. ``"Ψ learning needs λ = (α_AB, α_BA)"``).
+    """
+    values = np.asarray(lam, dtype=float).reshape(-1)
+    if values.shape != (2,) or not np.all(np.isfinite(values)):
+        raise ConfigError(
+            f"{what}, two finite numbers, got {values.tolist()}",
+            key="lambda",
+            value=values.tolist(),
+        )
+    return values
+
+
 def psi_of(lam) -> np.ndarray:
     """Ψ of eq. Ψ.1 from λ = (α_AB, α_BA), each clipped to [0, 1].
 
     Raises:
         ConfigError: not two finite numbers.
     """
-    values = np.asarray(lam, dtype=float).reshape(-1)
-    if values.shape != (2,) or not np.all(np.isfinite(values)):
-        raise ConfigError(
-            f"Ψ learning needs λ = (α_AB, α_BA), two finite numbers, got {values.tolist()}",
-            key="lambda",
-            value=values.tolist(),
-        )
+    values = learned_pair(lam, "Ψ learning needs λ = (α_AB, α_BA)")
     a_ab, a_ba = np.clip(values, 0.0, 1.0)
     return np.array([[0.0, a_ab], [a_ba, 0.0]])
 

@@ -35,7 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from primo.diagrams.interference.build import MakeLwrPrioritySwapDiagram
-from primo.diagrams.interference.psi_goals import PsiCost, dynghc_goal_scenario, psi_cost_terms
+from primo.diagrams.interference.psi_goals import (
+    PsiCost,
+    dynghc_goal_scenario,
+    learned_pair,
+    psi_cost_terms,
+)
 from primo.diagrams.interference.schema import LwrPrioritySwapScenario
 from primo.diagrams.signals import log_arrays
 from primo.diagrams.wall_time import SimulateOrReport
@@ -110,13 +115,7 @@ def swap_times(setup: SwapSetup, lam) -> tuple[float, float]:
         ConfigError: not two finite numbers (key ``lambda``), a negative start (key
             ``transition_start``) or a negative duration (key ``transition_duration``).
     """
-    values = np.asarray(lam, dtype=float).reshape(-1)
-    if values.shape != (2,) or not np.all(np.isfinite(values)):
-        raise ConfigError(
-            f"swap learning needs λ = (t1, T) [s], two finite numbers, got {values.tolist()}",
-            key="lambda",
-            value=values.tolist(),
-        )
+    values = learned_pair(lam, "swap learning needs λ = (t1, T) [s]")
     for value, key in zip(values, ("transition_start", "transition_duration"), strict=True):
         if value < 0.0:
             raise ConfigError(f"negative {key} {value} s", key=key, value=float(value))

@@ -189,7 +189,7 @@ def MakeBatchedCostDiagram(scenario: SoftPriorityScenario, seeds) -> BatchedCost
     builder.Connect(state, stop_rules.get_state_input_port())
     builder.Connect(stop_rules.get_active_output_port(), controller.get_active_input_port())
     builder.Connect(controller.get_torque_output_port(), torques.get_input_port())
-    _add_disturbances(builder, scenario, plants, seeds)
+    _add_disturbances(builder, scenario, ctrl_model, plants, seeds)
     period = scenario.logger.signal_period
     loggers = {
         "state": LogVectorOutput(state, builder, period),
@@ -223,18 +223,21 @@ def MakeBatchedCostDiagram(scenario: SoftPriorityScenario, seeds) -> BatchedCost
     )
 
 
-def _add_disturbances(builder, scenario: SoftPriorityScenario, plants: list, seeds) -> None:
+def _add_disturbances(
+    builder, scenario: SoftPriorityScenario, ctrl_model, plants: list, seeds
+) -> None:
     """One DmpForceSource per distinct seed, connected to the plants of that seed."""
     disturbance = scenario.disturbance
     if not disturbance.enabled:
         return
+    frame_name = ctrl_model.frame(disturbance.frame).name()  # the same in every copy
     sources = {}
     for plant, seed in zip(plants, seeds, strict=True):
         if seed not in sources:
             source = builder.AddSystem(
                 DmpForceSource(
                     plant,
-                    models.load(scenario.model).frame(disturbance.frame).name(),
+                    frame_name,
                     mean_force=disturbance.mean_force,
                     t_start=disturbance.t_start,
                     t_end=disturbance.t_end,

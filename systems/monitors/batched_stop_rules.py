@@ -172,7 +172,9 @@ class BatchedStopRules(LeafSystem):
             "active",
             BasicVector(G),
             self._calc_active,
-            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
+            # time only with a lag (a stopped goal runs up to its stop sample: _calc_active)
+            prerequisites_of_calc={self.xd_ticket()}
+            | ({self.time_ticket()} if self._sample_lag > 0 else set()),
         )
 
     def get_state_input_port(self):
