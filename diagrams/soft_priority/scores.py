@@ -20,42 +20,35 @@ from primo.systems.controllers.soft.goal_costs import (
     TrackingTerm,
 )
 from primo.systems.controllers.soft.objectives import make_ee_task
-from primo.systems.dynamics.model_terms import ModelTerms
+from primo.systems.dynamics.forest_series import point_series
+from primo.systems.dynamics.kinematic_forest import KinematicForest
+
+
+def _forest_point(built, frame, p_FoP_F=(0.0, 0.0, 0.0)):
+    """The controller model's kinematic forest and one point on ``frame`` (its arguments)."""
+    forest = KinematicForest.from_plant(built.ctrl_model.plant, include_damping=True)
+    return forest, forest.points([frame], [p_FoP_F])
 
 
 def ee_series(
     built: SoftPriorityBuilt, q: np.ndarray, v: np.ndarray, vdot: np.ndarray | None = None
 ):
-    """x, ẋ (and ẍ when v̇ is given) of the EE task point over samples (columns) [m, m/s, m/s²]."""
-    ctrl_model = built.ctrl_model
-    plant = ctrl_model.plant
-    context = plant.CreateDefaultContext()
-    task = make_ee_task(plant, built.ee_parameters)
-    terms = ModelTerms(plant, context)
-    xs, xds, xdds = [], [], []
-    for k in range(q.shape[1]):
-        plant.SetPositionsAndVelocities(context, np.concatenate((q[:, k], v[:, k])))
-        J = terms.jacobian_translational(task.frame, task.p_FoP_F)[task.rows]
-        xs.append(terms.position(task.frame, task.p_FoP_F)[task.rows])
-        xds.append(J @ v[:, k])
-        if vdot is not None:
-            bias = terms.jdot_v_translational(task.frame, task.p_FoP_F)[task.rows]
-            xdds.append(J @ vdot[:, k] + bias)
-    out = (np.array(xs).T, np.array(xds).T)
-    return out + (np.array(xdds).T,) if vdot is not None else out
+    """x, ẋ (and ẍ when v̇ is given) of the EE task point over samples (columns) [m, m/s, m/s²].
+
+    One compiled call over all samples (:func:`~primo.systems.dynamics.forest_series.
+    point_series`): x = p_WP, ẋ = J_P v, ẍ = J_P v̇ + J̇_P v of the task point, its rows.
+    """
+    task = make_ee_task(built.ctrl_model.plant, built.ee_parameters)
+    forest, points = _forest_point(built, task.frame, task.p_FoP_F)
+    rows = list(task.rows)
+    series = point_series(forest, points, q, v, vdot)
+    return tuple(part[rows] for part in series)
 
 
 def full_ee_series(built: SoftPriorityBuilt, q: np.ndarray, frame_key: str = "ee"):
-    """World position of a model frame over samples (3 × samples) [m]."""
-    ctrl_model = built.ctrl_model
-    plant = ctrl_model.plant
-    context = plant.CreateDefaultContext()
-    frame = ctrl_model.frame(frame_key)
-    out = []
-    for k in range(q.shape[1]):
-        plant.SetPositions(context, q[:, k])
-        out.append(frame.CalcPoseInWorld(context).translation())
-    return np.array(out).T
+    """World position of a model frame's origin over samples (3 × samples) [m]."""
+    forest, points = _forest_point(built, built.ctrl_model.frame(frame_key))
+    return point_series(forest, points, q)
 
 
 def goal_components(
