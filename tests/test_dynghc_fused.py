@@ -16,6 +16,7 @@ from primo.systems.controllers.dynghc.forest_task_kernel import (
     _forest_task_torques,
 )
 from primo.systems.controllers.dynghc.fused_tick import FUSED_OK, dynghc_fused_torque_kernel
+from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
 from primo.systems.controllers.dynghc.task_spec import TaskSpec
 from primo.systems.core.errors import NonFiniteInputError
 from primo.systems.core.ports import FixInput
@@ -185,8 +186,10 @@ def test_task_stage_by_triangular_solves_equals_the_inverse_inertia_route(rng):
         stacks = [np.empty(H) for _ in range(5)]
         torques, status = np.empty((nv, 2)), np.empty(2, dtype=np.int64)
         head = (M, J_P, Jdot_v_P, p_WP, q, v, references, rows, rows, kinds, laws, starts, kp, kd)
-        assert _forest_task_torques(*head, 1e12, C, Yt, J_aug, *stacks, torques, status)
-        assert _forest_task_kernel(*head, 1e12, M_inv, J_aug, *stacks, torques.copy(), status)
+        floor = DEFAULT_EPS**2  # (TI.1)
+        assert _forest_task_torques(*head, 1e12, floor, C, Yt, J_aug, *stacks, torques, status)
+        copy = torques.copy()
+        assert _forest_task_kernel(*head, 1e12, floor, M_inv, J_aug, *stacks, copy, status)
         Jdot_v, x, xdot, error, error_dot = stacks
         Mi = np.linalg.inv(M)
         np.testing.assert_allclose(M_inv, Mi, rtol=0, atol=1e-10 * np.abs(Mi).max())

@@ -61,20 +61,23 @@ def test_rounding_level_jacobian_gets_zero_inertia_and_a_real_one_the_inverse(rn
     G = J @ M_inv @ J.T
     inverse = _well_conditioned_inverse(G)
     assert inverse is not None and np.abs(inverse).max() > 1e30  # what the rule overrides
-    np.testing.assert_array_equal(task_inertia_pinv(J, M_inv, M), np.zeros((m, m)))
-    # Without M (the shaped PIDC's call, which applies its own (SP.4a) first): the route before.
+    np.testing.assert_array_equal(task_inertia_pinv(J, M_inv, M, floor=True), np.zeros((m, m)))
+    np.testing.assert_array_equal(task_inertia_pinv(J, M_inv, floor=True), np.zeros((m, m)))
+    # Without the floor (the shaped PIDC's call, which applies its own (SP.4a) first): the route
+    # before, with or without M.
     np.testing.assert_array_equal(task_inertia_pinv(J, M_inv), inverse)
-    lam = task_inertia_pinv(InitializeAutoDiff(J.reshape(-1)).reshape(m, D), M_inv, M)
+    np.testing.assert_array_equal(task_inertia_pinv(J, M_inv, M), inverse)
+    lam = task_inertia_pinv(InitializeAutoDiff(J.reshape(-1)).reshape(m, D), M_inv, M, floor=True)
     np.testing.assert_array_equal(ExtractValue(lam), np.zeros((m, m)))
 
     # tr G = 4 ε²: above the threshold, so the unchanged route (the certificate's inverse).
     J_small = J * (2.0 * DEFAULT_EPS / np.sqrt(np.trace(G)))
     G_small = J_small @ M_inv @ J_small.T
     np.testing.assert_array_equal(
-        task_inertia_pinv(J_small, M_inv, M), _well_conditioned_inverse(G_small)
+        task_inertia_pinv(J_small, M_inv, M, floor=True), _well_conditioned_inverse(G_small)
     )
     np.testing.assert_allclose(
-        task_inertia_pinv(J_small, M_inv, M) @ G_small, np.eye(m), rtol=0, atol=1e-9
+        task_inertia_pinv(J_small, M_inv, M, floor=True) @ G_small, np.eye(m), rtol=0, atol=1e-9
     )
 
 
@@ -123,3 +126,43 @@ def test_autodiff_tick_drops_the_task_on_a_joint_axis(rng):
     np.testing.assert_allclose(
         ExtractValue(u).reshape(-1), expected, rtol=0, atol=1e-12 * np.abs(expected).max()
     )
+
+
+@pytest.mark.parametrize("tick", ["forest", "drake"])
+def test_trace_floor_follows_the_controllers_eps(tick, rng):
+    """(TI.1) at the controller's own ε, on the compiled forest tick as on Drake's.
+
+    A point 0.1 mm off joint 0's axis: tr(J M⁻¹ Jᵀ) ≈ 1e-9, above the default ε² (1e-12) and
+    below ε² = 1e-6 of a controller built with ε = 1e-3. With ε = 1e-3 the task is absent (τ
+    equals tip ▷ posture at the same ε, 1e-12 rel; its task torque 0); with the default ε it
+    acts (its task torque is not 0). The compiled tick used the default ε² as its floor before,
+    and inverted such a task at ε = 1e-3.
+    """
+    plant = _tilted_chain()
+    perpendicular = np.cross(AXIS, [1.0, 0.0, 0.0])
+    perpendicular /= np.linalg.norm(perpendicular)
+    near = TaskSpec(
+        "near_axis", frame="l0", axes="y", offset=tuple(0.25 * AXIS + 1e-4 * perpendicular),
+        target=(0.1,),
+    )  # fmt: skip
+    extra = [] if tick == "forest" else [TURN]
+    Psi = STRICT3 if tick == "forest" else STRICT4
+    k = len(extra) + 1
+    coarse = DynGhcController(plant, [*extra, TIP, near, POSTURE], priorities=Psi, eps=1e-3)
+    without = DynGhcController(plant, [*extra, TIP, POSTURE], priorities=Psi[:-1, :-1], eps=1e-3)
+    fine = DynGhcController(plant, [*extra, TIP, near, POSTURE], priorities=Psi)
+    assert (coarse._forest is not None) == (tick == "forest")
+    for _ in range(4):
+        x = np.r_[rng.uniform(-2.0, 2.0, 3), rng.normal(size=3)]
+        tau, context = _torque(coarse, x)
+        tick_value = coarse._tick_cache.Eval(context)
+        J = tick_value.states[k].J
+        trace = float((J @ tick_value.M_inv @ J.T).trace())
+        assert DEFAULT_EPS**2 < trace < 1e-6, trace
+        expected, _ = _torque(without, x)
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+        task_torques = coarse.get_task_torques_output_port().Eval(context).reshape(-1, 3)
+        np.testing.assert_array_equal(task_torques[k], np.zeros(3))
+        _, fine_context = _torque(fine, x)
+        fine_torques = fine.get_task_torques_output_port().Eval(fine_context).reshape(-1, 3)
+        assert np.abs(fine_torques[k]).max() > 0.0

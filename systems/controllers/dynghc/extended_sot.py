@@ -219,7 +219,7 @@ def ExtendedStackOfTasks_(T):
                 if self._damping > 0.0:  # eq. 2.31: (J_aug W J_augᵀ + z² I)⁻¹
                     Lambda_aug = task_inertia(J_aug, W, self._damping)
                 else:
-                    Lambda_aug = task_inertia_pinv(J_aug, W, W_inv, eps=self._eps)
+                    Lambda_aug = task_inertia_pinv(J_aug, W, W_inv, eps=self._eps, floor=True)
                 if self._wrench:  # eq. 4.24 with the damped J_aug^{W,+}
                     N[i] = eye - J_aug.T @ (T_aug @ (Lambda_aug @ (J_aug @ W)))
                 else:

@@ -13,23 +13,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from primo.systems.controllers.dynghc.projectors import DEFAULT_EPS
 from primo.systems.numerics import compiled
 from primo.systems.numerics.jit import jit
 
 # Task kinds and laws of the compiled forest tick.
 _POSITION, _POSTURE, _FULL_POSTURE = 0, 1, 2
 _PD, _IMPEDANCE = 0, 1
-# tr G ≤ this: a task Alg. 2 may keep no row of ((TI.1) of
-# primo.systems.controllers.dynghc.task_inertia at the controllers' ε = DEFAULT_EPS); its Λ is
-# left to task_inertia_pinv (the certificate below is relative and would invert it).
-_DEGENERATE_TRACE = DEFAULT_EPS * DEFAULT_EPS
 
 
 @jit
 def _forest_task_kernel(
     M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
-    bound, M_inv, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+    bound, degenerate_trace, M_inv, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
 ):  # fmt: skip
     """The tasks of the float forest tick in one compiled call (writes the outputs).
 
@@ -43,7 +38,7 @@ def _forest_task_kernel(
     Yt = np.empty((nv, J_aug.shape[0]))
     if not _forest_task_torques(
         M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
-        bound, C, Yt, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+        bound, degenerate_trace, C, Yt, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
     ):  # fmt: skip
         return False
     M_inv[:, :] = compiled.spd_inverse_from_factor(C)
@@ -53,7 +48,7 @@ def _forest_task_kernel(
 @jit
 def _forest_task_torques(
     M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
-    bound, C, Yt, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
+    bound, degenerate_trace, C, Yt, J_aug, Jdot_v, x, xdot, error, error_dot, torques, status,
 ):  # fmt: skip
     """The task rows and torques of the float forest tick, by triangular solves (no M⁻¹).
 
@@ -68,9 +63,10 @@ def _forest_task_torques(
     caller computes that column by the exact
     :func:`primo.systems.controllers.dynghc.task_inertia.task_inertia_pinv`. Returns False when
     M is not positive definite (nothing written but the stacks). ``references``: rows x_des,
-    ẋ_des, ẍ_des (3 × H). A task with tr G_i ≤ ε² (DEFAULT_EPS², (TI.1) of
-    :mod:`primo.systems.controllers.dynghc.task_inertia`: Λ_i = 0) gets ``status[i]`` = 1 too,
-    so the exact route decides it. C and Yt are what the single-group kernel reuses
+    ẋ_des, ẍ_des (3 × H). A task with tr G_i ≤ ``degenerate_trace`` (the controller's ε²:
+    Alg. 2 may keep no row of it, (TI.1) of :mod:`primo.systems.controllers.dynghc.task_inertia`:
+    Λ_i = 0; the certificate is relative and would invert it) gets ``status[i]`` = 1 too, so
+    the exact route decides it. C and Yt are what the single-group kernel reuses
     (:func:`primo.systems.controllers.dynghc.single_group_kernel._single_group_factored`).
     """
     nv = M.shape[0]
@@ -133,7 +129,7 @@ def _forest_task_torques(
                     G[a, b] = t
                     G[b, a] = t
                 trace_G += G[a, a]
-            if trace_G <= _DEGENERATE_TRACE:  # (TI.1): Λ_i = 0 by the exact route
+            if trace_G <= degenerate_trace:  # (TI.1): Λ_i = 0 by the exact route
                 status[i] = 1
                 continue
             L = scratch[2 * H + m * m : 2 * H + 2 * m * m].reshape((m, m))

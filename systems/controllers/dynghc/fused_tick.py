@@ -63,7 +63,7 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
         points: its :class:`~primo.systems.dynamics.kinematic_forest.ForestPoints` of the
             position tasks.
         tables: the controller's forest task tables (rows, q_rows, kinds, laws, starts, kp,
-            kd, bound).
+            kd, bound, the (TI.1) trace floor ε²).
         eps2: Alg. 2's ε².
         pivot_rtol: the single-group kernel's relative pivot threshold.
         weighted: W = M⁻¹ (DynGHC) when True, else W = I (GHC).
@@ -73,7 +73,8 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
         (packed, u): the kernel's argument ``packed`` and the view of its last nu entries,
         where a tick with status :data:`FUSED_OK` writes the actuation.
     """
-    rows, q_rows, kinds, laws, starts, kp, kd, bound = tables
+    # The tables' last entry is (TI.1)'s floor, the controller's ε² = eps2 (the kernel uses eps2).
+    rows, q_rows, kinds, laws, starts, kp, kd, bound, _ = tables
     nodes_i = np.ascontiguousarray(forest.nodes_i, dtype=np.int64)
     nodes_f = np.ascontiguousarray(forest.nodes_f, dtype=float)
     work = forest.workspace()
@@ -221,7 +222,7 @@ def dynghc_fused_torque_kernel(packed, x, references, single):
     status = np.empty(K, dtype=np.int64)
     if not _forest_task_torques(
         M, J_P, Jdot_v_P, p_WP, q, v, references, rows, q_rows, kinds, laws, starts, kp, kd,
-        bound, C, Yt, J_aug, Jdot_v, x_task, xdot, error, error_dot, torques, status,
+        bound, eps2, C, Yt, J_aug, Jdot_v, x_task, xdot, error, error_dot, torques, status,
     ):  # fmt: skip
         return 2
     for i in range(K):

@@ -223,6 +223,7 @@ class _PrioritizedTaskControllerMixin:
             np.concatenate([task.kp for task in self._tasks]),
             np.concatenate([task.kd for task in self._tasks]),
             _COND_MARGIN / RANK_RTOL,
+            self._eps * self._eps,  # (TI.1)'s trace floor at this controller's ε
         )
         # The references (3 × H: x_des, ẋ_des, ẍ_des) as a cache entry of their own ports: a
         # new state alone does not re-read them.
@@ -363,7 +364,7 @@ class _PrioritizedTaskControllerMixin:
         """Λ: exact (pseudo)inverse, or the damped (J M⁻¹ Jᵀ + z² I)⁻¹ (eq. 2.31's DLS, z > 0)."""
         if self._damping > 0.0:
             return task_inertia(J, M_inv, self._damping)
-        return task_inertia_pinv(J, M_inv, M, eps=self._eps)
+        return task_inertia_pinv(J, M_inv, M, eps=self._eps, floor=True)  # a task's own J: (TI.1)
 
     def _task_force(self, state: TaskState, spec: TaskSpec, M_inv, zero_h, M=None):
         # Eqs. 2.13 / 2.16 with h = 0: the compensation h is added once outside the sum.

@@ -24,11 +24,12 @@ point 1 cm from the one joint that moves it, of inertia 1 kg·m², has tr = 1e-4
 forest tick sends such a task to this function
 (:func:`primo.systems.controllers.dynghc.forest_task_kernel._forest_task_torques`).
 
-(TI.1) is applied where the caller passes the inertia M with W = M⁻¹ (the GHC, DynGHC and
-extended-SoT ticks: J is a task's own Jacobian). The shaped PIDC passes its projected J̄ = J N_c
-with the completion W̃_c and no M; it decides the same question first with the scale of the
-unprojected J ((SP.4a) of :mod:`primo.systems.controllers.pidc.shaped_pidc`), and its calls
-keep this function's route before (TI.1).
+(TI.1) is applied where the caller asks for it (``floor=True``: the GHC, DynGHC and
+extended-SoT ticks, whose J is a task's own Jacobian with W = M⁻¹). The shaped PIDC passes its
+projected J̄ = J N_c with the completion W̃_c and no floor; it decides the same question first
+with the scale of the unprojected J ((SP.4a) of
+:mod:`primo.systems.controllers.pidc.shaped_pidc`), and its calls keep this function's route
+before (TI.1). The compiled forest tick applies the same floor at the controller's ε.
 """
 
 from __future__ import annotations
@@ -82,7 +83,12 @@ def _well_conditioned_inverse(G: np.ndarray) -> np.ndarray | None:
 
 
 def task_inertia_pinv(
-    J: np.ndarray, M_inv: np.ndarray, M: np.ndarray | None = None, *, eps: float = DEFAULT_EPS
+    J: np.ndarray,
+    M_inv: np.ndarray,
+    M: np.ndarray | None = None,
+    *,
+    eps: float = DEFAULT_EPS,
+    floor: bool = False,
 ) -> np.ndarray:
     """Task inertia Λ = (J M⁻¹ Jᵀ)⁻¹, or (J M⁻¹ Jᵀ)⁺ for a rank-deficient task (sec. 2.1).
 
@@ -93,11 +99,18 @@ def task_inertia_pinv(
     error component gets no force. Full rank (λ_min > RANK_RTOL λ_max, decided on the values):
     the plain inverse. Float: a Cholesky solve certifies most full-rank tasks without the
     eigenvalues (:func:`_well_conditioned_inverse`, the same decision and the same inverse).
-    With M given: a task with tr(J M⁻¹ Jᵀ) ≤ ε² (Alg. 2 keeps none of its rows) gets Λ = 0
-    whatever its conditioning (module docstring, (TI.1)).
+    With ``floor`` (the caller's J is a task's own Jacobian, W = M⁻¹): a task with tr(J M⁻¹ Jᵀ)
+    ≤ ε² (Alg. 2 keeps none of its rows) gets Λ = 0 whatever its conditioning (module docstring,
+    (TI.1)); without it the route before (TI.1).
+
+    Args:
+        J: the task Jacobian (m × D).
+        M_inv: W = M⁻¹ (D × D).
+        M: M, when the caller has it (else inverted from ``M_inv`` where needed).
+        eps: Alg. 2's rank threshold ε.
+        floor: apply (TI.1).
     """
     G = J @ M_inv @ J.T
-    floor = M is not None  # (TI.1) for a task's own J (module docstring)
     if G.dtype != object:
         if floor and G.trace() <= eps * eps:  # (TI.1); NaN is not ≤, and fails below as before
             return np.zeros(G.shape)
