@@ -132,11 +132,19 @@ def test_run_bench_peers_quick_prints_the_ratios_of_its_medians(pin, capsys):
             result["primo_median_us"] / result["tsid_median_us"], rel=1e-12
         )
         assert result["primo_tasks"] and result["tsid_tasks"]
+        assert result["ratio_in_place"] == pytest.approx(
+            result["primo_in_place_median_us"] / result["tsid_median_us"], rel=1e-12
+        )
         match = re.search(
-            rf"^{case}: primo (\S+) µs, TSID (\S+) µs, primo/TSID (\S+)$", printed, re.M
+            rf"^{case}: primo (\S+) µs, TSID (\S+) µs, primo/TSID (\S+); in place (\S+) µs, "
+            rf"(\S+)$",
+            printed,
+            re.M,
         )
         assert match, printed
-        primo, peer, ratio = (float(x) for x in match.groups())
+        primo, peer, ratio, in_place, in_place_ratio = (float(x) for x in match.groups())
+        assert in_place == pytest.approx(result["primo_in_place_median_us"], rel=1e-3)
+        assert in_place_ratio == pytest.approx(result["ratio_in_place"], rel=1e-3)
         assert primo == pytest.approx(result["primo_median_us"], rel=1e-3)
         assert peer == pytest.approx(result["tsid_median_us"], rel=1e-3)
         assert ratio == pytest.approx(result["ratio"], rel=1e-3)
@@ -159,3 +167,48 @@ def test_run_bench_peers_without_tsid_names_the_extra(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_tsid)
     with pytest.raises(ImportError, match=re.escape("pip install -e '.[peers]'")):
         bench_peers.run_bench_peers(repeats=1)
+
+
+@pytest.mark.parametrize("case", ["joint_pd", "dynghc", "pidc"])
+def test_in_place_tick_equals_the_fix_value_tick(case):
+    """The in-place state write gives FixValue's torque bit for bit, state after state.
+
+    Alternating between the two ticks on 12 seeded states checks that writing into the held
+    fixed value invalidates the torque (a stale cache would repeat the previous torque).
+    """
+    from primo.systems.controllers.dynghc.controller import DynGhcController
+    from primo.systems.controllers.dynghc.task_spec import TaskSpec
+    from primo.systems.controllers.joint_pd import InverseDynamicsPdController
+
+    rng = np.random.default_rng(7)
+    if case == "pidc":
+        controller, context, plant, x0, _ = bench_peers.primo_anymal()
+        states = bench_peers.anymal_states(plant, x0, 12, seed=8)
+    else:
+        plant = models.load("lwr").plant
+        if case == "joint_pd":
+            controller = InverseDynamicsPdController(plant, kp=400.0, kd=40.0)
+        else:
+            specs = [
+                TaskSpec("ee", kind="position", frame="ee", kp=100.0, kd=20.0),
+                TaskSpec("posture", kind="posture", kp=10.0, kd=5.0),
+            ]
+            controller = DynGhcController(
+                plant, specs, bench_peers.PSI_EE_ABOVE_POSTURE, "inverse_inertia"
+            )
+        context = controller.CreateDefaultContext()
+        for index in range(controller.num_input_ports()):
+            port = controller.get_input_port(index)
+            if port.get_name() not in ("state", "priorities"):
+                port.FixValue(context, rng.normal(scale=0.3, size=port.size()))
+        states = bench_peers.lwr_states(12, seed=9)
+    fixed = bench_peers.primo_tick(controller, context)
+    in_place = bench_peers.primo_tick(controller, context, in_place=True)
+    previous = None
+    for x in states:
+        expected = np.array(fixed(x))
+        got = np.array(in_place(x))
+        np.testing.assert_array_equal(got, expected)
+        if previous is not None:
+            assert not np.array_equal(got, previous)  # a new state, a new torque
+        previous = got

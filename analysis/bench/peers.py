@@ -34,7 +34,9 @@ a primo controller and one tick of the TSID (Del Prete et al., github.com/stack-
   TSID's in pinocchio's LF, LH, RF, RH).
 
 One tick: primo = ``FixValue`` of the new state on the controller's ``state`` port + ``Eval`` of
-``torque`` (:func:`primo.analysis.bench.timing.time_controller_ticks`); TSID =
+``torque`` (:func:`primo.analysis.bench.timing.time_controller_ticks`; ``ratio``), and the same
+with the new state written into the port's one fixed value (:func:`primo_tick` with
+``in_place``: ``ratio_in_place``, what a loop that keeps its context pays); TSID =
 ``computeProblemData(t, q, v)``
 + ``SolverHQuadProgFast.solve`` + ``getActuatorForces``. Both run on their own model: primo on
 the Drake plant of ``primo.models.load``, TSID on pinocchio's model of the same robot (the LWR from
@@ -101,15 +103,28 @@ def import_peers():
 # --------------------------------------------------------------------------------------------
 
 
-def _race(primo, peer, states, q, v, repeats: int, *, blocks: int, warmup: int) -> dict:
-    """Times primo's tick on ``states[k]`` against the peer's on ``(q[k], v[k])``."""
+def _race(primo, in_place, peer, states, q, v, repeats, *, blocks: int, warmup: int) -> dict:
+    """Times primo's two ticks on ``states[k]`` against the peer's on ``(q[k], v[k])``."""
     times = time_interleaved(
-        {"primo": lambda k: primo(states[k]), "tsid": lambda k: peer.tick(q[k], v[k])},
+        {
+            "primo": lambda k: primo(states[k]),
+            "in_place": lambda k: in_place(states[k]),
+            "tsid": lambda k: peer.tick(q[k], v[k]),
+        },
         repeats,
         blocks=blocks,
         warmup=warmup,
     )
-    return compare(times["primo"], times["tsid"])
+    return {**compare(times["primo"], times["tsid"]), **_in_place(times["in_place"], times["tsid"])}
+
+
+def _in_place(in_place_ns: np.ndarray, tsid_ns: np.ndarray) -> dict:
+    """``primo_in_place_median_us`` and ``ratio_in_place`` (the in-place state write's tick)."""
+    median = float(np.median(in_place_ns)) / 1e3
+    return {
+        "primo_in_place_median_us": median,
+        "ratio_in_place": median / (float(np.median(tsid_ns)) / 1e3),
+    }
 
 
 def time_interleaved(
@@ -150,15 +165,35 @@ def compare(primo_ns: np.ndarray, tsid_ns: np.ndarray) -> dict:
     }
 
 
-def primo_tick(controller, context) -> Callable[[np.ndarray], np.ndarray]:
-    """One primo tick: FixValue of a new state on ``state`` + Eval of ``torque``."""
+def primo_tick(
+    controller, context, *, in_place: bool = False
+) -> Callable[[np.ndarray], np.ndarray]:
+    """One primo tick: a new state on ``state`` + Eval of ``torque``.
+
+    ``in_place=False``: ``FixValue`` of the state (a new fixed value per tick). ``in_place=True``:
+    the state port is fixed once on a clone of ``context``, and each tick writes the new state
+    into that fixed value (``FixedInputPortValue.GetMutableData``, which invalidates everything
+    that depends on the port, as a new ``FixValue`` does) — what a loop that keeps its context
+    does. The clone keeps the fixed value alive; it must not be fixed again (the held value
+    would dangle).
+    """
     state_port, torque_port = controller.get_state_input_port(), controller.get_torque_output_port()
+    if not in_place:
 
-    def tick(x: np.ndarray) -> np.ndarray:
-        state_port.FixValue(context, x)
-        return torque_port.Eval(context)
+        def tick(x: np.ndarray) -> np.ndarray:
+            state_port.FixValue(context, x)
+            return torque_port.Eval(context)
 
-    return tick
+        return tick
+    own = context.Clone()
+    fixed = state_port.FixValue(own, np.zeros(state_port.size()))
+
+    def tick_in_place(x: np.ndarray) -> np.ndarray:
+        fixed.GetMutableData().get_mutable_value().SetFromVector(x)
+        return torque_port.Eval(own)
+
+    tick_in_place.context = own  # keeps the clone (and its fixed value) alive with the tick
+    return tick_in_place
 
 
 # --------------------------------------------------------------------------------------------
@@ -326,9 +361,11 @@ def bench_lwr_ee_posture(repeats: int, blocks: int, warmup: int, seed: int = 0) 
     strict.check(q, v)
     weighted.check(q, v)
     primo = primo_tick(controller, context)
+    in_place = primo_tick(controller, context, in_place=True)
     times = time_interleaved(
         {
             "primo": lambda k: primo(states[k]),
+            "in_place": lambda k: in_place(states[k]),
             "strict": lambda k: strict.tick(q[k], v[k]),
             "weighted": lambda k: weighted.tick(q[k], v[k]),
         },
@@ -340,11 +377,13 @@ def bench_lwr_ee_posture(repeats: int, blocks: int, warmup: int, seed: int = 0) 
     return {
         "lwr_ee_posture": {
             **compare(times["primo"], times["strict"]),
+            **_in_place(times["in_place"], times["strict"]),
             "primo_tasks": primo_tasks,
             "tsid_tasks": " + ".join(strict.tasks),
         },
         "lwr_ee_posture_weighted": {
             **compare(times["primo"], times["weighted"]),
+            **_in_place(times["in_place"], times["weighted"]),
             "primo_tasks": primo_tasks,
             "tsid_tasks": " + ".join(weighted.tasks),
         },
@@ -372,12 +411,13 @@ def bench_lwr_joint_pd(repeats: int, blocks: int, warmup: int, seed: int = 0) ->
     q, v = np.ascontiguousarray(states[:, :7]), np.ascontiguousarray(states[:, 7:])
     peer.check(q, v)
     primo = primo_tick(controller, context)
+    in_place = primo_tick(controller, context, in_place=True)
     difference = max(
         float(np.max(np.abs(np.asarray(primo(states[k])) - peer.tick(q[k], v[k]))))
         for k in range(min(repeats, 20))
     )
     return {
-        **_race(primo, peer, states, q, v, repeats, blocks=blocks, warmup=warmup),
+        **_race(primo, in_place, peer, states, q, v, repeats, blocks=blocks, warmup=warmup),
         "max_torque_difference_Nm": difference,
         "primo_tasks": "joint PD eq. 2.12",
         "tsid_tasks": " + ".join(peer.tasks),
@@ -541,8 +581,9 @@ def bench_anymal_standing(repeats: int, blocks: int, warmup: int, seed: int = 0)
     forces = peer.formulation.getContactForces(standing).reshape(-1, 3)  # [N]
     weight = float(sum(inertia.mass for inertia in model.inertias)) * GRAVITY  # [N]
     primo = primo_tick(controller, context)
+    in_place = primo_tick(controller, context, in_place=True)
     return {
-        **_race(primo, peer, states, q, v, repeats, blocks=blocks, warmup=warmup),
+        **_race(primo, in_place, peer, states, q, v, repeats, blocks=blocks, warmup=warmup),
         "tsid_support_force_N": float(forces[:, 2].sum()),
         "weight_N": weight,
         "primo_tasks": "PIDC eq. 5.7: base pose (6-D), 4 point feet",
@@ -568,8 +609,9 @@ def run_bench_peers(
 
     Returns:
         ``{case: {primo_median_us, tsid_median_us, ratio, primo_p90_us, tsid_p90_us,
-        primo_tasks, tsid_tasks}, ..., "versions", "ticks", "openblas_threads"}``; the task
-        sets are short labels (``L0``: a TSID level-0 constraint, ``w=``: a level-1 weight).
+        primo_in_place_median_us, ratio_in_place, primo_tasks, tsid_tasks}, ..., "versions",
+        "ticks", "openblas_threads"}``; the task sets are short labels (``L0``: a TSID level-0
+        constraint, ``w=``: a level-1 weight).
 
     Raises:
         ImportError: TSID or pinocchio is not installed (``pip install -e '.[peers]'``).
@@ -584,7 +626,8 @@ def run_bench_peers(
     for case, result in results.items():
         print(
             f"{case}: primo {result['primo_median_us']:.4g} µs, TSID "
-            f"{result['tsid_median_us']:.4g} µs, primo/TSID {result['ratio']:.4g}"
+            f"{result['tsid_median_us']:.4g} µs, primo/TSID {result['ratio']:.4g}; in place "
+            f"{result['primo_in_place_median_us']:.4g} µs, {result['ratio_in_place']:.4g}"
         )
     results["versions"] = f"tsid {version('tsid')}, pinocchio {pin.__version__}"
     results["ticks"] = repeats  # timed ticks per controller and case
