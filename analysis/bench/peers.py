@@ -56,12 +56,11 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from primo import models
+from primo.analysis.bench.timing import compare, compare_in_place, primo_tick, time_interleaved
 from primo.diagrams.registry import get_scenario, load_scenario
 from primo.diagrams.toppra.build import PSI_EE_ABOVE_POSTURE
 from primo.diagrams.toppra.schema import DynGhcTrackingConfig
@@ -115,85 +114,10 @@ def _race(primo, in_place, peer, states, q, v, repeats, *, blocks: int, warmup: 
         blocks=blocks,
         warmup=warmup,
     )
-    return {**compare(times["primo"], times["tsid"]), **_in_place(times["in_place"], times["tsid"])}
-
-
-def _in_place(in_place_ns: np.ndarray, tsid_ns: np.ndarray) -> dict:
-    """``primo_in_place_median_us`` and ``ratio_in_place`` (the in-place state write's tick)."""
-    median = float(np.median(in_place_ns)) / 1e3
     return {
-        "primo_in_place_median_us": median,
-        "ratio_in_place": median / (float(np.median(tsid_ns)) / 1e3),
+        **compare(times["primo"], times["tsid"]),
+        **compare_in_place(times["in_place"], times["tsid"]),
     }
-
-
-def time_interleaved(
-    ticks: dict[str, Callable[[int], object]], count: int, *, blocks: int = 10, warmup: int = 200
-) -> dict[str, np.ndarray]:
-    """Per-tick wall times [ns] of each named tick function on the states 0..count−1.
-
-    ``ticks[name](k)`` runs one tick on state k. Every function first runs ``warmup`` untimed
-    ticks; then the states are split into ``blocks`` consecutive blocks and each block is run
-    by every function in turn, the order reversed from one block to the next (so slow periods
-    of the shared machine fall on all of them), each tick timed on its own.
-    """
-    names = list(ticks)
-    for name in names:
-        for k in range(min(warmup, count)):
-            ticks[name](k)
-    times = {name: np.empty(count, dtype=np.int64) for name in names}
-    bounds = np.linspace(0, count, max(1, min(blocks, count)) + 1).astype(int)
-    for b in range(len(bounds) - 1):
-        for name in names if b % 2 == 0 else names[::-1]:
-            tick, out = ticks[name], times[name]
-            for k in range(bounds[b], bounds[b + 1]):
-                start = time.perf_counter_ns()
-                tick(k)
-                out[k] = time.perf_counter_ns() - start
-    return times
-
-
-def compare(primo_ns: np.ndarray, tsid_ns: np.ndarray) -> dict:
-    """Medians/p90 [µs] of both and ``ratio`` = primo median / TSID median."""
-    primo_median, tsid_median = float(np.median(primo_ns)) / 1e3, float(np.median(tsid_ns)) / 1e3
-    return {
-        "primo_median_us": primo_median,
-        "tsid_median_us": tsid_median,
-        "ratio": primo_median / tsid_median,
-        "primo_p90_us": float(np.percentile(primo_ns, 90)) / 1e3,
-        "tsid_p90_us": float(np.percentile(tsid_ns, 90)) / 1e3,
-    }
-
-
-def primo_tick(
-    controller, context, *, in_place: bool = False
-) -> Callable[[np.ndarray], np.ndarray]:
-    """One primo tick: a new state on ``state`` + Eval of ``torque``.
-
-    ``in_place=False``: ``FixValue`` of the state (a new fixed value per tick). ``in_place=True``:
-    the state port is fixed once on a clone of ``context``, and each tick writes the new state
-    into that fixed value (``FixedInputPortValue.GetMutableData``, which invalidates everything
-    that depends on the port, as a new ``FixValue`` does) — what a loop that keeps its context
-    does. The clone keeps the fixed value alive; it must not be fixed again (the held value
-    would dangle).
-    """
-    state_port, torque_port = controller.get_state_input_port(), controller.get_torque_output_port()
-    if not in_place:
-
-        def tick(x: np.ndarray) -> np.ndarray:
-            state_port.FixValue(context, x)
-            return torque_port.Eval(context)
-
-        return tick
-    own = context.Clone()
-    fixed = state_port.FixValue(own, np.zeros(state_port.size()))
-
-    def tick_in_place(x: np.ndarray) -> np.ndarray:
-        fixed.GetMutableData().get_mutable_value().SetFromVector(x)
-        return torque_port.Eval(own)
-
-    tick_in_place.context = own  # keeps the clone (and its fixed value) alive with the tick
-    return tick_in_place
 
 
 # --------------------------------------------------------------------------------------------
@@ -377,13 +301,13 @@ def bench_lwr_ee_posture(repeats: int, blocks: int, warmup: int, seed: int = 0) 
     return {
         "lwr_ee_posture": {
             **compare(times["primo"], times["strict"]),
-            **_in_place(times["in_place"], times["strict"]),
+            **compare_in_place(times["in_place"], times["strict"]),
             "primo_tasks": primo_tasks,
             "tsid_tasks": " + ".join(strict.tasks),
         },
         "lwr_ee_posture_weighted": {
             **compare(times["primo"], times["weighted"]),
-            **_in_place(times["in_place"], times["weighted"]),
+            **compare_in_place(times["in_place"], times["weighted"]),
             "primo_tasks": primo_tasks,
             "tsid_tasks": " + ".join(weighted.tasks),
         },
