@@ -5,7 +5,7 @@ Commands:
   primo simulate SCENARIO [--config FILE] [--duration S] [--set key=value ...] [--out DIR]
   primo linearize SCENARIO [--set key=value ...] [--out DIR] [--equilibrium-tolerance X]
   primo learn EXPERIMENT [--episodes N] [--trials N] [--workers N] [--scheduler ADDR]
-              [--out DIR] [--resume]                CMA-ES priority learning (thesis ch. 3)
+              [--out DIR] [--resume] [--status]     CMA-ES priority learning (thesis ch. 3)
   primo analyze stability-map SCENARIO [--alphas N] [--out DIR]
                                               spectral abscissa over a priority sweep
   primo bench [WHAT] [--json]                 benchmarks (numbers for the README)
@@ -68,6 +68,8 @@ def _cmd_linearize(args) -> int:
 
 
 def _cmd_learn(args) -> int:
+    if args.status:
+        return _learn_status(args)
     from primo.analysis.learning.loop import run_learning
 
     result = run_learning(
@@ -81,6 +83,26 @@ def _cmd_learn(args) -> int:
         progress=False if args.no_progress else None,  # None: bars only on a terminal
     )
     print(f"improvement: {result['improvement']:.2f}")
+    return 0
+
+
+def _learn_status(args) -> int:
+    """``primo learn EXPERIMENT --status``: the run's progress from its results file."""
+    from pathlib import Path
+
+    from primo.analysis.learning.loop import default_out_dir
+    from primo.analysis.learning.progress import format_progress, read_progress
+    from primo.analysis.learning.registry import resolve_experiment
+
+    experiment = resolve_experiment(args.experiment)
+    out = Path(args.out) if args.out else default_out_dir(experiment)
+    progress = read_progress(
+        out / "results.jsonl",
+        experiment,
+        episodes=experiment.episodes if args.episodes is None else args.episodes,
+        trials=experiment.trials if args.trials is None else args.trials,
+    )
+    print(format_progress(progress, experiment.objective_names))
     return 0
 
 
@@ -272,6 +294,11 @@ def make_parser() -> argparse.ArgumentParser:
     learn.add_argument("--out", default=None, help="output folder (default out/learn/EXPERIMENT)")
     learn.add_argument("--resume", action="store_true", help="continue an interrupted run")
     learn.add_argument("--no-progress", action="store_true", help="no progress bars")
+    learn.add_argument(
+        "--status",
+        action="store_true",
+        help="print the run's progress from its results file (read only; simulates nothing)",
+    )
     learn.set_defaults(func=_cmd_learn)
 
     batch = sub.add_parser("batch", help="batch regression simulations (run, show, compare, bless)")

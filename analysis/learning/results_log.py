@@ -23,6 +23,23 @@ from primo.analysis.learning.rollouts import Rollout, _lam_key
 logger = logging.getLogger(__name__)
 
 
+def check_header(path: Path, header: dict, fingerprint: dict) -> None:
+    """Raises unless ``header`` is a header line holding the run's ``fingerprint``.
+
+    Raises:
+        ResultsFileError: not a header line.
+        ResumeMismatchError: the file belongs to another experiment (names the differing keys).
+    """
+    if not isinstance(header, dict) or header.get("kind") != "header":
+        raise ResultsFileError(f"{path}: missing header line")
+    stored = header["experiment"]
+    if stored != fingerprint:
+        differing = sorted(
+            k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k)
+        )
+        raise ResumeMismatchError(f"{path} belongs to another experiment (differs in {differing})")
+
+
 class ResultsLog:
     """The append-only ``results.jsonl`` of a run (header line + one line per roll-out).
 
@@ -63,16 +80,7 @@ class ResultsLog:
             header = json.loads(pieces[0])
         except json.JSONDecodeError:
             raise ResultsFileError(f"{self.path}: missing header line") from None
-        if header.get("kind") != "header":
-            raise ResultsFileError(f"{self.path}: missing header line")
-        stored = header["experiment"]
-        if stored != fingerprint:
-            differing = sorted(
-                k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k)
-            )
-            raise ResumeMismatchError(
-                f"{self.path} belongs to another experiment (differs in {differing})"
-            )
+        check_header(self.path, header, fingerprint)
         records, offset = [], 0
         for number, piece in enumerate(pieces):
             if piece.strip():
