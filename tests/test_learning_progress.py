@@ -14,6 +14,7 @@ from primo.analysis.learning.errors import ResultsFileError, ResumeMismatchError
 from primo.analysis.learning.loop import run_learning
 from primo.analysis.learning.progress import format_progress, read_progress
 from primo.diagrams.cli import main
+from primo.systems.core.errors import ConfigError
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +76,12 @@ def test_progress_of_an_interrupted_run(finished, tmp_path):
     path.write_bytes(corrupt)
     with pytest.raises(ResultsFileError, match="line 2 is corrupt"):
         read_progress(path, experiment, episodes=EPISODES, trials=TRIALS)
+    path.write_bytes(b"\n".join([kept[0], b'{"kind": "rollout"}', *kept[1:]]))
+    with pytest.raises(ResultsFileError, match="line 2 is not a roll-out"):
+        read_progress(path, experiment, episodes=EPISODES, trials=TRIALS)
+    with pytest.raises(ConfigError, match="episodes must be ≥ 1") as info:
+        read_progress(path, experiment, episodes=0, trials=TRIALS)
+    assert info.value.key == "episodes"
 
 
 def test_progress_refuses_another_experiments_file_and_a_missing_one(finished, tmp_path):

@@ -300,7 +300,7 @@ def _drake_ee(built, q, v=None, vdot=None, frame_key="ee"):
     """EE position (and ẍ = J q̈ + J̇ q̇) over samples from Drake's own frame kinematics.
 
     Independent of primo.diagrams.soft_priority.scores' ``ee_series``/``full_ee_series`` (which
-    go through primo.systems.dynamics.model_terms): CalcPointsPositions and
+    go through the kinematic forest, primo.systems.dynamics.forest_series): CalcPointsPositions and
     CalcJacobianTranslationalVelocity / CalcBiasTranslationalAcceleration on a separate context.
     """
     from pydrake.multibody.tree import JacobianWrtVariable

@@ -151,7 +151,7 @@ def test_trace_floor_follows_the_controllers_eps(tick, rng):
     coarse = DynGhcController(plant, [*extra, TIP, near, POSTURE], priorities=Psi, eps=1e-3)
     without = DynGhcController(plant, [*extra, TIP, POSTURE], priorities=Psi[:-1, :-1], eps=1e-3)
     fine = DynGhcController(plant, [*extra, TIP, near, POSTURE], priorities=Psi)
-    assert (coarse._forest is not None) == (tick == "forest")
+    assert (coarse._forest is not None) == (tick == "forest") == coarse._fused
     for _ in range(4):
         x = np.r_[rng.uniform(-2.0, 2.0, 3), rng.normal(size=3)]
         tau, context = _torque(coarse, x)

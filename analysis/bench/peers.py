@@ -102,7 +102,7 @@ def import_peers():
 # --------------------------------------------------------------------------------------------
 
 
-def _race(primo, in_place, peer, states, q, v, repeats, *, blocks: int, warmup: int) -> dict:
+def _race(primo, in_place, peer, states, q, v, repeats: int, *, blocks: int, warmup: int) -> dict:
     """Times primo's two ticks on ``states[k]`` against the peer's on ``(q[k], v[k])``."""
     times = time_interleaved(
         {

@@ -19,6 +19,7 @@ from primo.analysis.learning.errors import ResultsFileError
 from primo.analysis.learning.experiment import Experiment
 from primo.analysis.learning.results_log import check_header
 from primo.analysis.learning.rollouts import Rollout
+from primo.systems.core.errors import ConfigError
 
 __all__ = ["RunProgress", "TrialProgress", "format_progress", "read_progress"]
 
@@ -53,7 +54,8 @@ class RunProgress:
         trials: per trial in the file or planned, in trial order.
         tests: test-set roll-outs in the file (λ_init and each trial's best).
         planned_rollouts: episodes × trials × popsize.
-        planned_tests: 1 + trials (λ_init and each trial's best; fewer when λ repeat).
+        planned_tests: 1 + trials (λ_init and each trial's best; a λ that two trials share is
+            tested once, so a finished run can show fewer).
         cut_last_line: the last line is incomplete (a kill, or a write in progress).
     """
 
@@ -82,9 +84,13 @@ def read_progress(
         trials: the run's trials.
 
     Raises:
+        ConfigError: ``episodes`` or ``trials`` below 1.
         ResultsFileError: no file, no header line, or a corrupt line before the last one.
         ResumeMismatchError: the file belongs to another experiment.
     """
+    for key, value in (("episodes", episodes), ("trials", trials)):
+        if value < 1:
+            raise ConfigError(f"{key} must be ≥ 1, got {value}", key=key, value=value)
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         raise ResultsFileError(f"{path}: no results yet (start the run with primo learn)")
@@ -107,12 +113,16 @@ def read_progress(
         if not line.strip():
             continue
         try:
-            rollout = Rollout.from_json(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError:
             if number == last:
                 progress.cut_last_line = True
                 break
             raise ResultsFileError(f"{path}: line {number + 1} is corrupt") from None
+        try:
+            rollout = Rollout.from_json(record)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise ResultsFileError(f"{path}: line {number + 1} is not a roll-out") from None
         if rollout.kind != "rollout":
             progress.tests += 1
             continue

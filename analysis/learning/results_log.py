@@ -30,7 +30,7 @@ def check_header(path: Path, header: dict, fingerprint: dict) -> None:
         ResultsFileError: not a header line.
         ResumeMismatchError: the file belongs to another experiment (names the differing keys).
     """
-    if not isinstance(header, dict) or header.get("kind") != "header":
+    if not isinstance(header, dict) or header.get("kind") != "header" or "experiment" not in header:
         raise ResultsFileError(f"{path}: missing header line")
     stored = header["experiment"]
     if stored != fingerprint:

@@ -7,6 +7,8 @@ tracking); the terms themselves are :mod:`primo.systems.controllers.soft.goal_co
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from primo.diagrams.signals import log_arrays
@@ -20,14 +22,42 @@ from primo.systems.controllers.soft.goal_costs import (
     TrackingTerm,
 )
 from primo.systems.controllers.soft.objectives import make_ee_task
-from primo.systems.dynamics.forest_series import point_series
+from primo.systems.dynamics.forest_series import drake_point_series, point_series
+from primo.systems.dynamics.forest_topology import UnsupportedForestError
 from primo.systems.dynamics.kinematic_forest import KinematicForest
 
+# The kinematic forest of each controller model scored so far (None: outside the forest), by
+# id with a weak reference to the model (an id is reused only after its model is gone).
+_FORESTS: dict[int, tuple[weakref.ref, KinematicForest | None]] = {}
 
-def _forest_point(built, frame, p_FoP_F=(0.0, 0.0, 0.0)):
-    """The controller model's kinematic forest and one point on ``frame`` (its arguments)."""
-    forest = KinematicForest.from_plant(built.ctrl_model.plant, include_damping=True)
-    return forest, forest.points([frame], [p_FoP_F])
+
+def _forest_of(model) -> KinematicForest | None:
+    """The controller model's forest, extracted once per model; ``None`` outside the forest."""
+    entry = _FORESTS.get(id(model))
+    if entry is not None and entry[0]() is model:
+        return entry[1]
+    try:
+        forest = KinematicForest.from_plant(model.plant, include_damping=True)
+    except UnsupportedForestError:
+        forest = None
+    for key in [key for key, (ref, _) in _FORESTS.items() if ref() is None]:
+        del _FORESTS[key]
+    _FORESTS[id(model)] = (weakref.ref(model), forest)
+    return forest
+
+
+def _point_series(built, frame, p_FoP_F, q, v=None, vdot=None):
+    """A point's x (, ẋ, ẍ) over samples: one compiled call, or Drake's outside the forest.
+
+    :func:`~primo.systems.dynamics.forest_series.point_series` on the controller model's
+    forest; :func:`~primo.systems.dynamics.forest_series.drake_point_series` for a plant the
+    forest does not model.
+    """
+    model = built.ctrl_model
+    forest = _forest_of(model)
+    if forest is None:
+        return drake_point_series(model.plant, frame, p_FoP_F, q, v, vdot)
+    return point_series(forest, forest.points([frame], [p_FoP_F]), q, v, vdot)
 
 
 def ee_series(
@@ -35,20 +65,17 @@ def ee_series(
 ):
     """x, ẋ (and ẍ when v̇ is given) of the EE task point over samples (columns) [m, m/s, m/s²].
 
-    One compiled call over all samples (:func:`~primo.systems.dynamics.forest_series.
-    point_series`): x = p_WP, ẋ = J_P v, ẍ = J_P v̇ + J̇_P v of the task point, its rows.
+    x = p_WP, ẋ = J_P v, ẍ = J_P v̇ + J̇_P v of the task point, its rows (:func:`_point_series`).
     """
     task = make_ee_task(built.ctrl_model.plant, built.ee_parameters)
-    forest, points = _forest_point(built, task.frame, task.p_FoP_F)
     rows = list(task.rows)
-    series = point_series(forest, points, q, v, vdot)
+    series = _point_series(built, task.frame, task.p_FoP_F, q, v, vdot)
     return tuple(part[rows] for part in series)
 
 
 def full_ee_series(built: SoftPriorityBuilt, q: np.ndarray, frame_key: str = "ee"):
     """World position of a model frame's origin over samples (3 × samples) [m]."""
-    forest, points = _forest_point(built, built.ctrl_model.frame(frame_key))
-    return point_series(forest, points, q)
+    return _point_series(built, built.ctrl_model.frame(frame_key), np.zeros(3), q)
 
 
 def goal_components(

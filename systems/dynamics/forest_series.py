@@ -8,21 +8,23 @@ series from the kinematic forest (:mod:`primo.systems.dynamics.kinematic_forest`
 over all samples: per sample the forest's forward kinematics
 (:func:`~primo.systems.dynamics.forest_kernels.forest_points_kernel`, positions only) or its
 dynamics pass (:func:`~primo.systems.dynamics.forest_kernels.forest_dynamics_kernel`, for J_P
-and J̇_P v). The two agree with Drake's ``CalcPointsPositions`` /
-``CalcJacobianTranslationalVelocity`` / ``CalcBiasTranslationalAcceleration`` to rounding
-(tests/test_forest_series.py: 1e-12).
+and J̇_P v). :func:`drake_point_series` is the same series from Drake's ``CalcPointsPositions``
+/ ``CalcJacobianTranslationalVelocity`` / ``CalcBiasTranslationalAcceleration``, sample by
+sample: for plants outside the forest, and the tests' reference (the two agree to rounding,
+tests/test_forest_series.py: 1e-12).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from primo.systems.core.errors import ConfigError, ModelError
 from primo.systems.dynamics.forest_kernels import forest_dynamics_kernel, forest_points_kernel
 from primo.systems.dynamics.kinematic_forest import ForestPoints, KinematicForest
 from primo.systems.numerics.jit import jit
 
-__all__ = ["point_series"]
+__all__ = ["drake_point_series", "point_series"]
 
 
 @jit
@@ -99,7 +101,14 @@ def point_series(
         )
     if forest.nq != forest.nv or forest.free_velocity_starts or forest.floating_velocity_starts:
         raise ModelError("point_series needs a fixed-base forest (nq = nv, no free DoFs)")
-    Q = np.ascontiguousarray(np.asarray(q, dtype=float).T)
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2:
+        raise ConfigError(
+            f"point_series: q must be nq × samples (2-D), got shape {q.shape}",
+            key="q",
+            value=q.shape,
+        )
+    Q = np.ascontiguousarray(q.T)
     samples = Q.shape[0]
     shapes = [("q", Q, forest.nq)]
     V = A = None
@@ -128,3 +137,49 @@ def point_series(
     A = A if with_acceleration else np.zeros((samples, forest.nv))
     point_motion_kernel(*forest.arrays, Q, V, A, with_acceleration, *point, x, xd, xdd)
     return (x.T, xd.T, xdd.T) if with_acceleration else (x.T, xd.T)
+
+
+def drake_point_series(
+    plant,
+    frame,
+    p_FoP_F,
+    q: np.ndarray,
+    v: np.ndarray | None = None,
+    vdot: np.ndarray | None = None,
+):
+    """:func:`point_series` from Drake's own kinematics, one sample at a time (module docstring).
+
+    Args:
+        plant: a float ``MultibodyPlant``.
+        frame: the Drake frame F the point is fixed in.
+        p_FoP_F: the point in F [m].
+        q: positions, nq × samples [rad].
+        v: velocities, nv × samples [rad/s] (``None``: positions only).
+        vdot: accelerations, nv × samples [rad/s²] (needs ``v``).
+
+    Returns:
+        As :func:`point_series`.
+    """
+    context, world = plant.CreateDefaultContext(), plant.world_frame()
+    p_FoP_F = np.asarray(p_FoP_F, dtype=float).reshape(3, 1)
+    xs, xds, xdds = [], [], []
+    for k in range(q.shape[1]):
+        plant.SetPositions(context, q[:, k])
+        xs.append(plant.CalcPointsPositions(context, frame, p_FoP_F, world)[:, 0])
+        if v is None:
+            continue
+        plant.SetVelocities(context, v[:, k])
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, p_FoP_F, world, world
+        )
+        xds.append(J @ v[:, k])
+        if vdot is not None:
+            bias = plant.CalcBiasTranslationalAcceleration(
+                context, JacobianWrtVariable.kV, frame, p_FoP_F, world, world
+            )[:, 0]
+            xdds.append(J @ vdot[:, k] + bias)
+    x = np.array(xs).reshape(-1, 3).T
+    if v is None:
+        return x
+    xd = np.array(xds).reshape(-1, 3).T
+    return (x, xd, np.array(xdds).reshape(-1, 3).T) if vdot is not None else (x, xd)

@@ -35,6 +35,7 @@ import numpy as np
 
 from primo.systems.controllers.dynghc.forest_task_kernel import _forest_task_torques
 from primo.systems.controllers.dynghc.single_group_kernel import _single_group_factored
+from primo.systems.core.errors import ModelError
 from primo.systems.dynamics.forest_kernels import forest_dynamics_kernel
 from primo.systems.numerics import compiled
 from primo.systems.numerics.jit import jit
@@ -73,8 +74,10 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
         (packed, u): the kernel's argument ``packed`` and the view of its last nu entries,
         where a tick with status :data:`FUSED_OK` writes the actuation.
     """
-    # The tables' last entry is (TI.1)'s floor, the controller's ε² = eps2 (the kernel uses eps2).
-    rows, q_rows, kinds, laws, starts, kp, kd, bound, _ = tables
+    # The tables' last entry is (TI.1)'s trace floor, the controller's ε²: the kernel uses eps2.
+    rows, q_rows, kinds, laws, starts, kp, kd, bound, floor = tables
+    if floor != eps2:
+        raise ModelError(f"the task tables' (TI.1) floor {floor} differs from ε² = {eps2}")
     nodes_i = np.ascontiguousarray(forest.nodes_i, dtype=np.int64)
     nodes_f = np.ascontiguousarray(forest.nodes_f, dtype=float)
     work = forest.workspace()
