@@ -7,14 +7,15 @@ analysis/runs/NAME --resume`` continues it anywhere. Here each kept file is chec
 experiment its folder names *as that experiment is defined today*: a change to its goals,
 configuration or CMA-ES settings makes the kept file another experiment's (``--resume`` would
 refuse it), and the file must be whole — a header, roll-outs within the protocol, each trial's
-episodes filled in order, no corrupt or cut line.
+episodes filled in order, no corrupt or cut line — and CMA-ES, re-created here, must ask the
+stored λ bit for bit (what ``--resume`` replays before it simulates anything).
 """
 
 from pathlib import Path
 
 import pytest
 
-from primo.analysis.learning.progress import read_progress
+from primo.analysis.learning.progress import check_replay, read_progress
 from primo.analysis.learning.registry import resolve_experiment
 
 RUNS = Path(__file__).resolve().parents[1] / "analysis" / "runs"
@@ -22,8 +23,8 @@ KEPT = sorted(path.parent.name for path in RUNS.glob("*/results.jsonl"))
 
 
 @pytest.mark.parametrize("name", KEPT)
-def test_kept_run_belongs_to_todays_experiment_and_is_whole(name):
-    """Fingerprint = today's experiment's; counts within the protocol; episodes in order."""
+def test_kept_run_resumes_on_this_checkout(name):
+    """Today's experiment's fingerprint; counts within the protocol; CMA-ES replays every λ."""
     experiment = resolve_experiment(name)  # the folder names a registered experiment
     popsize = experiment.population_size()
     progress = read_progress(  # raises ResumeMismatchError for a stale kept run
@@ -43,6 +44,11 @@ def test_kept_run_belongs_to_todays_experiment_and_is_whole(name):
         assert 0 <= partial < popsize or trial.rollouts == experiment.episodes * popsize
     started = [trial.trial for trial in progress.trials if trial.rollouts]
     assert started == list(range(len(started))), "trials run in order (loop.py)"
+    # The first and the last trial begun (≈ 2 s each): a pycma that asks differently, or a
+    # file cut or stitched wrongly, fails here.
+    chosen = {started[0], started[-1]}
+    expected = sum(progress.trials[t].rollouts for t in chosen)
+    assert check_replay(RUNS / name / "results.jsonl", experiment, trials=chosen) == expected
 
 
 def test_the_kept_runs_are_found():

@@ -7,12 +7,13 @@ results file's own lines. The file must come out of every read byte for byte unc
 import json
 import shutil
 
+import numpy as np
 import pytest
 from test_learning import EPISODES, TRIALS, fast_experiment
 
 from primo.analysis.learning.errors import ResultsFileError, ResumeMismatchError
 from primo.analysis.learning.loop import run_learning
-from primo.analysis.learning.progress import format_progress, read_progress
+from primo.analysis.learning.progress import check_replay, format_progress, read_progress
 from primo.diagrams.cli import main
 from primo.systems.core.errors import ConfigError
 
@@ -110,3 +111,51 @@ def test_cli_status_prints_the_table_and_errors_in_one_line(tmp_path, capsys):
     assert "training roll-outs (100.0 %)" in printed and str(out / "results.jsonl") in printed
     assert (out / "results.jsonl").read_bytes() == before
     shutil.rmtree(out)
+
+
+def test_check_replay_agrees_with_what_resume_replays(finished, tmp_path):
+    """A cut file: check_replay's count = the roll-outs ``--resume`` replays (not simulates)."""
+    experiment, result, out = finished
+    lines = (out / "results.jsonl").read_bytes().split(b"\n")
+    popsize = experiment.population_size()
+    # trial 0 whole, trial 1's first episode and half of its second: what a kill leaves
+    kept = lines[: 1 + EPISODES * popsize + popsize + popsize // 2]
+    path = tmp_path / "results.jsonl"
+    path.write_bytes(b"\n".join(kept) + b"\n")
+    before = path.read_bytes()
+    replayed = check_replay(path, experiment)
+    assert path.read_bytes() == before  # read only
+    assert replayed == len(kept) - 1
+    resumed = run_learning(
+        experiment,
+        episodes=EPISODES,
+        trials=TRIALS,
+        workers=1,
+        out_dir=tmp_path,
+        resume=True,
+        progress=False,
+    )
+    assert resumed["replayed_rollouts"] == replayed
+    assert resumed["improvement"] == result["improvement"]
+    assert check_replay(path, experiment) == EPISODES * TRIALS * popsize  # the finished file
+
+
+def test_check_replay_refuses_a_changed_lambda_and_a_gap(finished, tmp_path):
+    """A λ one ulp off, or a roll-out missing before later ones: ResumeMismatchError.
+
+    The changed λ is named by its episode and candidate; the gap is not a file one run writes.
+    """
+    experiment, _, out = finished
+    lines = (out / "results.jsonl").read_bytes().split(b"\n")
+    popsize = experiment.population_size()
+    path = tmp_path / "results.jsonl"
+    record = json.loads(lines[3])
+    record["lam"][0] = float(np.nextafter(record["lam"][0], np.inf))
+    path.write_bytes(b"\n".join([*lines[:3], json.dumps(record).encode(), *lines[4:]]))
+    with pytest.raises(ResumeMismatchError, match=f"episode {record['episode']}, candidate"):
+        check_replay(path, experiment)
+    gap = [line for number, line in enumerate(lines) if number != 2]  # episode 0 incomplete
+    path.write_bytes(b"\n".join(gap))
+    with pytest.raises(ResumeMismatchError, match="stored after the incomplete episode 0"):
+        check_replay(path, experiment)
+    assert popsize > 1  # the gap leaves episode 1's roll-outs after an incomplete episode 0

@@ -122,6 +122,62 @@ def _progress_bar(enabled: bool, total: int, desc: str):
     return tqdm(total=total, desc=desc, leave=False, file=sys.stderr)
 
 
+def _check_stored(trial: int, episode: int, k: int, asked, stored: Rollout) -> None:
+    """Raises unless the stored roll-out's λ is, bit for bit, the one CMA-ES asked."""
+    if _lam_key(stored.lam) != _lam_key(asked):
+        raise ResumeMismatchError(
+            f"trial {trial}, episode {episode}, candidate {k}: CMA-ES asked "
+            f"{list(map(float, asked))} but the results file has {list(stored.lam)}"
+        )
+
+
+def replay_trial(
+    experiment: Experiment, trial: int, stored: dict[tuple[int, int, int], Rollout]
+) -> int:
+    """Replays trial ``trial`` of CMA-ES against stored roll-outs, simulating nothing.
+
+    What ``resume`` does before it simulates: CMA-ES is re-created with the trial's seed, each
+    episode's asked λ are compared bit for bit with the stored ones and their costs told, up
+    to the first episode with a roll-out missing (its stored candidates are checked too).
+
+    Args:
+        experiment: the run's experiment.
+        trial: the trial index.
+        stored: roll-outs by (trial, episode, k), e.g. :attr:`ResultsLog.rollouts`.
+
+    Returns:
+        The number of the trial's stored roll-outs replayed (all of them).
+
+    Raises:
+        ResumeMismatchError: an asked λ differs from the stored one, or a roll-out is stored
+            beyond the first incomplete episode (not a file one run writes).
+    """
+    rng = _IsolatedNumpyRandom()
+    with rng.active():
+        es = make_cma(experiment, trial)
+    popsize = experiment.population_size()
+    replayed, episode = 0, 0
+    while True:
+        with rng.active():
+            asked = es.ask()
+        rollouts = [stored.get((trial, episode, k)) for k in range(popsize)]
+        for k, rollout in enumerate(rollouts):
+            if rollout is not None:
+                _check_stored(trial, episode, k, asked[k], rollout)
+                replayed += 1
+        if any(rollout is None for rollout in rollouts):
+            break
+        with rng.active():
+            es.tell(asked, [rollout.cost for rollout in rollouts])
+        episode += 1
+    beyond = sum(1 for (t, e, _) in stored if t == trial and e > episode)
+    if beyond:
+        raise ResumeMismatchError(
+            f"trial {trial}: {beyond} roll-outs stored after the incomplete episode {episode}"
+        )
+    return replayed
+
+
 def _run_trial(
     experiment: Experiment,
     trial: int,
@@ -147,11 +203,7 @@ def _run_trial(
             if stored is None:
                 missing.append(k)
                 continue
-            if _lam_key(stored.lam) != _lam_key(lam):
-                raise ResumeMismatchError(
-                    f"trial {trial}, episode {episode}, candidate {k}: CMA-ES asked "
-                    f"{list(map(float, lam))} but the results file has {list(stored.lam)}"
-                )
+            _check_stored(trial, episode, k, lam, stored)
             rollouts[k] = stored
             counters["replayed"] += 1
         if missing:

@@ -6,7 +6,9 @@ of a run — possibly while the run is still appending to it — and gives per t
 episodes, the roll-outs, the best training cost so far and its λ; :func:`format_progress` is
 the table ``primo learn EXPERIMENT --status`` prints. The file is only read: a last line cut
 by a kill (or still being written) is ignored here and dropped by the next ``--resume``
-(:class:`~primo.analysis.learning.results_log.ResultsLog`).
+(:class:`~primo.analysis.learning.results_log.ResultsLog`). :func:`check_replay` replays CMA-ES
+against the stored roll-outs without simulating (what ``--resume`` does first): the check that a
+run kept in the repository (``analysis/runs/``) resumes on this checkout.
 """
 
 from __future__ import annotations
@@ -17,11 +19,12 @@ from pathlib import Path
 
 from primo.analysis.learning.errors import ResultsFileError
 from primo.analysis.learning.experiment import Experiment
+from primo.analysis.learning.loop import replay_trial
 from primo.analysis.learning.results_log import check_header
 from primo.analysis.learning.rollouts import Rollout
 from primo.systems.core.errors import ConfigError
 
-__all__ = ["RunProgress", "TrialProgress", "format_progress", "read_progress"]
+__all__ = ["RunProgress", "TrialProgress", "check_replay", "format_progress", "read_progress"]
 
 
 @dataclass
@@ -91,41 +94,17 @@ def read_progress(
     for key, value in (("episodes", episodes), ("trials", trials)):
         if value < 1:
             raise ConfigError(f"{key} must be ≥ 1, got {value}", key=key, value=value)
-    path = Path(path)
-    if not path.exists() or path.stat().st_size == 0:
-        raise ResultsFileError(f"{path}: no results yet (start the run with primo learn)")
-    lines = path.read_bytes().split(b"\n")
-    try:
-        header = json.loads(lines[0])
-    except json.JSONDecodeError:
-        raise ResultsFileError(f"{path}: missing header line") from None
-    check_header(path, header, experiment.fingerprint())
+    rollouts, tests, cut = _read_records(Path(path), experiment)
     popsize = experiment.population_size()
     progress = RunProgress(
-        path=path,
+        path=Path(path),
         trials=[TrialProgress(t) for t in range(trials)],
         planned_rollouts=episodes * trials * popsize,
         planned_tests=1 + trials,
     )
+    progress.tests, progress.cut_last_line = tests, cut
     per_episode: dict[tuple[int, int], int] = {}
-    last = max((i for i, line in enumerate(lines) if line.strip()), default=0)
-    for number, line in enumerate(lines[1:], start=1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            if number == last:
-                progress.cut_last_line = True
-                break
-            raise ResultsFileError(f"{path}: line {number + 1} is corrupt") from None
-        try:
-            rollout = Rollout.from_json(record)
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise ResultsFileError(f"{path}: line {number + 1} is not a roll-out") from None
-        if rollout.kind != "rollout":
-            progress.tests += 1
-            continue
+    for rollout in rollouts:
         while rollout.trial >= len(progress.trials):  # a file of more trials than asked for
             progress.trials.append(TrialProgress(len(progress.trials)))
         trial = progress.trials[rollout.trial]
@@ -140,6 +119,70 @@ def read_progress(
         if count >= popsize:
             progress.trials[t].episodes_done += 1
     return progress
+
+
+def _read_records(path: Path, experiment: Experiment) -> tuple[list[Rollout], int, bool]:
+    """The training roll-outs, the number of test roll-outs, and whether the last line is cut.
+
+    Raises:
+        ResultsFileError: no file, no header line, or a corrupt line before the last one.
+        ResumeMismatchError: the file belongs to another experiment.
+    """
+    if not path.exists() or path.stat().st_size == 0:
+        raise ResultsFileError(f"{path}: no results yet (start the run with primo learn)")
+    lines = path.read_bytes().split(b"\n")
+    try:
+        header = json.loads(lines[0])
+    except json.JSONDecodeError:
+        raise ResultsFileError(f"{path}: missing header line") from None
+    check_header(path, header, experiment.fingerprint())
+    rollouts, tests, cut = [], 0, False
+    last = max((i for i, line in enumerate(lines) if line.strip()), default=0)
+    for number, line in enumerate(lines[1:], start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            if number == last:
+                cut = True
+                break
+            raise ResultsFileError(f"{path}: line {number + 1} is corrupt") from None
+        try:
+            rollout = Rollout.from_json(record)
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise ResultsFileError(f"{path}: line {number + 1} is not a roll-out") from None
+        if rollout.kind == "rollout":
+            rollouts.append(rollout)
+        else:
+            tests += 1
+    return rollouts, tests, cut
+
+
+def check_replay(path: str | Path, experiment: Experiment, *, trials=None) -> int:
+    """Replays CMA-ES against the training roll-outs of ``path``, read only, simulating nothing.
+
+    What ``--resume`` does first (:func:`primo.analysis.learning.loop.replay_trial` per trial):
+    a file that passes resumes on this checkout. A full 100-episode trial takes ≈ 2 s (pycma's
+    ask/tell).
+
+    Args:
+        path: the results file.
+        experiment: the run's experiment.
+        trials: the trial indices to replay (default: every trial in the file).
+
+    Returns:
+        The number of those trials' training roll-outs replayed (every one in the file).
+
+    Raises:
+        ResultsFileError: no file, no header line, or a corrupt line before the last one.
+        ResumeMismatchError: another experiment's file, an asked λ that differs from the
+            stored one, or roll-outs stored beyond an incomplete episode.
+    """
+    rollouts, _, _ = _read_records(Path(path), experiment)
+    stored = {(r.trial, r.episode, r.k): r for r in rollouts}
+    chosen = sorted({r.trial for r in rollouts} if trials is None else set(trials))
+    return sum(replay_trial(experiment, trial, stored) for trial in chosen)
 
 
 def format_progress(progress: RunProgress, objective_names) -> str:
