@@ -29,7 +29,7 @@ NUMERICS_TESTS := tests/test_contact.py tests/test_contact_qp.py tests/test_proj
 	tests/test_pidc_fused.py tests/test_dynghc_fused.py tests/test_joint_pd.py tests/test_batched_goals.py tests/test_batched_costs.py \
 	tests/test_shaped_pidc.py tests/test_shaped_pidc_controller.py tests/test_shaped_linearization.py \
 	tests/test_anymal_foot_lift.py tests/test_hand_regrasp.py tests/test_tidy_task_inertia.py tests/test_shaped_tick_reuse.py \
-	tests/test_forest_series.py
+	tests/test_forest_series.py tests/test_kept_runs.py
 
 .PHONY: demo test test-slow test-cpus bench lint lock mutation regress-full clean
 

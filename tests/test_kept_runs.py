@@ -8,7 +8,8 @@ experiment its folder names *as that experiment is defined today*: a change to i
 configuration or CMA-ES settings makes the kept file another experiment's (``--resume`` would
 refuse it), and the file must be whole — a header, roll-outs within the protocol, each trial's
 episodes filled in order, no corrupt or cut line — and CMA-ES, re-created here, must ask the
-stored λ bit for bit (what ``--resume`` replays before it simulates anything).
+stored λ (to ``RESUME_RTOL``: bit for bit on the machine that wrote them, to rounding drift
+under another BLAS kernel; what ``--resume`` replays before it simulates anything).
 """
 
 from pathlib import Path

@@ -25,7 +25,7 @@ from primo.analysis.learning.errors import (
     ResumeMismatchError,
 )
 from primo.analysis.learning.experiment import GoalResult, check_priorities
-from primo.analysis.learning.loop import _IsolatedNumpyRandom, make_cma, run_learning
+from primo.analysis.learning.loop import RESUME_RTOL, _IsolatedNumpyRandom, make_cma, run_learning
 from primo.analysis.learning.rollouts import evaluate_goal
 from primo.analysis.learning.toy_goal import ToyReachConfig, make_toy_experiment
 from primo.analysis.parallel import SchedulerUnreachableError, local_cluster
@@ -393,7 +393,11 @@ def test_killed_run_resumes_to_the_same_result(reference, tmp_path):
 
 
 def test_existing_results_need_resume_and_must_match(reference, tmp_path):
-    """No overwrite without resume; another experiment or a tampered λ is a mismatch error."""
+    """No overwrite without resume; another experiment or a changed λ is a mismatch error.
+
+    A λ 2·RESUME_RTOL off is refused; one 1e-9 relative off (what another OpenBLAS kernel's
+    CMA-ES asks: loop.py's docstring) is accepted, and its stored cost is used, not simulated.
+    """
     _, ref_out = reference
     with pytest.raises(ResultsFileError, match="resume"):
         run_learning(fast_experiment(), episodes=1, trials=1, workers=1, out_dir=ref_out)
@@ -405,12 +409,27 @@ def test_existing_results_need_resume_and_must_match(reference, tmp_path):
     tampered = tmp_path / "tampered"
     tampered.mkdir()
     record = json.loads(lines[1])
-    record["lam"][0] = math.nextafter(record["lam"][0], math.inf)  # one ulp off
+    record["lam"][0] *= 1.0 + 2.0 * RESUME_RTOL
     (tampered / "results.jsonl").write_text("\n".join([lines[0], json.dumps(record)]) + "\n")
     with pytest.raises(ResumeMismatchError, match="asked"):
         run_learning(
             fast_experiment(), episodes=1, trials=1, workers=1, out_dir=tampered, resume=True
         )
+    drifted = tmp_path / "drifted"
+    drifted.mkdir()
+    records = [json.loads(line) for line in lines[1:]]
+    episode0 = [
+        r for r in records if r["kind"] == "rollout" and (r["trial"], r["episode"]) == (0, 0)
+    ]
+    for r in episode0:
+        r["lam"] = [value * (1.0 + 1e-9) for value in r["lam"]]
+    text = "\n".join([lines[0], *map(json.dumps, episode0)]) + "\n"
+    (drifted / "results.jsonl").write_text(text)
+    resumed = run_learning(
+        fast_experiment(), episodes=1, trials=1, workers=1, out_dir=drifted, resume=True
+    )
+    assert resumed["replayed_rollouts"] == len(episode0) == fast_experiment().population_size()
+    assert resumed["simulated_goals"] == len(fast_experiment().test_goals) * 2  # λ_init, best
 
 
 def test_dask_worker_without_single_threaded_openblas_is_warned_about(monkeypatch, caplog):

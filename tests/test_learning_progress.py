@@ -7,12 +7,11 @@ results file's own lines. The file must come out of every read byte for byte unc
 import json
 import shutil
 
-import numpy as np
 import pytest
 from test_learning import EPISODES, TRIALS, fast_experiment
 
 from primo.analysis.learning.errors import ResultsFileError, ResumeMismatchError
-from primo.analysis.learning.loop import run_learning
+from primo.analysis.learning.loop import RESUME_RTOL, run_learning
 from primo.analysis.learning.progress import check_replay, format_progress, read_progress
 from primo.diagrams.cli import main
 from primo.systems.core.errors import ConfigError
@@ -141,7 +140,7 @@ def test_check_replay_agrees_with_what_resume_replays(finished, tmp_path):
 
 
 def test_check_replay_refuses_a_changed_lambda_and_a_gap(finished, tmp_path):
-    """A λ one ulp off, or a roll-out missing before later ones: ResumeMismatchError.
+    """A λ 2·RESUME_RTOL off, or a roll-out missing before later ones: ResumeMismatchError.
 
     The changed λ is named by its episode and candidate; the gap is not a file one run writes.
     """
@@ -150,7 +149,7 @@ def test_check_replay_refuses_a_changed_lambda_and_a_gap(finished, tmp_path):
     popsize = experiment.population_size()
     path = tmp_path / "results.jsonl"
     record = json.loads(lines[3])
-    record["lam"][0] = float(np.nextafter(record["lam"][0], np.inf))
+    record["lam"][0] *= 1.0 + 2.0 * RESUME_RTOL  # beyond what another BLAS kernel gives
     path.write_bytes(b"\n".join([*lines[:3], json.dumps(record).encode(), *lines[4:]]))
     with pytest.raises(ResumeMismatchError, match=f"episode {record['episode']}, candidate"):
         check_replay(path, experiment)

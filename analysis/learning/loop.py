@@ -27,11 +27,20 @@ process can change the search.
 Every finished roll-out is appended to ``results.jsonl`` (JSON lines, flushed and fsync'ed)
 with its trial, episode, candidate index k, λ, cost and per-goal scores and components; the
 test-set evaluations too. ``resume=True`` replays the file: CMA-ES is re-created with the same
-seed, each ``es.ask()`` is compared bit for bit with the stored λ (JSON writes floats with
-``repr``, which round-trips exactly) and the stored costs are told; only roll-outs that are
-not in the file are simulated. A line cut by a kill is dropped; a different experiment, or an
-asked λ that differs from the stored one, is a
+seed, each ``es.ask()`` is compared with the stored λ and the stored costs are told; only
+roll-outs that are not in the file are simulated. A line cut by a kill is dropped; a different
+experiment, or an asked λ that differs from the stored one, is a
 :class:`~primo.analysis.learning.errors.ResumeMismatchError`.
+
+On one machine the asked λ equal the stored ones bit for bit (JSON writes floats with
+``repr``, which round-trips exactly), and a resumed run is the uninterrupted one. Across
+machines they do not: CMA-ES's linear algebra (eigendecomposition, B·D·z) rounds differently
+under each OpenBLAS kernel — measured on one results file, Prescott or Haswell against
+SkylakeX: 1e-13 relative after one episode, growing to ≤ 2.3e-7 after 100 (each machine tells
+its own asked λ with the stored costs). So the comparison allows
+:data:`RESUME_RTOL` relative (plus :data:`RESUME_ATOL` times λ_init), 400× the drift measured
+and far below the spread of one episode's candidates (σ·‖B D z‖); a run resumed on another
+machine continues from that machine's CMA-ES state, which is the stored run's to that drift.
 
 CMA-ES settings (a documented interpretation of the thesis)
 ------------------------------------------------------------
@@ -63,6 +72,9 @@ from primo.analysis.parallel import Evaluator, make_evaluator
 from primo.systems.core.errors import ConfigError
 
 logger = logging.getLogger(__name__)
+
+RESUME_RTOL = 1e-4  # relative difference allowed between an asked and a stored λ (module doc)
+RESUME_ATOL = 1e-9  # …plus this times |λ_init| (components at the lower bound 0)
 
 
 class _IsolatedNumpyRandom:
@@ -122,9 +134,13 @@ def _progress_bar(enabled: bool, total: int, desc: str):
     return tqdm(total=total, desc=desc, leave=False, file=sys.stderr)
 
 
-def _check_stored(trial: int, episode: int, k: int, asked, stored: Rollout) -> None:
-    """Raises unless the stored roll-out's λ is, bit for bit, the one CMA-ES asked."""
-    if _lam_key(stored.lam) != _lam_key(asked):
+def _check_stored(
+    experiment: Experiment, trial: int, episode: int, k: int, asked, stored: Rollout
+) -> None:
+    """Raises unless the stored roll-out's λ is the one CMA-ES asked (to :data:`RESUME_RTOL`)."""
+    asked, lam = np.asarray(asked, dtype=float), np.asarray(stored.lam, dtype=float)
+    allowed = RESUME_RTOL * np.abs(lam) + RESUME_ATOL * np.abs(np.asarray(experiment.lam_init))
+    if lam.shape != asked.shape or not np.all(np.abs(asked - lam) <= allowed):
         raise ResumeMismatchError(
             f"trial {trial}, episode {episode}, candidate {k}: CMA-ES asked "
             f"{list(map(float, asked))} but the results file has {list(stored.lam)}"
@@ -137,8 +153,9 @@ def replay_trial(
     """Replays trial ``trial`` of CMA-ES against stored roll-outs, simulating nothing.
 
     What ``resume`` does before it simulates: CMA-ES is re-created with the trial's seed, each
-    episode's asked λ are compared bit for bit with the stored ones and their costs told, up
-    to the first episode with a roll-out missing (its stored candidates are checked too).
+    episode's asked λ are compared with the stored ones (to :data:`RESUME_RTOL`) and their
+    costs told, up to the first episode with a roll-out missing (its stored candidates are
+    checked too).
 
     Args:
         experiment: the run's experiment.
@@ -163,7 +180,7 @@ def replay_trial(
         rollouts = [stored.get((trial, episode, k)) for k in range(popsize)]
         for k, rollout in enumerate(rollouts):
             if rollout is not None:
-                _check_stored(trial, episode, k, asked[k], rollout)
+                _check_stored(experiment, trial, episode, k, asked[k], rollout)
                 replayed += 1
         if any(rollout is None for rollout in rollouts):
             break
@@ -203,7 +220,7 @@ def _run_trial(
             if stored is None:
                 missing.append(k)
                 continue
-            _check_stored(trial, episode, k, lam, stored)
+            _check_stored(experiment, trial, episode, k, lam, stored)
             rollouts[k] = stored
             counters["replayed"] += 1
         if missing:
