@@ -14,6 +14,7 @@ from primo.analysis.learning import experiments as ex
 from primo.analysis.learning.costs import rollout_cost
 from primo.analysis.learning.loop import run_learning
 from primo.analysis.learning.registry import EXPERIMENT_REGISTRY, resolve_experiment
+from primo.analysis.learning.thesis_tables import published
 from primo.diagrams.soft_priority import build as spb
 from primo.diagrams.soft_priority import goal_simulation as spgs
 from primo.diagrams.soft_priority import goals as spg
@@ -151,8 +152,33 @@ def test_short_coman_learning_runs_and_reports(name, tmp_path):
     table = (tmp_path / "torque_shares.md").read_text()
     for objective in resolve_experiment(name).objective_names:
         assert f"| {objective} |" in table
+    label, published_rows = published(name)  # the full experiment's published column beside
+    assert f"λ best, thesis ({label})" in table.splitlines()[0]
+    row = next(line for line in table.splitlines() if line.startswith("| JM |"))
+    assert row.rstrip(" |").endswith(
+        f"| {published_rows['JM'].lam_best:.1f} | {published_rows['JM'].tau_best:.1f}"
+    )
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["popsize"] == 4 and summary["episodes"] == 2
+
+
+@pytest.mark.parametrize(
+    "name", ["coman_force", "coman_force_noreg", "coman_tracking", "coman_tracking_noreg"]
+)
+def test_published_columns_belong_to_the_experiments(name):
+    """Tables 3.2/3.3 as transcribed: the experiment's objectives, its λ_init, shares sum to 100.
+
+    The independent references: the experiment's own definition (objectives, λ_init) and the
+    tables' own arithmetic (each τ column sums to 100 % up to the one-decimal rounding).
+    """
+    experiment = resolve_experiment(name)
+    _, rows = published(name)
+    assert list(rows) == list(experiment.objective_names)
+    assert [row.lam_initial for row in rows.values()] == list(experiment.lam_init)
+    for column in ("tau_initial", "tau_best"):
+        total = sum(getattr(row, column) for row in rows.values())
+        assert abs(total - 100.0) <= 0.05 * len(rows), (column, total)
+    assert published("planar3") is None
 
 
 @pytest.mark.slow

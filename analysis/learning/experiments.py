@@ -34,9 +34,10 @@ Interpretations (documented choices)
   disturbance (DMP seed 0, one training goal); the generalization test uses four other seeds.
 - Sec. 3.4 has no goal variation: the training and the test goal are the one trajectory.
 - :func:`write_report` adds what the generic learning outputs lack: Table 3.2/3.3-style torque
-  percentages per objective (λ_init and the median best λ, re-simulated on the training goal)
-  and, for planar3, a Fig. 3.3-style trajectory of the best λ. ``primo learn`` writes them
-  after the generic outputs (the experiments' ``report``); ``python -m
+  percentages per objective (λ_init and the median best λ, re-simulated on the training goal,
+  beside the thesis's published column: :mod:`~primo.analysis.learning.thesis_tables`) and,
+  for planar3, a Fig. 3.3-style trajectory of the best λ. ``primo learn`` writes them after
+  the generic outputs (the experiments' ``report``); ``python -m
   primo.analysis.learning.experiments
   report OUT_DIR`` re-creates them from a finished run's ``summary.json``.
 """
@@ -53,6 +54,7 @@ import numpy as np
 from primo.analysis.learning.experiment import Experiment, GoalResult
 from primo.analysis.learning.outputs import _write_table
 from primo.analysis.learning.registry import resolve_experiment
+from primo.analysis.learning.thesis_tables import published
 from primo.diagrams.registry import load_scenario
 from primo.diagrams.soft_priority.batched_costs import simulate_cost_batch
 from primo.diagrams.soft_priority.batched_goals import simulate_reaching_batch
@@ -411,6 +413,13 @@ def write_report(out_dir, experiment: Experiment | str | None = None) -> dict[st
         [name, f"{lam0:.3g}", f"{init_shares[name]:.1f}", f"{lam1:.3g}", f"{best_shares[name]:.1f}"]
         for name, lam0, lam1 in zip(experiment.objective_names, experiment.lam_init, best)
     ]
+    thesis = published(experiment.name)
+    if thesis is not None:  # the published median λ and τ beside ours (thesis_tables.py)
+        label, table = thesis
+        header += ["τ initial, thesis [%]", f"λ best, thesis ({label})", "τ best, thesis [%]"]
+        for row, name in zip(rows, experiment.objective_names):
+            ref = table[name]
+            row += [f"{ref.tau_initial:.1f}", f"{ref.lam_best:.1f}", f"{ref.tau_best:.1f}"]
 
     files = {"torque_shares": _write_table(out, "torque_shares", header, rows)}
     if experiment.simulate_goal == SIMULATE["reaching"]:
