@@ -13,6 +13,7 @@ from test_learning import EPISODES, TRIALS, fast_experiment
 from primo.analysis.learning.errors import ResultsFileError, ResumeMismatchError
 from primo.analysis.learning.loop import RESUME_RTOL, run_learning
 from primo.analysis.learning.progress import check_replay, format_progress, read_progress
+from primo.analysis.learning.results_log import ResultsLog
 from primo.diagrams.cli import main
 from primo.systems.core.errors import ConfigError
 
@@ -82,6 +83,40 @@ def test_progress_of_an_interrupted_run(finished, tmp_path):
     with pytest.raises(ConfigError, match="episodes must be ≥ 1") as info:
         read_progress(path, experiment, episodes=0, trials=TRIALS)
     assert info.value.key == "episodes"
+
+
+def test_resume_reads_what_status_reads(finished, tmp_path):
+    """``ResultsLog`` (resume) and ``read_progress`` parse one file alike (one parser).
+
+    A cut last line: both read the same roll-outs, the log truncates the file to the complete
+    lines and status leaves it alone. A corrupt line or a JSON line that is not a roll-out
+    before the last one: the same ``ResultsFileError`` from both, naming the line.
+    """
+    experiment, _, out = finished
+    lines = (out / "results.jsonl").read_bytes().split(b"\n")
+    popsize = experiment.population_size()
+    kept = lines[: 1 + popsize + 1]
+    path = tmp_path / "results.jsonl"
+    path.write_bytes(b"\n".join([*kept, lines[len(kept)][:30]]))
+    progress = read_progress(path, experiment, episodes=EPISODES, trials=TRIALS)
+    log = ResultsLog(path, experiment.fingerprint(), resume=True)
+    log.close()
+    assert path.read_bytes() == b"\n".join(kept) + b"\n"
+    assert len(log.rollouts) == progress.rollouts == popsize + 1 and not log.tests
+    best = min(log.rollouts.values(), key=lambda r: r.cost)
+    assert best.cost == progress.trials[0].best_cost
+    # A complete last record without its newline gets one; nothing is dropped.
+    path.write_bytes(b"\n".join(kept))
+    ResultsLog(path, experiment.fingerprint(), resume=True).close()
+    assert path.read_bytes() == b"\n".join(kept) + b"\n"
+    for bad, message in ((b"{not json", "line 2 is corrupt"), (b'{"kind": 1}', "not a roll-out")):
+        path.write_bytes(b"\n".join([kept[0], bad, *kept[1:]]))
+        for read in (
+            lambda: read_progress(path, experiment, episodes=EPISODES, trials=TRIALS),
+            lambda: ResultsLog(path, experiment.fingerprint(), resume=True),
+        ):
+            with pytest.raises(ResultsFileError, match=message):
+                read()
 
 
 def test_progress_refuses_another_experiments_file_and_a_missing_one(finished, tmp_path):

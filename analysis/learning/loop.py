@@ -147,15 +147,55 @@ def _check_stored(
         )
 
 
+def _trial_episodes(
+    experiment: Experiment,
+    trial: int,
+    stored: dict[tuple[int, int, int], Rollout],
+    episodes: int | None = None,
+):
+    """CMA-ES through one trial, episode by episode, with the stored roll-outs filled in.
+
+    Re-creates CMA-ES with the trial's seed; per episode it asks, checks each stored candidate
+    against the asked λ (:func:`_check_stored`) and yields ``(episode, asked, rollouts)``, where
+    ``rollouts[k]`` is the stored roll-out or ``None``. The caller fills every ``None`` before
+    asking for the next episode, whose costs CMA-ES is then told. The one replay of a trial, for
+    :func:`replay_trial` and :func:`_run_trial`.
+
+    Args:
+        experiment: the run's experiment.
+        trial: the trial index.
+        stored: roll-outs by (trial, episode, k), e.g. :attr:`ResultsLog.rollouts`.
+        episodes: stop after this many episodes (``None``: go on until the caller stops).
+
+    Raises:
+        ResumeMismatchError: a stored λ differs from the asked one.
+    """
+    rng = _IsolatedNumpyRandom()
+    with rng.active():
+        es = make_cma(experiment, trial)
+    popsize = experiment.population_size()
+    episode = 0
+    while episodes is None or episode < episodes:
+        with rng.active():
+            asked = es.ask()
+        rollouts = [stored.get((trial, episode, k)) for k in range(popsize)]
+        for k, rollout in enumerate(rollouts):
+            if rollout is not None:
+                _check_stored(experiment, trial, episode, k, asked[k], rollout)
+        yield episode, asked, rollouts
+        with rng.active():
+            es.tell(asked, [rollout.cost for rollout in rollouts])
+        episode += 1
+
+
 def replay_trial(
     experiment: Experiment, trial: int, stored: dict[tuple[int, int, int], Rollout]
 ) -> int:
     """Replays trial ``trial`` of CMA-ES against stored roll-outs, simulating nothing.
 
-    What ``resume`` does before it simulates: CMA-ES is re-created with the trial's seed, each
-    episode's asked λ are compared with the stored ones (to :data:`RESUME_RTOL`) and their
-    costs told, up to the first episode with a roll-out missing (its stored candidates are
-    checked too).
+    What ``resume`` does before it simulates (:func:`_trial_episodes`): each episode's asked λ
+    are compared with the stored ones (to :data:`RESUME_RTOL`) and their costs told, up to the
+    first episode with a roll-out missing (its stored candidates are checked too).
 
     Args:
         experiment: the run's experiment.
@@ -169,24 +209,11 @@ def replay_trial(
         ResumeMismatchError: an asked λ differs from the stored one, or a roll-out is stored
             beyond the first incomplete episode (not a file one run writes).
     """
-    rng = _IsolatedNumpyRandom()
-    with rng.active():
-        es = make_cma(experiment, trial)
-    popsize = experiment.population_size()
-    replayed, episode = 0, 0
-    while True:
-        with rng.active():
-            asked = es.ask()
-        rollouts = [stored.get((trial, episode, k)) for k in range(popsize)]
-        for k, rollout in enumerate(rollouts):
-            if rollout is not None:
-                _check_stored(experiment, trial, episode, k, asked[k], rollout)
-                replayed += 1
+    replayed = 0
+    for episode, _, rollouts in _trial_episodes(experiment, trial, stored):
+        replayed += sum(rollout is not None for rollout in rollouts)
         if any(rollout is None for rollout in rollouts):
             break
-        with rng.active():
-            es.tell(asked, [rollout.cost for rollout in rollouts])
-        episode += 1
     beyond = sum(1 for (t, e, _) in stored if t == trial and e > episode)
     if beyond:
         raise ResumeMismatchError(
@@ -205,24 +232,10 @@ def _run_trial(
     counters: dict,
 ) -> list[list[Rollout]]:
     """Runs (or replays) one CMA-ES trial; returns its roll-outs per episode."""
-    rng = _IsolatedNumpyRandom()
-    with rng.active():
-        es = make_cma(experiment, trial)
-    popsize = experiment.population_size()
     history = []
-    for episode in range(episodes):
-        with rng.active():
-            asked = es.ask()
-        rollouts: list[Rollout | None] = [None] * popsize
-        missing = []
-        for k, lam in enumerate(asked):
-            stored = log.rollouts.get((trial, episode, k))
-            if stored is None:
-                missing.append(k)
-                continue
-            _check_stored(experiment, trial, episode, k, lam, stored)
-            rollouts[k] = stored
-            counters["replayed"] += 1
+    for episode, asked, rollouts in _trial_episodes(experiment, trial, log.rollouts, episodes):
+        missing = [k for k, rollout in enumerate(rollouts) if rollout is None]
+        counters["replayed"] += len(rollouts) - len(missing)
         if missing:
             bar = _progress_bar(
                 progress,
@@ -230,7 +243,7 @@ def _run_trial(
                 f"{experiment.name} trial {trial + 1} episode {episode + 1}/{episodes}",
             )
 
-            def make(index, results, episode=episode):
+            def make(index, results, episode=episode, asked=asked, missing=missing):
                 return Rollout.from_results(
                     "rollout",
                     trial,
@@ -241,7 +254,7 @@ def _run_trial(
                     experiment.std_weight,
                 )
 
-            def store(index, rollout):
+            def store(index, rollout, rollouts=rollouts, missing=missing):
                 log.append(rollout)
                 rollouts[missing[index]] = rollout
 
@@ -257,8 +270,6 @@ def _run_trial(
             if bar is not None:
                 bar.close()
             counters["simulated_goals"] += len(missing) * len(experiment.train_goals)
-        with rng.active():
-            es.tell(asked, [rollout.cost for rollout in rollouts])
         history.append(rollouts)
         best = min(rollouts, key=lambda r: r.cost)
         logger.info(

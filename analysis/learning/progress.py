@@ -13,14 +13,13 @@ run kept in the repository (``analysis/runs/``) resumes on this checkout.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from primo.analysis.learning.errors import ResultsFileError
 from primo.analysis.learning.experiment import Experiment
 from primo.analysis.learning.loop import replay_trial
-from primo.analysis.learning.results_log import check_header
+from primo.analysis.learning.results_log import read_results
 from primo.analysis.learning.rollouts import Rollout
 from primo.systems.core.errors import ConfigError
 
@@ -130,33 +129,10 @@ def _read_records(path: Path, experiment: Experiment) -> tuple[list[Rollout], in
     """
     if not path.exists() or path.stat().st_size == 0:
         raise ResultsFileError(f"{path}: no results yet (start the run with primo learn)")
-    lines = path.read_bytes().split(b"\n")
-    try:
-        header = json.loads(lines[0])
-    except json.JSONDecodeError:
-        raise ResultsFileError(f"{path}: missing header line") from None
-    check_header(path, header, experiment.fingerprint())
-    rollouts, tests, cut = [], 0, False
-    last = max((i for i, line in enumerate(lines) if line.strip()), default=0)
-    for number, line in enumerate(lines[1:], start=1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            if number == last:
-                cut = True
-                break
-            raise ResultsFileError(f"{path}: line {number + 1} is corrupt") from None
-        try:
-            rollout = Rollout.from_json(record)
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise ResultsFileError(f"{path}: line {number + 1} is not a roll-out") from None
-        if rollout.kind == "rollout":
-            rollouts.append(rollout)
-        else:
-            tests += 1
-    return rollouts, tests, cut
+    stored = read_results(path, experiment.fingerprint())
+    rollouts = [rollout for rollout in stored.rollouts if rollout.kind == "rollout"]
+    tests = len(stored.rollouts) - len(rollouts)
+    return rollouts, tests, stored.cut_at is not None
 
 
 def check_replay(path: str | Path, experiment: Experiment, *, trials=None) -> int:

@@ -4,10 +4,10 @@ A header line holds the experiment's fingerprint
 (:meth:`~primo.analysis.learning.experiment.Experiment.fingerprint`); every finished roll-out is
 appended as one JSON line (flushed and fsync'ed before the run goes on) with its trial, episode,
 candidate index k, λ, cost and per-goal scores and components; the test-set evaluations too.
-JSON writes floats with ``repr``, which round-trips exactly. Reading the file back (to resume)
-drops a last line cut by a kill; a file of another experiment is a
-:class:`~primo.analysis.learning.errors.ResumeMismatchError`. The replay of CMA-ES against
-the stored roll-outs is :func:`primo.analysis.learning.loop.run_learning`'s.
+JSON writes floats with ``repr``, which round-trips exactly. :func:`read_results` is the one
+parser of the file (for resume and for ``--status``); resuming drops a last line cut by a kill;
+a file of another experiment is a :class:`~primo.analysis.learning.errors.ResumeMismatchError`.
+The replay of CMA-ES against the stored roll-outs is in :mod:`primo.analysis.learning.loop`.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from primo.analysis.learning.errors import ResultsFileError, ResumeMismatchError
@@ -38,6 +39,67 @@ def check_header(path: Path, header: dict, fingerprint: dict) -> None:
             k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k)
         )
         raise ResumeMismatchError(f"{path} belongs to another experiment (differs in {differing})")
+
+
+@dataclass
+class StoredResults:
+    """What a results file holds (:func:`read_results`).
+
+    Attributes:
+        rollouts: the training and test roll-outs, in file order.
+        cut_at: the byte offset of a last line cut by a kill (or still being written), or
+            ``None`` when every line is complete.
+        cut_line: that line's number (1-based; 0 when there is none).
+        missing_newline: the last record is complete but lacks its newline.
+    """
+
+    rollouts: list[Rollout] = field(default_factory=list)
+    cut_at: int | None = None
+    cut_line: int = 0
+    missing_newline: bool = False
+
+
+def read_results(path: Path, fingerprint: dict) -> StoredResults:
+    """Parses a results file without changing it: the one parser of ``results.jsonl``.
+
+    Only the last non-blank line may be incomplete (a kill in the middle of a write, or a write
+    in progress); it is reported in :attr:`StoredResults.cut_at`, not parsed.
+
+    Args:
+        path: the file (it must exist).
+        fingerprint: the run's :meth:`Experiment.fingerprint`.
+
+    Raises:
+        ResultsFileError: no header line, a corrupt line before the last one, or a line that
+            is JSON but not a roll-out (names the line).
+        ResumeMismatchError: the file belongs to another experiment.
+    """
+    data = Path(path).read_bytes()
+    pieces = data.split(b"\n")
+    try:
+        header = json.loads(pieces[0])
+    except json.JSONDecodeError:
+        raise ResultsFileError(f"{path}: missing header line") from None
+    check_header(Path(path), header, fingerprint)
+    stored = StoredResults()
+    last = max((i for i, piece in enumerate(pieces) if piece.strip()), default=0)
+    offset = len(pieces[0]) + 1
+    for number, piece in enumerate(pieces[1:], start=1):
+        if piece.strip():
+            try:
+                record = json.loads(piece)
+            except json.JSONDecodeError:
+                if number != last:
+                    raise ResultsFileError(f"{path}: line {number + 1} is corrupt") from None
+                stored.cut_at, stored.cut_line = offset, number + 1
+                return stored
+            try:
+                stored.rollouts.append(Rollout.from_json(record))
+            except (KeyError, TypeError, ValueError, AttributeError):
+                raise ResultsFileError(f"{path}: line {number + 1} is not a roll-out") from None
+        offset += len(piece) + 1
+    stored.missing_newline = bool(data) and not data.endswith(b"\n")
+    return stored
 
 
 class ResultsLog:
@@ -73,36 +135,16 @@ class ResultsLog:
         self._handle = open(self.path, "a")
 
     def _read(self, fingerprint: dict) -> None:
-        with open(self.path, "rb") as handle:
-            data = handle.read()
-        pieces = data.split(b"\n")
-        try:
-            header = json.loads(pieces[0])
-        except json.JSONDecodeError:
-            raise ResultsFileError(f"{self.path}: missing header line") from None
-        check_header(self.path, header, fingerprint)
-        records, offset = [], 0
-        for number, piece in enumerate(pieces):
-            if piece.strip():
-                try:
-                    records.append(json.loads(piece))
-                except json.JSONDecodeError:
-                    if any(rest.strip() for rest in pieces[number + 1 :]):
-                        raise ResultsFileError(
-                            f"{self.path}: line {number + 1} is corrupt"
-                        ) from None
-                    # The last line was cut by a kill in the middle of a write: drop it.
-                    logger.warning("%s: dropping the cut last line %d", self.path, number + 1)
-                    with open(self.path, "r+b") as handle:
-                        handle.truncate(offset)
-                    data = data[:offset]
-                    break
-            offset += len(piece) + 1
-        if data and not data.endswith(b"\n"):  # a complete record cut before its newline
+        stored = read_results(self.path, fingerprint)
+        if stored.cut_at is not None:
+            # The last line was cut by a kill in the middle of a write: drop it.
+            logger.warning("%s: dropping the cut last line %d", self.path, stored.cut_line)
+            with open(self.path, "r+b") as handle:
+                handle.truncate(stored.cut_at)
+        elif stored.missing_newline:  # a complete record cut before its newline
             with open(self.path, "ab") as handle:
                 handle.write(b"\n")
-        for record in records[1:]:
-            rollout = Rollout.from_json(record)
+        for rollout in stored.rollouts:
             if rollout.kind == "rollout":
                 self.rollouts[(rollout.trial, rollout.episode, rollout.k)] = rollout
             else:
