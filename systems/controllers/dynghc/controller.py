@@ -131,7 +131,6 @@ def DynGhcController_(T):
                 self._forest,
                 self._forest_points,
                 self._forest_tables,
-                eps2=self._kernel._eps2,
                 pivot_rtol=self._kernel.pivot_rtol,
                 weighted=self._inverse_inertia,
                 actuated_v=self._actuated_v,

@@ -35,7 +35,6 @@ import numpy as np
 
 from primo.systems.controllers.dynghc.forest_task_kernel import _forest_task_torques
 from primo.systems.controllers.dynghc.single_group_kernel import _single_group_factored
-from primo.systems.core.errors import ModelError
 from primo.systems.dynamics.forest_kernels import forest_dynamics_kernel
 from primo.systems.numerics import compiled
 from primo.systems.numerics.jit import jit
@@ -51,7 +50,7 @@ _I_HEADER = 8
 _F_HEADER = 4  # floats: the trace bound, ε², the pivot rtol, weighted (1: W = M⁻¹, 0: W = I)
 
 
-def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, actuated_v):
+def pack_fused_tables(forest, points, tables, *, pivot_rtol, weighted, actuated_v):
     """The kernel's constant arguments, its scratch and its output in one float64 array.
 
     One array instead of 22 arguments: each argument of a numba call costs its own type check
@@ -64,8 +63,7 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
         points: its :class:`~primo.systems.dynamics.kinematic_forest.ForestPoints` of the
             position tasks.
         tables: the controller's forest task tables (rows, q_rows, kinds, laws, starts, kp,
-            kd, bound, the (TI.1) trace floor ε²).
-        eps2: Alg. 2's ε².
+            kd, bound, the (TI.1) trace floor ε², which is also Alg. 2's ε² in the kernel).
         pivot_rtol: the single-group kernel's relative pivot threshold.
         weighted: W = M⁻¹ (DynGHC) when True, else W = I (GHC).
         actuated_v: the v index of each actuator (nu).
@@ -74,10 +72,8 @@ def pack_fused_tables(forest, points, tables, *, eps2, pivot_rtol, weighted, act
         (packed, u): the kernel's argument ``packed`` and the view of its last nu entries,
         where a tick with status :data:`FUSED_OK` writes the actuation.
     """
-    # The tables' last entry is (TI.1)'s trace floor, the controller's ε²: the kernel uses eps2.
-    rows, q_rows, kinds, laws, starts, kp, kd, bound, floor = tables
-    if floor != eps2:
-        raise ModelError(f"the task tables' (TI.1) floor {floor} differs from ε² = {eps2}")
+    # The tables' last entry is (TI.1)'s trace floor: the controller's ε², one number for both.
+    rows, q_rows, kinds, laws, starts, kp, kd, bound, eps2 = tables
     nodes_i = np.ascontiguousarray(forest.nodes_i, dtype=np.int64)
     nodes_f = np.ascontiguousarray(forest.nodes_f, dtype=float)
     work = forest.workspace()
