@@ -217,3 +217,30 @@ def test_coman_force_learning_step_runs_the_thesis_priorities():
     step, half = results[ex.COMAN_FORCE_LEARNING_STEP], results[ex.COMAN_FORCE_LEARNING_STEP / 2]
     assert not step["failed"] and not half["failed"]
     assert step["cost"] == pytest.approx(half["cost"], rel=1e-3)
+
+
+def test_coman_force_learning_step_caps_joint_momentum_damping_at_its_bound():
+    """At the learning step λ_JM is capped by λ_JM k_JM h ≤ 2 (400 at 0.5 ms), not by the cost.
+
+    τ_JM = −λ k_JM M q̇ is held over the SAP step h, an explicit damping step: 2 % below the
+    bound runs, 5 % above it fails (a velocity limit). The independent computation is half the
+    step, where 5 % above runs and costs less than 2 % below (measured over 5 s: 1.1769 at 410
+    vs 1.1808 at 397; README, "COMAN force compensation"); here over 0.3 s.
+    """
+    force = resolve_experiment("coman_force")
+    h = ex.COMAN_FORCE_LEARNING_STEP
+    bound = 2.0 / (force.config["controller"]["parameters"]["jm_gain"] * h)
+    assert bound == pytest.approx(400.0, rel=1e-12)
+    results = {}
+    for step in (h, h / 2):
+        config = copy.deepcopy(force.config)
+        config["time_step"], config["duration"] = step, 0.3
+        for factor in (0.98, 1.05):
+            lam = [0.0, factor * bound, 0.0, 0.7, 136.8, 0.8]  # Table 3.2's λ, but λ_JM
+            results[step, factor] = spgs.simulate_goal(config, lam, force.train_goals[0])
+    assert not results[h, 0.98]["failed"]
+    assert results[h, 1.05]["failed"] and "velocity limit" in results[h, 1.05]["reason"]
+    below, above = results[h / 2, 0.98], results[h / 2, 1.05]
+    assert not below["failed"] and not above["failed"]
+    assert below["cost"] == pytest.approx(results[h, 0.98]["cost"], rel=1e-3)
+    assert above["cost"] < below["cost"]
