@@ -87,7 +87,9 @@ LEARNING_STEP = 0.00025
 # thesis's Table 3.2 λ (with and without R., λ_JM 281 / 368) fail within 0.03 s; at 0.5 ms they
 # run and cost 1.2315 / 1.1902 on the training goal, equal to 4 digits at 0.25 ms (λ_init
 # 13.3870 vs 13.3869). Tracking (λ_JM ≤ 0.7 in Table 3.3) is converged at 1 ms (the thesis's
-# λ: 0.3820 vs 0.3821 at 0.25 ms) and keeps the scenario's step.
+# λ: 0.3820 vs 0.3821 at 0.25 ms) and keeps the scenario's step. The bound moves, it does not
+# go: λ_JM ≤ 400 at 0.5 ms, and learning reaches it (the cost falls with λ_JM up to 700 at
+# 0.25 ms; README, "COMAN force compensation").
 COMAN_FORCE_LEARNING_STEP = 0.0005
 
 SIMULATE_BATCH = {
