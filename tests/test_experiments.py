@@ -244,3 +244,22 @@ def test_coman_force_learning_step_caps_joint_momentum_damping_at_its_bound():
     assert not below["failed"] and not above["failed"]
     assert below["cost"] == pytest.approx(results[h, 0.98]["cost"], rel=1e-3)
     assert above["cost"] < below["cost"]
+
+
+def test_coman_tracking_step_is_converged_for_stiff_end_effector_priorities():
+    """Tracking keeps the scenario's 1 ms step: its cost equals 0.5 ms's for stiff learned λ.
+
+    The medium run's best λ with λ_EEP × 16 (18 080; README: 0.02 % apart over 7 s); the
+    independent computation is the same goal at half the step, here over 1 s, to 1e-3.
+    """
+    tracking = resolve_experiment("coman_tracking")
+    assert tracking.config["time_step"] == 0.001
+    lam = [3e-6, 1e-5, 225.0, 0.5, 307.0, 0.1, 16 * 1130.0, 5.4]
+    costs = []
+    for h in (0.001, 0.0005):
+        config = copy.deepcopy(tracking.config)
+        config["time_step"], config["duration"] = h, 1.0
+        result = spgs.simulate_goal(config, lam, tracking.train_goals[0])
+        assert not result["failed"], result["reason"]
+        costs.append(result["cost"])
+    assert costs[0] == pytest.approx(costs[1], rel=1e-3)
