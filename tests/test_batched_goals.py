@@ -16,7 +16,12 @@ import pytest
 from primo import models
 from primo.analysis.learning import experiments as ex
 from primo.analysis.learning.registry import resolve_experiment
-from primo.analysis.learning.rollouts import Rollout, batch_blocks, evaluate_rollouts
+from primo.analysis.learning.rollouts import (
+    BATCH_MAX_GOALS,
+    Rollout,
+    batch_blocks,
+    evaluate_rollouts,
+)
 from primo.analysis.parallel import make_evaluator
 from primo.diagrams.soft_priority import batched_goals as bg
 from primo.diagrams.soft_priority.build import resolved_parameters
@@ -184,6 +189,19 @@ def test_batch_blocks_cover_every_pair_once(R, T, workers):
     assert sorted(pairs) == [(r, k) for r in range(R) for k in range(T)]
     assert all(len(rows) * len(goals) <= 64 for rows, goals in blocks)
     assert len(blocks) >= min(workers, R * T)
+
+
+def test_default_blocks_split_a_planar3_episode_evenly():
+    """planar3's episode (10 λ × 32 goals) and test (1 λ × 48) on 2 workers: equal blocks ≤ 32.
+
+    BATCH_MAX_GOALS keeps the plant below the size where it slows per arm (its docstring); an
+    uneven split would leave a worker idle for a whole block.
+    """
+    for R, T in [(10, 32), (1, 48)]:
+        blocks = batch_blocks(R, T, 2)
+        sizes = {len(rows) * len(goals) for rows, goals in blocks}
+        assert len(sizes) == 1 and max(sizes) <= BATCH_MAX_GOALS
+        assert len(blocks) % 2 == 0
 
 
 def test_bad_batches_are_refused(planar3):
