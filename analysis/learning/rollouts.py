@@ -124,9 +124,9 @@ def _checked(result, function_path: str, goal, worst_score, worst_components) ->
 BATCH_MAX_GOALS = 32
 """The most goal simulations one ``simulate_batch`` call gets (a plant of that many arms).
 
-Measured (planar3, 0.25 ms, idle 2-core AMD EPYC, 2026-12-21): Drake's plant costs 5.4–8 µs
-per arm and step for 16–64 arms but 13–15 µs at 160 and 17–20 µs at 320 (it outgrows the
-cache), and 160 goals simulate at 4.9–5.3 /s in blocks of 16, 32 or 64 against 2.9–3.4 /s in
+Measured (planar3, 0.25 ms, idle 2-core AMD EPYC, 2026-12-21): Drake's plant costs 5.4–8.9
+µs per arm and step for 16–64 arms but 12.8–14.7 µs at 160 and 16.9–19.5 µs at 320 (it slows
+as it grows), and 160 goals take 30.3–32.8 s in blocks of 16, 32 or 64 against 47.6–54.7 s in
 one block of 160, with the same scores to the last digit. 32 is one λ's planar3 training set,
 so an episode's 10 λ split evenly over 2 workers."""
 
